@@ -1,0 +1,8 @@
+//! pylonloc's library: message types, the stage runtime and, as plain functions,
+//! the algorithms. Nothing outside `runtime` talks to iceoryx2.
+
+pub mod clock;
+pub mod domain;
+pub mod msg;
+pub mod runtime;
+pub mod topic;

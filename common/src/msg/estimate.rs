@@ -1,0 +1,50 @@
+use iceoryx2::prelude::ZeroCopySend;
+
+use super::FrameId;
+
+/// The fused state for the flight controller, with nav_msgs/Odometry semantics:
+/// the pose is in `header.frame_id`, the twist in `child_frame_id`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pylonloc::Estimate")]
+#[repr(C)]
+pub struct Estimate {
+    pub child_frame_id: FrameId,
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub heading: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub vz: f64,
+    /// Row-major 6x6 covariance of (x, y, z, roll, pitch, yaw), as in ROS.
+    pub pose_covariance: [f64; 36],
+    /// Row-major 6x6 covariance of (vx, vy, vz, wx, wy, wz).
+    pub twist_covariance: [f64; 36],
+    /// Tower fixes fused so far, and rejected by the innovation gate.
+    pub fixes_used: u32,
+    pub fixes_rejected: u32,
+    pub gps_rejected: u32,
+    /// True when only GPS and the compass went into this estimate.
+    pub gps_only: bool,
+}
+
+impl Default for Estimate {
+    fn default() -> Self {
+        Self {
+            child_frame_id: FrameId::default(),
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            heading: 0.0,
+            vx: 0.0,
+            vy: 0.0,
+            vz: 0.0,
+            pose_covariance: [0.0; 36],
+            twist_covariance: [0.0; 36],
+            fixes_used: 0,
+            fixes_rejected: 0,
+            gps_rejected: 0,
+            gps_only: true,
+        }
+    }
+}

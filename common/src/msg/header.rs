@@ -1,0 +1,106 @@
+use iceoryx2::prelude::ZeroCopySend;
+
+use super::FrameId;
+
+/// Stages a message can pass before its trace is full; later stages are not recorded.
+pub const TRACE_CAPACITY: usize = 8;
+
+/// The user header every topic carries, clouds and small messages alike, so that
+/// any stage can copy it forward and `pylonloc echo` can print any topic.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("pylonloc::Header")]
+#[repr(C)]
+pub struct Header {
+    /// Scan index since the pipeline epoch, assigned by the source from the capture
+    /// time, so a restarted or swapped source continues the sequence instead of
+    /// restarting at 0, and lost scans show up as gaps.
+    pub seq: u64,
+    /// Capture time on the sensor clock (ns since the Unix epoch).
+    pub stamp_ns: u64,
+    pub frame_id: FrameId,
+    /// Sensor pose at capture as the flight controller reported it.
+    pub pose: Pose,
+    pub trace: Trace,
+}
+
+/// Position (m, world frame) and attitude (rad, intrinsic roll-pitch-yaw).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pylonloc::Pose")]
+#[repr(C)]
+pub struct Pose {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub roll: f64,
+    pub pitch: f64,
+    pub yaw: f64,
+}
+
+/// One stage's passage, on CLOCK_MONOTONIC (shared by all processes of the machine).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("pylonloc::TraceEntry")]
+#[repr(C)]
+pub struct TraceEntry {
+    /// Index of the stage in the launch file.
+    pub stage_id: u32,
+    pub _reserved: u32,
+    pub received_ns: u64,
+    pub done_ns: u64,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("pylonloc::Trace")]
+#[repr(C)]
+pub struct Trace {
+    len: u32,
+    /// Entries that did not fit; non-zero means the pipeline is deeper than the trace.
+    overflow: u32,
+    entries: [TraceEntry; TRACE_CAPACITY],
+}
+
+impl Trace {
+    pub fn push(&mut self, entry: TraceEntry) {
+        match self.entries.get_mut(self.len as usize) {
+            Some(slot) => {
+                *slot = entry;
+                self.len += 1;
+            }
+            None => self.overflow += 1,
+        }
+    }
+
+    pub fn entries(&self) -> &[TraceEntry] {
+        &self.entries[..(self.len as usize).min(TRACE_CAPACITY)]
+    }
+
+    pub fn overflow(&self) -> u32 {
+        self.overflow
+    }
+
+    /// When the first stage (the source) finished: the start of the pipeline latency.
+    pub fn origin_ns(&self) -> Option<u64> {
+        self.entries().first().map(|e| e.done_ns)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trace_keeps_capacity_entries_and_counts_the_rest() {
+        let mut trace = Trace::default();
+        for i in 0..(TRACE_CAPACITY as u32 + 3) {
+            trace.push(TraceEntry {
+                stage_id: i,
+                received_ns: i as u64,
+                done_ns: i as u64 + 1,
+                ..Default::default()
+            });
+        }
+        assert_eq!(trace.entries().len(), TRACE_CAPACITY);
+        assert_eq!(trace.overflow(), 3);
+        assert_eq!(trace.origin_ns(), Some(1));
+        assert_eq!(trace.entries()[7].stage_id, 7);
+    }
+}

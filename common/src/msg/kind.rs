@@ -1,0 +1,72 @@
+use core::fmt;
+use core::str::FromStr;
+
+/// The payload type of a topic. The launcher sizes services from it and
+/// `pylonloc echo` opens a topic with it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MsgKind {
+    Cloud,
+    Odometry,
+    TowerFix,
+    Estimate,
+    GroundTruth,
+    StageStats,
+}
+
+impl MsgKind {
+    pub const ALL: [MsgKind; 6] = [
+        MsgKind::Cloud,
+        MsgKind::Odometry,
+        MsgKind::TowerFix,
+        MsgKind::Estimate,
+        MsgKind::GroundTruth,
+        MsgKind::StageStats,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            MsgKind::Cloud => "cloud",
+            MsgKind::Odometry => "odometry",
+            MsgKind::TowerFix => "tower_fix",
+            MsgKind::Estimate => "estimate",
+            MsgKind::GroundTruth => "ground_truth",
+            MsgKind::StageStats => "stage_stats",
+        }
+    }
+
+    /// Bytes of the largest payload of this kind.
+    pub fn max_payload_bytes(self) -> usize {
+        use core::mem::size_of;
+        match self {
+            MsgKind::Cloud => super::CLOUD_CAPACITY * size_of::<super::PointXYZI>(),
+            MsgKind::Odometry => size_of::<super::Odometry>(),
+            MsgKind::TowerFix => size_of::<super::TowerFix>(),
+            MsgKind::Estimate => size_of::<super::Estimate>(),
+            MsgKind::GroundTruth => size_of::<super::GroundTruth>(),
+            MsgKind::StageStats => size_of::<super::StageStats>(),
+        }
+    }
+}
+
+impl fmt::Display for MsgKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for MsgKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        MsgKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<_> = MsgKind::ALL.iter().map(|k| k.name()).collect();
+                format!(
+                    "unknown message kind `{s}`, expected one of {}",
+                    names.join(", ")
+                )
+            })
+    }
+}

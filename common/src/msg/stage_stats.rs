@@ -1,0 +1,36 @@
+use iceoryx2::prelude::ZeroCopySend;
+
+/// What a stage reports about itself once a second and when it stops.
+/// Counters are cumulative over the process's life; latencies in microseconds.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
+#[type_name("pylonloc::StageStats")]
+#[repr(C)]
+pub struct StageStats {
+    pub stage_id: u32,
+    pub pid: u32,
+    /// Messages taken from all inputs, before de-duplication.
+    pub received: u64,
+    /// Messages dropped because their sequence number was already seen (e.g. during a swap).
+    pub duplicates: u64,
+    /// Sequence numbers skipped on the inputs: scans lost upstream or overwritten in a full queue.
+    pub gaps: u64,
+    pub published: u64,
+    /// Calls of the stage that returned an error (bad input, oversized cloud ...).
+    pub errors: u64,
+    pub deadline_misses: u64,
+    pub last_seq: u64,
+    /// Input rate over the last reporting interval, Hz.
+    pub input_hz: f64,
+    /// Processing time inside the stage, over the whole run.
+    pub process_p50_us: f64,
+    pub process_p99_us: f64,
+    /// From the source's publication to this stage's output (or consumption), over the whole run.
+    pub latency_p50_us: f64,
+    pub latency_p99_us: f64,
+    pub latency_max_us: f64,
+    pub latency_samples: u64,
+    /// Set in the last report a stage sends before it exits.
+    pub final_report: bool,
+}

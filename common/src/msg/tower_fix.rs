@@ -1,0 +1,23 @@
+use iceoryx2::prelude::ZeroCopySend;
+
+/// An absolute UAV position and heading from aligning a tower model to a scan.
+/// The header carries the capture stamp of the scan the fix was computed from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pylonloc::TowerFix")]
+#[repr(C)]
+pub struct TowerFix {
+    pub tower_id: u32,
+    pub converged: bool,
+    pub iterations: u32,
+    pub num_inliers: u32,
+    /// UAV position in the world frame, m.
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    /// UAV heading in the world frame, rad.
+    pub yaw: f64,
+    /// Row-major covariance of (x, y, yaw).
+    pub covariance: [f64; 9],
+    /// PCL-style fitness: mean squared distance of inliers, m².
+    pub fitness: f64,
+}

@@ -1,0 +1,122 @@
+//! How the launcher tells a stage who it is: environment variables, so that the
+//! stage's own command-line arguments stay free for the user.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use super::stage::{PortSpec, Stage};
+use super::RuntimeError;
+use crate::domain::{Domain, DEFAULT_DOMAIN};
+
+pub const ENV_STAGE: &str = "PYLONLOC_STAGE";
+pub const ENV_STAGE_ID: &str = "PYLONLOC_STAGE_ID";
+/// The stage's parameter table, as TOML.
+pub const ENV_PARAMS: &str = "PYLONLOC_PARAMS";
+/// `port=service` lines.
+pub const ENV_INPUTS: &str = "PYLONLOC_INPUTS";
+pub const ENV_OUTPUTS: &str = "PYLONLOC_OUTPUTS";
+/// Pipeline epoch, ns since the Unix epoch: sources count their periods from it.
+pub const ENV_EPOCH_NS: &str = "PYLONLOC_EPOCH_NS";
+pub const ENV_DEADLINE_MS: &str = "PYLONLOC_DEADLINE_MS";
+pub const ENV_STATS_TOPIC: &str = "PYLONLOC_STATS_TOPIC";
+
+/// Everything a stage process learns from its environment.
+#[derive(Debug, Clone)]
+pub struct StageEnv {
+    pub name: String,
+    pub id: u32,
+    pub domain: Domain,
+    pub params: String,
+    pub inputs: Vec<String>,
+    pub outputs: Vec<String>,
+    pub epoch_ns: u64,
+    pub deadline: Duration,
+    pub stats_topic: String,
+}
+
+impl StageEnv {
+    /// Reads the environment. A stage started by hand (no launcher) gets its binary's
+    /// name, the default domain, its port names as topic names and default parameters.
+    pub fn from_env<S: Stage>(default_name: &str) -> Result<Self, RuntimeError> {
+        let var = |key: &str| std::env::var(key).ok().filter(|v| !v.is_empty());
+        let name = var(ENV_STAGE).unwrap_or_else(|| default_name.to_owned());
+        let id = parse(ENV_STAGE_ID, var(ENV_STAGE_ID), 0u32)?;
+        let epoch_ns = parse(ENV_EPOCH_NS, var(ENV_EPOCH_NS), 0u64)?;
+        let deadline_ms = parse(ENV_DEADLINE_MS, var(ENV_DEADLINE_MS), 1000u64)?;
+        let inputs = resolve_ports(ENV_INPUTS, var(ENV_INPUTS), S::INPUTS)?;
+        let outputs = resolve_ports(ENV_OUTPUTS, var(ENV_OUTPUTS), S::OUTPUTS)?;
+        let stats_topic =
+            var(ENV_STATS_TOPIC).unwrap_or_else(|| super::stats_topic_name("", &name));
+        Ok(Self {
+            id,
+            domain: Domain::from_env_or(DEFAULT_DOMAIN)?,
+            params: var(ENV_PARAMS).unwrap_or_default(),
+            inputs,
+            outputs,
+            epoch_ns,
+            deadline: Duration::from_millis(deadline_ms.max(1)),
+            stats_topic,
+            name,
+        })
+    }
+
+    pub fn params<S: Stage>(&self) -> Result<S::Params, RuntimeError> {
+        toml::from_str(&self.params).map_err(|e| RuntimeError::Params {
+            stage: self.name.clone(),
+            reason: e.to_string(),
+        })
+    }
+}
+
+fn parse<T: std::str::FromStr>(
+    var: &'static str,
+    value: Option<String>,
+    default: T,
+) -> Result<T, RuntimeError>
+where
+    T::Err: std::fmt::Display,
+{
+    match value {
+        None => Ok(default),
+        Some(v) => v.parse().map_err(|e: T::Err| RuntimeError::Env {
+            var,
+            reason: format!("`{v}`: {e}"),
+        }),
+    }
+}
+
+/// Service name of each declared port, in declaration order.
+fn resolve_ports(
+    var: &'static str,
+    value: Option<String>,
+    specs: &[PortSpec],
+) -> Result<Vec<String>, RuntimeError> {
+    let mut map = BTreeMap::new();
+    for line in value
+        .as_deref()
+        .unwrap_or("")
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+    {
+        let (port, service) = line.split_once('=').ok_or_else(|| RuntimeError::Env {
+            var,
+            reason: format!("`{line}` is not `port=service`"),
+        })?;
+        if !specs.iter().any(|s| s.name == port) {
+            let known: Vec<_> = specs.iter().map(|s| s.name).collect();
+            return Err(RuntimeError::Env {
+                var,
+                reason: format!("unknown port `{port}`, the stage has {known:?}"),
+            });
+        }
+        map.insert(port.to_owned(), service.to_owned());
+    }
+    Ok(specs
+        .iter()
+        .map(|s| {
+            map.get(s.name)
+                .cloned()
+                .unwrap_or_else(|| s.name.to_owned())
+        })
+        .collect())
+}

@@ -1,0 +1,53 @@
+use crate::msg::MsgKind;
+
+/// Errors of one call into a stage. The runtime logs them and serves the next
+/// message: a bad input costs that input, never the process.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    #[error("cloud of {len} points on output `{port}` exceeds the capacity of {capacity} points; not published")]
+    CloudTooLarge {
+        port: &'static str,
+        len: usize,
+        capacity: usize,
+    },
+    #[error("output `{port}` carries {expected}, not {got}")]
+    WrongKind {
+        port: &'static str,
+        expected: MsgKind,
+        got: MsgKind,
+    },
+    #[error("no output port {0}")]
+    NoSuchPort(usize),
+    #[error("invalid parameter `{key}`: {reason}")]
+    InvalidParam { key: &'static str, reason: String },
+    #[error("bad input: {0}")]
+    BadInput(String),
+    #[error("publishing on `{port}` failed: {reason}")]
+    Send { port: &'static str, reason: String },
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Errors that keep a stage from starting or running at all.
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    #[error("environment variable {var}: {reason}")]
+    Env { var: &'static str, reason: String },
+    #[error("parameters of stage `{stage}`: {reason}")]
+    Params { stage: String, reason: String },
+    #[error("stage `{stage}`: {source}")]
+    Stage { stage: String, source: StageError },
+    #[error("iceoryx2: {what}: {reason}")]
+    Ipc { what: String, reason: String },
+    #[error(transparent)]
+    Domain(#[from] crate::domain::DomainError),
+}
+
+impl RuntimeError {
+    pub(crate) fn ipc(what: impl Into<String>, reason: impl core::fmt::Debug) -> Self {
+        RuntimeError::Ipc {
+            what: what.into(),
+            reason: format!("{reason:?}"),
+        }
+    }
+}

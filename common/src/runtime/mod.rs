@@ -1,0 +1,28 @@
+//! The stage runtime: everything a stage needs from the outside world. A stage is a
+//! plain struct implementing [`Stage`]; [`run`] opens its iceoryx2 services, wakes it
+//! on events, carries headers forward, keeps statistics and stops it on SIGTERM.
+
+mod env;
+mod error;
+mod outputs;
+mod ports;
+mod reader;
+mod run;
+mod seq;
+mod services;
+mod stage;
+mod stats;
+
+pub use env::{
+    StageEnv, ENV_DEADLINE_MS, ENV_EPOCH_NS, ENV_INPUTS, ENV_OUTPUTS, ENV_PARAMS, ENV_STAGE,
+    ENV_STAGE_ID, ENV_STATS_TOPIC,
+};
+pub use error::{RuntimeError, StageError};
+pub use outputs::Outputs;
+pub use ports::FixedMessage;
+pub use reader::{remove_stale_resources, tool_node, TopicReader};
+pub use run::{run, run_main, READY_MARKER};
+pub use seq::SeqTracker;
+pub use services::{create_topic, open_event, stats_topic_name, TopicFactory};
+pub use stage::{Input, Payload, PortSpec, Stage, Tick};
+pub use stats::Percentiles;

@@ -1,0 +1,112 @@
+use iceoryx2::port::notifier::Notifier;
+
+use super::ports::{FixedMessage, OutPort};
+use super::services::Ipc;
+use super::stage::PortSpec;
+use super::StageError;
+use crate::clock::monotonic_ns;
+use crate::msg::{Header, MsgKind, PointXYZI, TraceEntry, CLOUD_CAPACITY};
+
+/// What a stage may publish while it handles one input or tick. Every message sent
+/// carries the current header forward, with this stage's trace entry appended.
+pub struct Outputs<'a> {
+    pub(crate) ports: &'a [OutPort],
+    pub(crate) notifiers: &'a [Notifier<Ipc>],
+    pub(crate) specs: &'static [PortSpec],
+    pub(crate) header: Header,
+    pub(crate) stage_id: u32,
+    pub(crate) received_ns: u64,
+    pub(crate) published: u64,
+}
+
+impl Outputs<'_> {
+    /// The header outgoing messages get: the input's, or a source's fresh one.
+    pub fn header(&self) -> &Header {
+        &self.header
+    }
+
+    pub fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+
+    /// Publishes a cloud, copying `points` once into shared memory.
+    pub fn send_cloud(&mut self, port: usize, points: &[PointXYZI]) -> Result<(), StageError> {
+        let (out, name) = self.port(port, MsgKind::Cloud, points.len())?;
+        out.send_cloud(|| self.stamped_header(), points)
+            .map_err(|reason| StageError::Send { port: name, reason })?;
+        self.notify(port);
+        Ok(())
+    }
+
+    /// Publishes a cloud of `len` points that `fill` writes directly in shared memory.
+    pub fn send_cloud_with(
+        &mut self,
+        port: usize,
+        len: usize,
+        fill: impl FnOnce(&mut [PointXYZI]),
+    ) -> Result<(), StageError> {
+        let (out, name) = self.port(port, MsgKind::Cloud, len)?;
+        out.send_cloud_with(|| self.stamped_header(), len, fill)
+            .map_err(|reason| StageError::Send { port: name, reason })?;
+        self.notify(port);
+        Ok(())
+    }
+
+    /// Publishes a small fixed-size message.
+    pub fn send<T: FixedMessage>(&mut self, port: usize, message: T) -> Result<(), StageError> {
+        let (out, name) = self.port(port, T::KIND, 1)?;
+        let header = self.stamped_header();
+        out.send_fixed(&header, message.into_value())
+            .map_err(|reason| StageError::Send { port: name, reason })?;
+        self.notify(port);
+        Ok(())
+    }
+
+    fn port(
+        &self,
+        port: usize,
+        kind: MsgKind,
+        len: usize,
+    ) -> Result<(&OutPort, &'static str), StageError> {
+        let (out, spec) = self
+            .ports
+            .get(port)
+            .zip(self.specs.get(port))
+            .ok_or(StageError::NoSuchPort(port))?;
+        if out.kind() != kind {
+            return Err(StageError::WrongKind {
+                port: spec.name,
+                expected: out.kind(),
+                got: kind,
+            });
+        }
+        if kind == MsgKind::Cloud && len > CLOUD_CAPACITY {
+            return Err(StageError::CloudTooLarge {
+                port: spec.name,
+                len,
+                capacity: CLOUD_CAPACITY,
+            });
+        }
+        Ok((out, spec.name))
+    }
+
+    fn stamped_header(&self) -> Header {
+        let mut header = self.header;
+        header.trace.push(TraceEntry {
+            stage_id: self.stage_id,
+            received_ns: self.received_ns,
+            done_ns: monotonic_ns(),
+            ..Default::default()
+        });
+        header
+    }
+
+    fn notify(&mut self, port: usize) {
+        self.published += 1;
+        // A failed wake-up only delays the receiver until its next event or deadline;
+        // the sample itself is already delivered.
+        if let Some(notifier) = self.notifiers.get(port) {
+            let _ = notifier.notify();
+        }
+    }
+}

@@ -1,0 +1,220 @@
+//! Typed publishers and subscribers behind one enum per direction, so that the
+//! runtime can hold a stage's ports of mixed kinds in one list.
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use super::services::{pubsub_factory, service_name, Ipc};
+use super::stage::Payload;
+use super::RuntimeError;
+use crate::msg::{
+    Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
+    CLOUD_CAPACITY,
+};
+use crate::topic::Qos;
+
+pub(crate) enum InPort {
+    Cloud(Subscriber<Ipc, [PointXYZI], Header>),
+    Odometry(Subscriber<Ipc, Odometry, Header>),
+    TowerFix(Subscriber<Ipc, TowerFix, Header>),
+    Estimate(Subscriber<Ipc, Estimate, Header>),
+    GroundTruth(Subscriber<Ipc, GroundTruth, Header>),
+    StageStats(Subscriber<Ipc, StageStats, Header>),
+}
+
+pub(crate) enum OutPort {
+    Cloud(Publisher<Ipc, [PointXYZI], Header>),
+    Odometry(Publisher<Ipc, Odometry, Header>),
+    TowerFix(Publisher<Ipc, TowerFix, Header>),
+    Estimate(Publisher<Ipc, Estimate, Header>),
+    GroundTruth(Publisher<Ipc, GroundTruth, Header>),
+    StageStats(Publisher<Ipc, StageStats, Header>),
+}
+
+macro_rules! subscriber {
+    ($node:expr, $name:expr, $payload:ty, $kind:expr) => {{
+        let factory = pubsub_factory!($node, $name, &Qos::for_kind($kind), $payload);
+        factory
+            .subscriber_builder()
+            .create()
+            .map_err(|e| RuntimeError::ipc(format!("subscriber on `{}`", $name), e))?
+    }};
+}
+
+macro_rules! publisher {
+    ($node:expr, $name:expr, $payload:ty, $kind:expr) => {{
+        let factory = pubsub_factory!($node, $name, &Qos::for_kind($kind), $payload);
+        factory
+            .publisher_builder()
+            .max_loaned_samples(Qos::for_kind($kind).publisher_loaned)
+            .create()
+            .map_err(|e| RuntimeError::ipc(format!("publisher on `{}`", $name), e))?
+    }};
+}
+
+impl InPort {
+    pub(crate) fn open(node: &Node<Ipc>, name: &str, kind: MsgKind) -> Result<Self, RuntimeError> {
+        let _ = service_name(name)?;
+        Ok(match kind {
+            MsgKind::Cloud => InPort::Cloud(subscriber!(node, name, [PointXYZI], kind)),
+            MsgKind::Odometry => InPort::Odometry(subscriber!(node, name, Odometry, kind)),
+            MsgKind::TowerFix => InPort::TowerFix(subscriber!(node, name, TowerFix, kind)),
+            MsgKind::Estimate => InPort::Estimate(subscriber!(node, name, Estimate, kind)),
+            MsgKind::GroundTruth => InPort::GroundTruth(subscriber!(node, name, GroundTruth, kind)),
+            MsgKind::StageStats => InPort::StageStats(subscriber!(node, name, StageStats, kind)),
+        })
+    }
+
+    /// Takes the oldest waiting message, hands it to `f` while it is borrowed from
+    /// shared memory, and returns `f`'s result; `None` when the queue is empty.
+    pub(crate) fn receive<R>(
+        &self,
+        f: impl FnOnce(&Header, Payload<'_>) -> R,
+    ) -> Result<Option<R>, String> {
+        macro_rules! take {
+            ($sub:expr, $variant:ident, $access:ident) => {
+                match $sub.receive().map_err(|e| format!("{e:?}"))? {
+                    Some(sample) => {
+                        Some(f(sample.user_header(), Payload::$variant(sample.$access())))
+                    }
+                    None => None,
+                }
+            };
+        }
+        Ok(match self {
+            InPort::Cloud(s) => take!(s, Cloud, payload),
+            InPort::Odometry(s) => take!(s, Odometry, payload),
+            InPort::TowerFix(s) => take!(s, TowerFix, payload),
+            InPort::Estimate(s) => take!(s, Estimate, payload),
+            InPort::GroundTruth(s) => take!(s, GroundTruth, payload),
+            InPort::StageStats(s) => take!(s, StageStats, payload),
+        })
+    }
+}
+
+impl OutPort {
+    pub(crate) fn open(node: &Node<Ipc>, name: &str, kind: MsgKind) -> Result<Self, RuntimeError> {
+        Ok(match kind {
+            MsgKind::Cloud => {
+                let factory = pubsub_factory!(node, name, &Qos::for_kind(kind), [PointXYZI]);
+                OutPort::Cloud(
+                    factory
+                        .publisher_builder()
+                        .initial_max_slice_len(CLOUD_CAPACITY)
+                        .allocation_strategy(AllocationStrategy::Static)
+                        .max_loaned_samples(Qos::for_kind(kind).publisher_loaned)
+                        .create()
+                        .map_err(|e| RuntimeError::ipc(format!("publisher on `{name}`"), e))?,
+                )
+            }
+            MsgKind::Odometry => OutPort::Odometry(publisher!(node, name, Odometry, kind)),
+            MsgKind::TowerFix => OutPort::TowerFix(publisher!(node, name, TowerFix, kind)),
+            MsgKind::Estimate => OutPort::Estimate(publisher!(node, name, Estimate, kind)),
+            MsgKind::GroundTruth => OutPort::GroundTruth(publisher!(node, name, GroundTruth, kind)),
+            MsgKind::StageStats => OutPort::StageStats(publisher!(node, name, StageStats, kind)),
+        })
+    }
+
+    pub(crate) fn kind(&self) -> MsgKind {
+        match self {
+            OutPort::Cloud(_) => MsgKind::Cloud,
+            OutPort::Odometry(_) => MsgKind::Odometry,
+            OutPort::TowerFix(_) => MsgKind::TowerFix,
+            OutPort::Estimate(_) => MsgKind::Estimate,
+            OutPort::GroundTruth(_) => MsgKind::GroundTruth,
+            OutPort::StageStats(_) => MsgKind::StageStats,
+        }
+    }
+
+    /// Copies `points` straight into a loaned shared-memory sample and sends it.
+    /// `header` is called last, so that its trace stamp includes the copy.
+    pub(crate) fn send_cloud(
+        &self,
+        header: impl FnOnce() -> Header,
+        points: &[PointXYZI],
+    ) -> Result<(), String> {
+        let OutPort::Cloud(publisher) = self else {
+            return Err("not a cloud port".into());
+        };
+        let sample = publisher
+            .loan_slice_uninit(points.len())
+            .map_err(|e| format!("{e:?}"))?;
+        let mut sample = sample.write_from_slice(points);
+        *sample.user_header_mut() = header();
+        sample.send().map(|_| ()).map_err(|e| format!("{e:?}"))
+    }
+
+    /// Loans a zeroed sample of `len` points, lets `fill` write it in place, sends it.
+    pub(crate) fn send_cloud_with(
+        &self,
+        header: impl FnOnce() -> Header,
+        len: usize,
+        fill: impl FnOnce(&mut [PointXYZI]),
+    ) -> Result<(), String> {
+        let OutPort::Cloud(publisher) = self else {
+            return Err("not a cloud port".into());
+        };
+        let sample = publisher
+            .loan_slice_uninit(len)
+            .map_err(|e| format!("{e:?}"))?;
+        let mut sample = sample.write_from_fn(|_| PointXYZI::default());
+        fill(sample.payload_mut());
+        *sample.user_header_mut() = header();
+        sample.send().map(|_| ()).map_err(|e| format!("{e:?}"))
+    }
+
+    pub(crate) fn send_fixed(&self, header: &Header, value: FixedValue) -> Result<(), String> {
+        macro_rules! send {
+            ($publisher:expr, $value:expr) => {{
+                let mut sample = $publisher.loan_uninit().map_err(|e| format!("{e:?}"))?;
+                *sample.user_header_mut() = *header;
+                sample
+                    .write_payload($value)
+                    .send()
+                    .map(|_| ())
+                    .map_err(|e| format!("{e:?}"))
+            }};
+        }
+        match (self, value) {
+            (OutPort::Odometry(p), FixedValue::Odometry(v)) => send!(p, v),
+            (OutPort::TowerFix(p), FixedValue::TowerFix(v)) => send!(p, v),
+            (OutPort::Estimate(p), FixedValue::Estimate(v)) => send!(p, v),
+            (OutPort::GroundTruth(p), FixedValue::GroundTruth(v)) => send!(p, v),
+            (OutPort::StageStats(p), FixedValue::StageStats(v)) => send!(p, v),
+            _ => Err("message kind does not match the port".into()),
+        }
+    }
+}
+
+/// A fixed-size message by value, for sending through a port of its kind.
+#[derive(Debug, Clone, Copy)]
+pub enum FixedValue {
+    Odometry(Odometry),
+    TowerFix(TowerFix),
+    Estimate(Estimate),
+    GroundTruth(GroundTruth),
+    StageStats(StageStats),
+}
+
+/// The small, fixed-size message types (everything but clouds).
+pub trait FixedMessage: Copy {
+    const KIND: MsgKind;
+    fn into_value(self) -> FixedValue;
+}
+
+macro_rules! fixed_message {
+    ($ty:ident) => {
+        impl FixedMessage for $ty {
+            const KIND: MsgKind = MsgKind::$ty;
+            fn into_value(self) -> FixedValue {
+                FixedValue::$ty(self)
+            }
+        }
+    };
+}
+fixed_message!(Odometry);
+fixed_message!(TowerFix);
+fixed_message!(Estimate);
+fixed_message!(GroundTruth);
+fixed_message!(StageStats);

@@ -1,0 +1,427 @@
+//! The event loop every stage process runs.
+
+use std::io::Write;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+
+use super::outputs::Outputs;
+use super::ports::{FixedMessage, InPort, OutPort};
+use super::seq::SeqTracker;
+use super::services::{listener, notifier, open_event, Ipc};
+use super::stage::{Input, Stage, Tick};
+use super::stats::Percentiles;
+use super::{RuntimeError, StageEnv, StageError};
+use crate::clock::{monotonic_ns, realtime_ns};
+use crate::msg::{Header, MsgKind, StageStats};
+
+/// Printed on stdout once a stage has handled its first message: from then on it
+/// is connected both ways. The launcher waits for it before retiring a swapped stage.
+pub const READY_MARKER: &str = "\u{1}pylonloc:ready";
+
+const STATS_PERIOD: Duration = Duration::from_secs(1);
+
+/// `main` of a stage binary: logging, run, exit code.
+pub fn run_main<S: Stage>(default_name: &str) -> ExitCode {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .with_target(false)
+        .without_time()
+        .try_init();
+    match run::<S>(default_name) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs `S` until SIGTERM/SIGINT. Returns an error only when the stage cannot start.
+pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
+    let env = StageEnv::from_env::<S>(default_name)?;
+    let params = env.params::<S>()?;
+    let mut stage = S::new(params).map_err(|source| RuntimeError::Stage {
+        stage: env.name.clone(),
+        source,
+    })?;
+
+    let config = env.domain.iceoryx2_config();
+    let node_name: NodeName = env
+        .name
+        .as_str()
+        .try_into()
+        .map_err(|e| RuntimeError::ipc("node name", e))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .config(&config)
+        .create::<Ipc>()
+        .map_err(|e| RuntimeError::ipc("create node", e))?;
+    // A crashed predecessor may still hold publisher slots until it is cleaned up.
+    node.try_cleanup_dead_nodes();
+
+    let mut inputs = Vec::new();
+    let mut listeners: Vec<Listener<Ipc>> = Vec::new();
+    for (spec, service) in S::INPUTS.iter().zip(&env.inputs) {
+        inputs.push(with_cleanup(&node, || {
+            InPort::open(&node, service, spec.kind)
+        })?);
+        listeners.push(listener(&open_event(&node, service)?, service)?);
+    }
+    let mut ports = Vec::new();
+    let mut notifiers = Vec::new();
+    for (spec, service) in S::OUTPUTS.iter().zip(&env.outputs) {
+        ports.push(with_cleanup(&node, || {
+            OutPort::open(&node, service, spec.kind)
+        })?);
+        notifiers.push(notifier(&open_event(&node, service)?, service)?);
+    }
+    let stats_port = with_cleanup(&node, || {
+        OutPort::open(&node, &env.stats_topic, MsgKind::StageStats)
+    })?;
+
+    let waitset = WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| RuntimeError::ipc("create waitset", e))?;
+    let guards = listeners
+        .iter()
+        .map(|l| waitset.attach_deadline(l, env.deadline))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| RuntimeError::ipc("attach input", e))?;
+    let stats_guard = waitset
+        .attach_interval(STATS_PERIOD)
+        .map_err(|e| RuntimeError::ipc("attach interval", e))?;
+
+    let mut state = LoopState {
+        env: &env,
+        trackers: vec![SeqTracker::default(); inputs.len()],
+        silent: vec![false; inputs.len()],
+        ports: &ports,
+        notifiers: &notifiers,
+        stats: StatsState::default(),
+        ready: false,
+    };
+    tracing::info!(
+        "stage `{}` (id {}) up in domain `{}`: inputs {:?}, outputs {:?}",
+        env.name,
+        env.id,
+        env.domain.name(),
+        env.inputs,
+        env.outputs
+    );
+
+    let period = stage.period();
+    let mut clock = period.map(|p| SourceClock::new(env.epoch_ns, p));
+    loop {
+        let timeout = clock.as_ref().map_or(STATS_PERIOD, |c| c.until_next());
+        let result = waitset.wait_and_process_once_with_timeout(
+            |id| {
+                for (i, guard) in guards.iter().enumerate() {
+                    if id.has_event_from(guard) {
+                        let _ = listeners[i].try_wait(|_| {});
+                        state.drain(&mut stage, i, &inputs[i]);
+                    } else if id.has_missed_deadline(guard) {
+                        state.missed_deadline(i, &node);
+                    }
+                }
+                if id.has_event_from(&stats_guard) {
+                    state.publish_stats(&stats_port, false);
+                }
+                CallbackProgression::Continue
+            },
+            timeout,
+        );
+        match result {
+            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => break,
+            Ok(_) => {}
+            Err(e) => {
+                tracing::error!("waitset: {e:?}");
+                break;
+            }
+        }
+        if let Some(clock) = clock.as_mut() {
+            if let Some(tick) = clock.due() {
+                state.tick(&mut stage, tick);
+            }
+        }
+    }
+    stage.stop();
+    state.publish_stats(&stats_port, true);
+    tracing::info!(
+        "stage `{}` stopping: {} received, {} published, {} gaps, {} duplicates, {} errors",
+        env.name,
+        state.stats.received,
+        state.stats.published,
+        state.gaps(),
+        state.duplicates(),
+        state.stats.errors
+    );
+    Ok(())
+}
+
+/// Retries a port creation while a dead predecessor's resources are cleaned up
+/// (iceoryx2 FAQ: `ExceedsMaxSupported*` right after a crash).
+fn with_cleanup<T>(
+    node: &Node<Ipc>,
+    mut open: impl FnMut() -> Result<T, RuntimeError>,
+) -> Result<T, RuntimeError> {
+    let mut attempt = 0;
+    loop {
+        match open() {
+            Ok(port) => return Ok(port),
+            Err(e) if attempt < 50 => {
+                attempt += 1;
+                tracing::debug!("retrying after cleanup: {e}");
+                node.blocking_cleanup_dead_nodes(Duration::from_millis(20));
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+/// The clock of a source: period k starts at epoch + k * period.
+struct SourceClock {
+    epoch_ns: u64,
+    period_ns: u64,
+    last: Option<u64>,
+}
+
+impl SourceClock {
+    fn new(epoch_ns: u64, period: Duration) -> Self {
+        Self {
+            epoch_ns,
+            period_ns: period.as_nanos().max(1) as u64,
+            last: None,
+        }
+    }
+
+    fn current(&self) -> u64 {
+        realtime_ns().saturating_sub(self.epoch_ns) / self.period_ns
+    }
+
+    fn until_next(&self) -> Duration {
+        let now = realtime_ns().saturating_sub(self.epoch_ns);
+        let next = match self.last {
+            // Not yet ticked: start with the period now running.
+            None => now,
+            Some(last) => (last + 1) * self.period_ns,
+        };
+        Duration::from_nanos(next.saturating_sub(now))
+    }
+
+    fn due(&mut self) -> Option<Tick> {
+        let seq = self.current();
+        if self.last.is_some_and(|last| seq <= last) {
+            return None;
+        }
+        let skipped = self.last.map_or(0, |last| seq - last - 1);
+        self.last = Some(seq);
+        Some(Tick {
+            seq,
+            stamp_ns: self.epoch_ns + seq * self.period_ns,
+            skipped,
+        })
+    }
+}
+
+#[derive(Default)]
+struct StatsState {
+    received: u64,
+    published: u64,
+    errors: u64,
+    deadline_misses: u64,
+    skipped_ticks: u64,
+    last_seq: u64,
+    received_at_last_report: u64,
+    last_report_ns: u64,
+    process: Percentiles,
+    latency: Percentiles,
+}
+
+struct LoopState<'a> {
+    env: &'a StageEnv,
+    trackers: Vec<SeqTracker>,
+    silent: Vec<bool>,
+    ports: &'a [OutPort],
+    notifiers: &'a [iceoryx2::port::notifier::Notifier<Ipc>],
+    stats: StatsState,
+    ready: bool,
+}
+
+impl LoopState<'_> {
+    fn outputs(
+        &self,
+        header: Header,
+        received_ns: u64,
+        specs: &'static [super::PortSpec],
+    ) -> Outputs<'_> {
+        Outputs {
+            ports: self.ports,
+            notifiers: self.notifiers,
+            specs,
+            header,
+            stage_id: self.env.id,
+            received_ns,
+            published: 0,
+        }
+    }
+
+    fn drain<S: Stage>(&mut self, stage: &mut S, port: usize, input: &InPort) {
+        if std::mem::take(&mut self.silent[port]) {
+            tracing::info!(
+                "input `{}` ({}) is back",
+                S::INPUTS[port].name,
+                self.env.inputs[port]
+            );
+        }
+        loop {
+            let received = input.receive(|header, payload| {
+                self.stats.received += 1;
+                if !self.trackers[port].accept(header.seq) {
+                    return;
+                }
+                let received_ns = monotonic_ns();
+                let mut out = self.outputs(*header, received_ns, S::OUTPUTS);
+                let result = stage.process(
+                    Input {
+                        port,
+                        header,
+                        payload,
+                    },
+                    &mut out,
+                );
+                let published = out.published;
+                let done_ns = monotonic_ns();
+                self.finish(result, published, header.seq, received_ns, done_ns);
+                if let Some(origin) = header.trace.origin_ns() {
+                    self.stats.latency.record_ns(done_ns.saturating_sub(origin));
+                }
+            });
+            match received {
+                Ok(Some(())) => {}
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!("receive on `{}`: {e}", self.env.inputs[port]);
+                    break;
+                }
+            }
+        }
+    }
+
+    fn tick<S: Stage>(&mut self, stage: &mut S, tick: Tick) {
+        if tick.skipped > 0 {
+            self.stats.skipped_ticks += tick.skipped;
+            tracing::debug!("{} periods skipped before seq {}", tick.skipped, tick.seq);
+        }
+        let received_ns = monotonic_ns();
+        let header = Header {
+            seq: tick.seq,
+            stamp_ns: tick.stamp_ns,
+            ..Default::default()
+        };
+        let mut out = self.outputs(header, received_ns, S::OUTPUTS);
+        let result = stage.tick(tick, &mut out);
+        let published = out.published;
+        self.finish(result, published, tick.seq, received_ns, monotonic_ns());
+    }
+
+    fn finish(
+        &mut self,
+        result: Result<(), StageError>,
+        published: u64,
+        seq: u64,
+        received_ns: u64,
+        done_ns: u64,
+    ) {
+        self.stats.published += published;
+        self.stats.last_seq = seq;
+        self.stats
+            .process
+            .record_ns(done_ns.saturating_sub(received_ns));
+        match result {
+            Ok(()) => {
+                if !self.ready {
+                    self.ready = true;
+                    let mut stdout = std::io::stdout().lock();
+                    let _ = writeln!(stdout, "{READY_MARKER}");
+                    let _ = stdout.flush();
+                }
+            }
+            Err(e) => {
+                self.stats.errors += 1;
+                tracing::error!("stage `{}`, seq {seq}: {e}", self.env.name);
+            }
+        }
+    }
+
+    fn missed_deadline(&mut self, port: usize, node: &Node<Ipc>) {
+        self.stats.deadline_misses += 1;
+        if !std::mem::replace(&mut self.silent[port], true) {
+            tracing::warn!(
+                "input `{}` silent for more than {} ms; still serving",
+                self.env.inputs[port],
+                self.env.deadline.as_millis()
+            );
+        }
+        // The publisher may have died: release its resources so a replacement can connect.
+        node.try_cleanup_dead_nodes();
+    }
+
+    fn gaps(&self) -> u64 {
+        self.trackers.iter().map(|t| t.gaps).sum()
+    }
+
+    fn duplicates(&self) -> u64 {
+        self.trackers.iter().map(|t| t.duplicates).sum()
+    }
+
+    fn publish_stats(&mut self, port: &OutPort, final_report: bool) {
+        let now = monotonic_ns();
+        let elapsed_s = now.saturating_sub(self.stats.last_report_ns) as f64 * 1e-9;
+        let fresh = self.stats.received - self.stats.received_at_last_report;
+        let input_hz = if self.stats.last_report_ns == 0 || elapsed_s <= 0.0 {
+            0.0
+        } else {
+            fresh as f64 / elapsed_s
+        };
+        self.stats.received_at_last_report = self.stats.received;
+        self.stats.last_report_ns = now;
+        let s = &self.stats;
+        let report = StageStats {
+            stage_id: self.env.id,
+            pid: std::process::id(),
+            received: s.received,
+            duplicates: self.duplicates(),
+            gaps: self.gaps() + s.skipped_ticks,
+            published: s.published,
+            errors: s.errors,
+            deadline_misses: s.deadline_misses,
+            last_seq: s.last_seq,
+            input_hz,
+            process_p50_us: s.process.quantile_us(0.5),
+            process_p99_us: s.process.quantile_us(0.99),
+            latency_p50_us: s.latency.quantile_us(0.5),
+            latency_p99_us: s.latency.quantile_us(0.99),
+            latency_max_us: s.latency.max_us(),
+            latency_samples: s.latency.len() as u64,
+            final_report,
+        };
+        let header = Header {
+            seq: now,
+            stamp_ns: realtime_ns(),
+            ..Default::default()
+        };
+        if let Err(e) = port.send_fixed(&header, report.into_value()) {
+            tracing::debug!("stats: {e}");
+        }
+    }
+}

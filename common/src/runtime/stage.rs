@@ -1,0 +1,101 @@
+use core::time::Duration;
+
+use serde::de::DeserializeOwned;
+
+use super::{Outputs, StageError};
+use crate::msg::{
+    Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
+};
+
+/// A named input or output of a stage and what it carries. The launch file maps
+/// the name to a topic; the stage never sees a service name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PortSpec {
+    pub name: &'static str,
+    pub kind: MsgKind,
+}
+
+impl PortSpec {
+    pub const fn new(name: &'static str, kind: MsgKind) -> Self {
+        Self { name, kind }
+    }
+}
+
+/// A processing step of the pipeline, free of IPC (as copper-rs's tasks).
+pub trait Stage: Sized {
+    /// The stage's table in launch.toml; fields missing there take their defaults.
+    type Params: DeserializeOwned + Default;
+    const INPUTS: &'static [PortSpec];
+    const OUTPUTS: &'static [PortSpec];
+
+    fn new(params: Self::Params) -> Result<Self, StageError>;
+
+    /// One message arrived on input `input.port` (an index into `INPUTS`).
+    /// Whatever is sent through `out` carries the input's header forward.
+    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let _ = (input, out);
+        Ok(())
+    }
+
+    /// Sources: the period of their clock. `tick` then runs at epoch + seq * period.
+    fn period(&self) -> Option<Duration> {
+        None
+    }
+
+    fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let _ = (tick, out);
+        Ok(())
+    }
+
+    /// Called once after the last message, before the process exits.
+    fn stop(&mut self) {}
+}
+
+/// One period of a source's clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tick {
+    /// Periods since the pipeline epoch: the same on a restarted source.
+    pub seq: u64,
+    /// The nominal capture time of this period (ns since the Unix epoch).
+    pub stamp_ns: u64,
+    /// Periods skipped since the previous tick (a late wake-up or a restart).
+    pub skipped: u64,
+}
+
+/// One received message, borrowed from shared memory for the duration of `process`.
+#[derive(Debug, Clone, Copy)]
+pub struct Input<'a> {
+    pub port: usize,
+    pub header: &'a Header,
+    pub payload: Payload<'a>,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub enum Payload<'a> {
+    Cloud(&'a [PointXYZI]),
+    Odometry(&'a Odometry),
+    TowerFix(&'a TowerFix),
+    Estimate(&'a Estimate),
+    GroundTruth(&'a GroundTruth),
+    StageStats(&'a StageStats),
+}
+
+impl<'a> Payload<'a> {
+    pub fn kind(&self) -> MsgKind {
+        match self {
+            Payload::Cloud(_) => MsgKind::Cloud,
+            Payload::Odometry(_) => MsgKind::Odometry,
+            Payload::TowerFix(_) => MsgKind::TowerFix,
+            Payload::Estimate(_) => MsgKind::Estimate,
+            Payload::GroundTruth(_) => MsgKind::GroundTruth,
+            Payload::StageStats(_) => MsgKind::StageStats,
+        }
+    }
+
+    pub fn as_cloud(&self) -> Option<&'a [PointXYZI]> {
+        match *self {
+            Payload::Cloud(points) => Some(points),
+            _ => None,
+        }
+    }
+}

@@ -1,0 +1,454 @@
+//! `launch.toml`: which stages run, with which parameters, wired to which topics.
+//! Every error names the file, line, column and key, and is found before any
+//! process starts.
+
+use std::path::{Path, PathBuf};
+
+use indexmap::IndexMap;
+use pylonloc_common::msg::MsgKind;
+use serde::Deserialize;
+use toml::Spanned;
+
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchFileError {
+    #[error("{file}: cannot read: {source}")]
+    Read {
+        file: String,
+        source: std::io::Error,
+    },
+    #[error("{file}:{line}:{column}: {message}")]
+    Invalid {
+        file: String,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("{file}: {message}")]
+    Semantic { file: String, message: String },
+    #[error("--set {arg}: {message}")]
+    Override { arg: String, message: String },
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    #[serde(default)]
+    pipeline: Pipeline,
+    #[serde(default)]
+    topics: IndexMap<String, Spanned<String>>,
+    #[serde(default)]
+    stages: IndexMap<String, Spanned<RawStage>>,
+}
+
+/// `[pipeline]`
+#[derive(Debug, Clone, Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Pipeline {
+    /// iceoryx2 domain; `PYLONLOC_DOMAIN` overrides it (tests run one domain each).
+    pub domain: String,
+    /// Prefix of every topic, e.g. the UAV name.
+    pub namespace: String,
+    /// How long a stage gets between SIGTERM and SIGKILL.
+    pub stop_timeout_ms: u64,
+    /// Stop by itself after this long (0: run until Ctrl-C or SIGTERM).
+    pub duration_s: f64,
+}
+
+impl Default for Pipeline {
+    fn default() -> Self {
+        Self {
+            domain: "pylonloc".into(),
+            namespace: String::new(),
+            stop_timeout_ms: 3000,
+            duration_s: 0.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStage {
+    executable: Spanned<String>,
+    #[serde(default)]
+    args: Vec<String>,
+    #[serde(default)]
+    env: IndexMap<String, String>,
+    #[serde(default)]
+    params: toml::Table,
+    #[serde(default)]
+    inputs: IndexMap<String, Spanned<String>>,
+    #[serde(default)]
+    outputs: IndexMap<String, Spanned<String>>,
+    #[serde(default)]
+    restart: Restart,
+    /// Start order; stages without one start after those with one, in file order.
+    order: Option<i64>,
+    #[serde(default = "default_deadline_ms")]
+    deadline_ms: u64,
+}
+
+fn default_deadline_ms() -> u64 {
+    500
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    Never,
+    OnFailure,
+    Always,
+}
+
+#[derive(Debug, Clone, Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Restart {
+    pub policy: RestartPolicy,
+    pub max_restarts: u32,
+    /// First back-off; doubles with every restart in a row, up to `max_backoff_ms`.
+    pub backoff_ms: u64,
+    pub max_backoff_ms: u64,
+}
+
+impl Default for Restart {
+    fn default() -> Self {
+        Self {
+            policy: RestartPolicy::OnFailure,
+            max_restarts: 10,
+            backoff_ms: 100,
+            max_backoff_ms: 5000,
+        }
+    }
+}
+
+/// A topic: its service name (namespace applied) and message kind.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct Topic {
+    pub name: String,
+    pub service: String,
+    pub kind: MsgKind,
+}
+
+/// One stage, validated and resolved.
+#[derive(Debug, Clone)]
+pub struct StageSpec {
+    pub name: String,
+    pub id: u32,
+    pub executable: PathBuf,
+    pub args: Vec<String>,
+    pub env: IndexMap<String, String>,
+    pub params: toml::Table,
+    /// port -> topic name
+    pub inputs: IndexMap<String, String>,
+    pub outputs: IndexMap<String, String>,
+    pub restart: Restart,
+    pub deadline_ms: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct LaunchFile {
+    pub path: PathBuf,
+    pub pipeline: Pipeline,
+    pub topics: IndexMap<String, Topic>,
+    /// In start order.
+    pub stages: Vec<StageSpec>,
+}
+
+impl LaunchFile {
+    pub fn load(path: &Path) -> Result<Self, LaunchFileError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| LaunchFileError::Read {
+            file: file.clone(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    pub fn parse(text: &str, path: &Path) -> Result<Self, LaunchFileError> {
+        let file = path.display().to_string();
+        let at = |span: core::ops::Range<usize>, message: String| {
+            let (line, column) = line_column(text, span.start);
+            LaunchFileError::Invalid {
+                file: file.clone(),
+                line,
+                column,
+                message,
+            }
+        };
+        let raw: RawFile = toml::from_str(text).map_err(|e| {
+            let message = e.message().to_owned();
+            match e.span() {
+                Some(span) => at(span, message),
+                None => LaunchFileError::Semantic {
+                    file: file.clone(),
+                    message,
+                },
+            }
+        })?;
+        if raw.stages.is_empty() {
+            return Err(LaunchFileError::Semantic {
+                file,
+                message: "no [stages.<name>] table: nothing to launch".into(),
+            });
+        }
+        pylonloc_common::domain::Domain::new(&raw.pipeline.domain).map_err(|e| {
+            LaunchFileError::Semantic {
+                file: file.clone(),
+                message: format!("pipeline.domain: {e}"),
+            }
+        })?;
+
+        let mut topics = IndexMap::new();
+        for (name, kind) in &raw.topics {
+            let parsed: MsgKind = kind
+                .get_ref()
+                .parse()
+                .map_err(|e: String| at(kind.span(), format!("topics.{name}: {e}")))?;
+            if name.is_empty() || name.contains(['=', '\n']) {
+                return Err(at(
+                    kind.span(),
+                    format!("topics.{name}: a topic name must be non-empty, without `=`"),
+                ));
+            }
+            let service = match raw.pipeline.namespace.as_str() {
+                "" => name.clone(),
+                ns => format!("{ns}/{name}"),
+            };
+            topics.insert(
+                name.clone(),
+                Topic {
+                    name: name.clone(),
+                    service,
+                    kind: parsed,
+                },
+            );
+        }
+
+        let base = path.parent().unwrap_or(Path::new("."));
+        let mut stages = Vec::new();
+        for (index, (name, stage)) in raw.stages.iter().enumerate() {
+            let span = stage.span();
+            let stage = stage.get_ref();
+            if name.is_empty()
+                || !name
+                    .bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+            {
+                return Err(at(
+                    span,
+                    format!("stages.{name}: a stage name is [A-Za-z0-9_-]"),
+                ));
+            }
+            for (port, topic) in stage.inputs.iter().chain(&stage.outputs) {
+                if !topics.contains_key(topic.get_ref()) {
+                    let known: Vec<_> = topics.keys().cloned().collect();
+                    return Err(at(
+                        topic.span(),
+                        format!(
+                            "stages.{name}: port `{port}` uses topic `{}`, which is not declared in [topics] (declared: {known:?})",
+                            topic.get_ref()
+                        ),
+                    ));
+                }
+            }
+            let executable = resolve_executable(stage.executable.get_ref(), base).ok_or_else(|| {
+                at(
+                    stage.executable.span(),
+                    format!(
+                        "stages.{name}.executable: `{}` not found (looked beside pylonloc and on PATH; build it with `cargo build --release --workspace`)",
+                        stage.executable.get_ref()
+                    ),
+                )
+            })?;
+            stages.push((
+                stage.order.unwrap_or(i64::MAX),
+                index,
+                StageSpec {
+                    name: name.clone(),
+                    id: index as u32,
+                    executable,
+                    args: stage.args.clone(),
+                    env: stage.env.clone(),
+                    params: stage.params.clone(),
+                    inputs: stage
+                        .inputs
+                        .iter()
+                        .map(|(p, t)| (p.clone(), t.get_ref().clone()))
+                        .collect(),
+                    outputs: stage
+                        .outputs
+                        .iter()
+                        .map(|(p, t)| (p.clone(), t.get_ref().clone()))
+                        .collect(),
+                    restart: stage.restart.clone(),
+                    deadline_ms: stage.deadline_ms,
+                },
+            ));
+        }
+        stages.sort_by_key(|(order, index, _)| (*order, *index));
+        Ok(Self {
+            path: path.to_owned(),
+            pipeline: raw.pipeline,
+            topics,
+            stages: stages.into_iter().map(|(_, _, s)| s).collect(),
+        })
+    }
+
+    #[cfg(test)]
+    pub fn stage(&self, name: &str) -> Option<&StageSpec> {
+        self.stages.iter().find(|s| s.name == name)
+    }
+
+    /// Applies `--set STAGE.KEY=VALUE` to the parameters.
+    pub fn apply_override(&mut self, arg: &str) -> Result<(), LaunchFileError> {
+        let err = |message: String| LaunchFileError::Override {
+            arg: arg.to_owned(),
+            message,
+        };
+        let (path, value) = arg
+            .split_once('=')
+            .ok_or_else(|| err("expected STAGE.KEY=VALUE".into()))?;
+        let (stage, key) = path
+            .split_once('.')
+            .ok_or_else(|| err("expected STAGE.KEY=VALUE".into()))?;
+        let known: Vec<_> = self.stages.iter().map(|s| s.name.clone()).collect();
+        let spec = self
+            .stages
+            .iter_mut()
+            .find(|s| s.name == stage)
+            .ok_or_else(|| err(format!("unknown stage `{stage}` (stages: {known:?})")))?;
+        set_param(&mut spec.params, key, value).map_err(err)
+    }
+}
+
+/// Sets `key` (which must exist in `params`) to `value`, typed like the existing value.
+pub fn set_param(params: &mut toml::Table, key: &str, value: &str) -> Result<(), String> {
+    let known: Vec<_> = params.keys().cloned().collect();
+    let current = params
+        .get(key)
+        .ok_or_else(|| format!("unknown parameter `{key}` (parameters in the file: {known:?})"))?;
+    let parsed = parse_like(current, value)
+        .ok_or_else(|| format!("`{value}` is not a {}", current.type_str()))?;
+    params.insert(key.to_owned(), parsed);
+    Ok(())
+}
+
+fn parse_like(current: &toml::Value, value: &str) -> Option<toml::Value> {
+    use toml::Value;
+    match current {
+        Value::String(_) => Some(Value::String(value.to_owned())),
+        Value::Integer(_) => value.parse().ok().map(Value::Integer),
+        Value::Float(_) => value.parse().ok().map(Value::Float),
+        Value::Boolean(_) => value.parse().ok().map(Value::Boolean),
+        other => {
+            let parsed: toml::Table = toml::from_str(&format!("v = {value}")).ok()?;
+            let v = parsed.get("v")?.clone();
+            (v.type_str() == other.type_str()).then_some(v)
+        }
+    }
+}
+
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// A workspace binary name is looked up beside the running `pylonloc`, then on PATH;
+/// a path is taken relative to the launch file.
+fn resolve_executable(name: &str, base: &Path) -> Option<PathBuf> {
+    let is_file = |p: &Path| p.is_file();
+    if name.contains('/') {
+        let p = if Path::new(name).is_absolute() {
+            PathBuf::from(name)
+        } else {
+            base.join(name)
+        };
+        return is_file(&p).then_some(p);
+    }
+    let beside = std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(|d| d.join(name)));
+    if let Some(p) = beside.filter(|p| is_file(p)) {
+        return Some(p);
+    }
+    std::env::var_os("PATH")
+        .map(|paths| {
+            std::env::split_paths(&paths)
+                .map(|d| d.join(name))
+                .find(|p| is_file(p))
+        })
+        .unwrap_or(None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+[pipeline]
+namespace = "uav1"
+
+[topics]
+scan = "cloud"
+
+[stages.src]
+executable = "/bin/true"
+outputs = { out = "scan" }
+params = { points = 10, rate_hz = 10.0 }
+
+[stages.snk]
+executable = "/bin/true"
+order = -1
+inputs = { in = "scan" }
+"#;
+
+    #[test]
+    fn a_good_file_resolves_topics_and_start_order() {
+        let f = LaunchFile::parse(GOOD, Path::new("t.toml")).unwrap();
+        assert_eq!(f.topics["scan"].service, "uav1/scan");
+        assert_eq!(f.stages[0].name, "snk");
+        assert_eq!(f.stages[1].id, 0);
+    }
+
+    #[test]
+    fn an_unknown_key_is_reported_with_line_and_name() {
+        let bad = GOOD.replace("order = -1", "ordr = -1");
+        let msg = LaunchFile::parse(&bad, Path::new("t.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(msg.starts_with("t.toml:"), "{msg}");
+        assert!(msg.contains("ordr"), "{msg}");
+    }
+
+    #[test]
+    fn an_undeclared_topic_names_its_line() {
+        let bad = GOOD.replace("in = \"scan\"", "in = \"scna\"");
+        let msg = LaunchFile::parse(&bad, Path::new("t.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(msg.starts_with("t.toml:18:"), "{msg}");
+        assert!(msg.contains("scna"), "{msg}");
+    }
+
+    #[test]
+    fn overrides_keep_the_type_of_the_file() {
+        let mut f = LaunchFile::parse(GOOD, Path::new("t.toml")).unwrap();
+        f.apply_override("src.points=20").unwrap();
+        assert_eq!(
+            f.stage("src").unwrap().params["points"].as_integer(),
+            Some(20)
+        );
+        assert!(f.apply_override("src.points=many").is_err());
+        assert!(f
+            .apply_override("src.pionts=1")
+            .unwrap_err()
+            .to_string()
+            .contains("pionts"));
+        assert!(f
+            .apply_override("nope.points=1")
+            .unwrap_err()
+            .to_string()
+            .contains("unknown stage"));
+    }
+}

@@ -1,0 +1,352 @@
+//! `pylonloc`: launches the pipeline and inspects it while it runs.
+
+mod control;
+mod launch_file;
+mod report;
+mod shm;
+mod supervisor;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use pylonloc_common::domain::{Domain, DEFAULT_DOMAIN};
+use pylonloc_common::runtime::{stats_topic_name, tool_node, Payload, TopicReader};
+
+use control::{Request, Response};
+use launch_file::LaunchFile;
+use supervisor::{log, Supervisor};
+
+#[derive(Parser)]
+#[command(
+    name = "pylonloc",
+    version,
+    about = "Tower-relative LiDAR localisation for power-line inspection UAVs"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Start every stage of a launch file, one process each, until Ctrl-C or SIGTERM.
+    Launch {
+        /// The launch file.
+        #[arg(default_value = "launch.toml")]
+        file: PathBuf,
+        /// Override a stage parameter: STAGE.KEY=VALUE, typed as in the file.
+        #[arg(long = "set", value_name = "STAGE.KEY=VALUE")]
+        set: Vec<String>,
+        /// Where the run writes its results (default: results/<UTC time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Stop after this many seconds (overrides pipeline.duration_s).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Replace one stage of a running pipeline without a gap: start the new process,
+    /// wait until it has handled a message, then stop the old one.
+    Swap {
+        stage: String,
+        /// Another executable for the stage.
+        #[arg(long)]
+        exec: Option<PathBuf>,
+        /// Override a parameter of the stage: KEY=VALUE.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        #[command(flatten)]
+        domain: DomainArg,
+    },
+    /// Show every stage: pid, state, restarts, rate, latency, gaps and duplicates.
+    Status {
+        /// Print the raw JSON.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        domain: DomainArg,
+    },
+    /// Print the headers of a topic as they arrive.
+    Echo {
+        /// Topic name from the launch file, or a full service name.
+        topic: String,
+        /// Stop after this many messages.
+        #[arg(long, short = 'n')]
+        count: Option<u64>,
+        /// Give up after this many seconds without a message.
+        #[arg(long, default_value_t = 10.0)]
+        timeout: f64,
+        #[command(flatten)]
+        domain: DomainArg,
+    },
+}
+
+#[derive(clap::Args)]
+struct DomainArg {
+    /// iceoryx2 domain of the pipeline (default: $PYLONLOC_DOMAIN, else the one in ./launch.toml).
+    #[arg(long)]
+    domain: Option<String>,
+}
+
+impl DomainArg {
+    fn resolve(&self) -> Result<Domain, String> {
+        if let Some(d) = &self.domain {
+            return Domain::new(d).map_err(|e| e.to_string());
+        }
+        let from_file = LaunchFile::load(std::path::Path::new("launch.toml"))
+            .map(|f| f.pipeline.domain)
+            .unwrap_or_else(|_| DEFAULT_DOMAIN.to_owned());
+        Domain::from_env_or(&from_file).map_err(|e| e.to_string())
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Cmd::Launch {
+            file,
+            set,
+            out,
+            duration,
+        } => launch(&file, &set, out, duration),
+        Cmd::Swap {
+            stage,
+            exec,
+            set,
+            domain,
+        } => swap(&domain, stage, exec, set),
+        Cmd::Status { json, domain } => status(&domain, json),
+        Cmd::Echo {
+            topic,
+            count,
+            timeout,
+            domain,
+        } => echo(&domain, &topic, count, timeout),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("pylonloc: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn launch(
+    file: &std::path::Path,
+    set: &[String],
+    out: Option<PathBuf>,
+    duration: Option<f64>,
+) -> Result<ExitCode, String> {
+    let mut launch = LaunchFile::load(file).map_err(|e| e.to_string())?;
+    for arg in set {
+        launch.apply_override(arg).map_err(|e| e.to_string())?;
+    }
+    let domain = Domain::from_env_or(&launch.pipeline.domain).map_err(|e| e.to_string())?;
+    let stats: Vec<String> = launch
+        .stages
+        .iter()
+        .map(|s| stats_topic_name(&launch.pipeline.namespace, &s.name))
+        .collect();
+    let budget = shm::budget(&launch, &stats);
+    let needed: u64 = budget.iter().map(|b| b.bytes).sum();
+    for b in budget
+        .iter()
+        .filter(|b| b.kind != pylonloc_common::msg::MsgKind::StageStats)
+    {
+        log(&format!(
+            "topic {} ({}): up to {:.1} MiB of shared memory",
+            b.service,
+            b.kind,
+            shm::mib(b.bytes)
+        ));
+    }
+    match shm::shm_free_bytes() {
+        Some(free) if free < needed => {
+            return Err(format!(
+                "/dev/shm has {:.1} MiB free but the pipeline needs up to {:.1} MiB; enlarge it (e.g. `mount -o remount,size=...` or docker --shm-size)",
+                shm::mib(free),
+                shm::mib(needed)
+            ))
+        }
+        Some(free) => log(&format!("shared memory: {:.1} MiB worst case, {:.1} MiB free in /dev/shm", shm::mib(needed), shm::mib(free))),
+        None => log(&format!("shared memory: {:.1} MiB worst case (/dev/shm not readable)", shm::mib(needed))),
+    }
+    let out_dir = out.unwrap_or_else(report::default_out_dir);
+    std::fs::create_dir_all(&out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
+    log(&format!(
+        "domain `{}`, results in {}",
+        domain.name(),
+        out_dir.display()
+    ));
+    // The run's results carry the launch file they came from, overrides listed.
+    let mut used = std::fs::read_to_string(&launch.path).unwrap_or_default();
+    for arg in set {
+        used.push_str(&format!("# --set {arg}\n"));
+    }
+    std::fs::write(out_dir.join("launch.toml"), used)
+        .map_err(|e| format!("{}: {e}", out_dir.display()))?;
+
+    let duration =
+        duration.or((launch.pipeline.duration_s > 0.0).then_some(launch.pipeline.duration_s));
+    let supervisor = Supervisor::new(launch, domain.clone(), &budget, out_dir.clone())?;
+    let socket =
+        control::serve(domain.name(), supervisor.control_sender()).map_err(|e| e.to_string())?;
+    let stop = supervisor.stop_sender();
+    ctrlc::set_handler(stop).map_err(|e| format!("signal handler: {e}"))?;
+
+    let outcome = supervisor.run(duration.map(Duration::from_secs_f64));
+    let _ = std::fs::remove_file(&socket);
+    pylonloc_common::runtime::remove_stale_resources(&domain);
+
+    report::write(&out_dir, &outcome.status, &budget)
+        .map_err(|e| format!("{}: {e}", out_dir.display()))?;
+    println!("{}", report::markdown(&outcome.status));
+    log(&format!("results in {}", out_dir.display()));
+    if outcome.failed.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        log(&format!("failed for good: {}", outcome.failed.join(", ")));
+        Ok(ExitCode::FAILURE)
+    }
+}
+
+fn swap(
+    domain: &DomainArg,
+    stage: String,
+    exec: Option<PathBuf>,
+    set: Vec<String>,
+) -> Result<ExitCode, String> {
+    let domain = domain.resolve()?;
+    let exec = exec
+        .map(|p| std::fs::canonicalize(&p).map_err(|e| format!("--exec {}: {e}", p.display())))
+        .transpose()?
+        .map(|p| p.display().to_string());
+    match control::request(domain.name(), &Request::Swap { stage, exec, set })? {
+        Response::Swapped(r) => {
+            println!(
+                "swapped `{}`: pid {} -> {} ({:.0} ms side by side)",
+                r.stage, r.old_pid, r.new_pid, r.overlap_ms
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Response::Error(e) => Err(e),
+        Response::Status(_) => Err("unexpected reply".into()),
+    }
+}
+
+fn status(domain: &DomainArg, json: bool) -> Result<ExitCode, String> {
+    let domain = domain.resolve()?;
+    match control::request(domain.name(), &Request::Status)? {
+        Response::Status(report) if json => {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Response::Status(report) => {
+            println!(
+                "{:<14} {:>8} {:<10} {:>8} {:>8} {:>10} {:>8} {:>8} {:>12} {:>12}",
+                "stage",
+                "pid",
+                "state",
+                "restarts",
+                "rate Hz",
+                "received",
+                "gaps",
+                "dups",
+                "lat p50 ms",
+                "lat p99 ms"
+            );
+            for s in &report.stages {
+                let st = s.stats.unwrap_or_default();
+                println!(
+                    "{:<14} {:>8} {:<10} {:>8} {:>8.1} {:>10} {:>8} {:>8} {:>12.3} {:>12.3}",
+                    s.name,
+                    s.pid.map_or("-".into(), |p| p.to_string()),
+                    s.state,
+                    s.restarts,
+                    st.input_hz,
+                    s.totals.received,
+                    s.totals.gaps,
+                    s.totals.duplicates,
+                    st.latency_p50_us / 1e3,
+                    st.latency_p99_us / 1e3
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Response::Error(e) => Err(e),
+        Response::Swapped(_) => Err("unexpected reply".into()),
+    }
+}
+
+fn echo(
+    domain: &DomainArg,
+    topic: &str,
+    count: Option<u64>,
+    timeout: f64,
+) -> Result<ExitCode, String> {
+    let domain = domain.resolve()?;
+    // Resolve the launch file's topic name through the running launcher, if any.
+    let service = match control::request(domain.name(), &Request::Status) {
+        Ok(Response::Status(report)) => report
+            .topics
+            .iter()
+            .find(|t| t.name == topic)
+            .map_or(topic.to_owned(), |t| t.service.clone()),
+        _ => topic.to_owned(),
+    };
+    let node = tool_node(&domain, "pylonloc-echo").map_err(|e| e.to_string())?;
+    let reader =
+        TopicReader::open_any(&node, &service).map_err(|e| format!("topic `{service}`: {e}"))?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed))
+        .map_err(|e| e.to_string())?;
+    let mut seen = 0u64;
+    let mut last = std::time::Instant::now();
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) && count.is_none_or(|c| seen < c) {
+        let got = reader
+            .receive(|h, payload| {
+                let size = match payload {
+                    Payload::Cloud(points) => format!("{} points", points.len()),
+                    other => other.kind().to_string(),
+                };
+                let trace: Vec<String> = h
+                    .trace
+                    .entries()
+                    .iter()
+                    .map(|e| {
+                        format!(
+                            "{}:{:.3}ms",
+                            e.stage_id,
+                            (e.done_ns.saturating_sub(e.received_ns)) as f64 / 1e6
+                        )
+                    })
+                    .collect();
+                println!(
+                    "{service} seq={} stamp_ns={} frame={} {size} trace=[{}]",
+                    h.seq,
+                    h.stamp_ns,
+                    h.frame_id,
+                    trace.join(" ")
+                );
+            })
+            .map_err(|e| e.to_string())?;
+        if got.is_some() {
+            seen += 1;
+            last = std::time::Instant::now();
+        } else {
+            if last.elapsed().as_secs_f64() > timeout {
+                return Err(format!("no message on `{service}` for {timeout} s"));
+            }
+            reader
+                .wait(Duration::from_millis(200))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
