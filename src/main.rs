@@ -2,6 +2,7 @@
 
 mod control;
 mod launch_file;
+mod preflight;
 mod report;
 mod shm;
 mod supervisor;
@@ -144,6 +145,8 @@ fn launch(
         launch.apply_override(arg).map_err(|e| e.to_string())?;
     }
     let domain = Domain::from_env_or(&launch.pipeline.domain).map_err(|e| e.to_string())?;
+    let text = std::fs::read_to_string(&launch.path).unwrap_or_default();
+    preflight::check_stages(&launch, &text)?;
     let stats: Vec<String> = launch
         .stages
         .iter()
@@ -181,7 +184,7 @@ fn launch(
         out_dir.display()
     ));
     // The run's results carry the launch file they came from, overrides listed.
-    let mut used = std::fs::read_to_string(&launch.path).unwrap_or_default();
+    let mut used = text;
     for arg in set {
         used.push_str(&format!("# --set {arg}\n"));
     }
@@ -248,12 +251,13 @@ fn status(domain: &DomainArg, json: bool) -> Result<ExitCode, String> {
         }
         Response::Status(report) => {
             println!(
-                "{:<14} {:>8} {:<10} {:>8} {:>8} {:>10} {:>8} {:>8} {:>12} {:>12}",
+                "{:<14} {:>8} {:<10} {:>8} {:>8} {:>8} {:>10} {:>8} {:>8} {:>12} {:>12}",
                 "stage",
                 "pid",
                 "state",
                 "restarts",
-                "rate Hz",
+                "in Hz",
+                "out Hz",
                 "received",
                 "gaps",
                 "dups",
@@ -263,12 +267,13 @@ fn status(domain: &DomainArg, json: bool) -> Result<ExitCode, String> {
             for s in &report.stages {
                 let st = s.stats.unwrap_or_default();
                 println!(
-                    "{:<14} {:>8} {:<10} {:>8} {:>8.1} {:>10} {:>8} {:>8} {:>12.3} {:>12.3}",
+                    "{:<14} {:>8} {:<10} {:>8} {:>8.1} {:>8.1} {:>10} {:>8} {:>8} {:>12.3} {:>12.3}",
                     s.name,
                     s.pid.map_or("-".into(), |p| p.to_string()),
                     s.state,
                     s.restarts,
                     st.input_hz,
+                    st.output_hz,
                     s.totals.received,
                     s.totals.gaps,
                     s.totals.duplicates,

@@ -15,14 +15,14 @@ pub fn markdown(status: &StatusReport) -> String {
     );
     let _ = writeln!(
         md,
-        "| stage | state | restarts | swaps | received | published | gaps | duplicates | errors | rate Hz | process p50/p99 ms | latency p50/p99/max ms |"
+        "| stage | state | restarts | swaps | received | published | gaps | duplicates | errors | in/out Hz | process p50/p99 ms | latency p50/p99/max ms |"
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for s in &status.stages {
         let t = &s.totals;
         let (rate, process, latency) = match &s.stats {
             Some(st) => (
-                format!("{:.1}", st.input_hz),
+                format!("{:.1} / {:.1}", st.input_hz, st.output_hz),
                 format!(
                     "{:.3} / {:.3}",
                     st.process_p50_us / 1e3,

@@ -420,11 +420,7 @@ impl Supervisor {
             s.ready = true;
             return;
         }
-        if !s
-            .pending
-            .as_ref()
-            .is_some_and(|p| p.proc.generation == generation)
-        {
+        if s.pending.as_ref().is_none_or(|p| p.proc.generation != generation) {
             return;
         }
         // Make before break: the newcomer has handled a message, so it is connected
@@ -494,6 +490,14 @@ impl Supervisor {
         ));
         if current.started.elapsed() >= STABLE_RUN {
             s.consecutive_failures = 0;
+        }
+        if status.code() == Some(i32::from(rt::EXIT_CONFIG)) {
+            log(&format!(
+                "`{}` rejected its configuration: not restarting it",
+                s.spec.name
+            ));
+            s.failed = true;
+            return;
         }
         let restart = match s.spec.restart.policy {
             RestartPolicy::Never => false,

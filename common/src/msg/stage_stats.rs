@@ -23,6 +23,8 @@ pub struct StageStats {
     pub last_seq: u64,
     /// Input rate over the last reporting interval, Hz.
     pub input_hz: f64,
+    /// Publication rate over the last reporting interval, Hz.
+    pub output_hz: f64,
     /// Processing time inside the stage, over the whole run.
     pub process_p50_us: f64,
     pub process_p99_us: f64,

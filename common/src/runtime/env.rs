@@ -19,6 +19,11 @@ pub const ENV_OUTPUTS: &str = "PYLONLOC_OUTPUTS";
 pub const ENV_EPOCH_NS: &str = "PYLONLOC_EPOCH_NS";
 pub const ENV_DEADLINE_MS: &str = "PYLONLOC_DEADLINE_MS";
 pub const ENV_STATS_TOPIC: &str = "PYLONLOC_STATS_TOPIC";
+/// When set, the stage only validates its environment and parameters, then exits:
+/// the launcher's preflight check, run before any process of the pipeline starts.
+pub const ENV_CHECK: &str = "PYLONLOC_CHECK";
+/// Exit code of a stage whose configuration is wrong (sysexits EX_CONFIG): restarting will not help.
+pub const EXIT_CONFIG: u8 = 78;
 
 /// Everything a stage process learns from its environment.
 #[derive(Debug, Clone)]

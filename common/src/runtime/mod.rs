@@ -14,14 +14,14 @@ mod stage;
 mod stats;
 
 pub use env::{
-    StageEnv, ENV_DEADLINE_MS, ENV_EPOCH_NS, ENV_INPUTS, ENV_OUTPUTS, ENV_PARAMS, ENV_STAGE,
-    ENV_STAGE_ID, ENV_STATS_TOPIC,
+    StageEnv, ENV_CHECK, ENV_DEADLINE_MS, ENV_EPOCH_NS, ENV_INPUTS, ENV_OUTPUTS, ENV_PARAMS,
+    ENV_STAGE, ENV_STAGE_ID, ENV_STATS_TOPIC, EXIT_CONFIG,
 };
 pub use error::{RuntimeError, StageError};
 pub use outputs::Outputs;
 pub use ports::FixedMessage;
 pub use reader::{remove_stale_resources, tool_node, TopicReader};
-pub use run::{run, run_main, READY_MARKER};
+pub use run::{run, run_main, CHECK_OK_MARKER, READY_MARKER};
 pub use seq::SeqTracker;
 pub use services::{create_topic, open_event, stats_topic_name, TopicFactory};
 pub use stage::{Input, Payload, PortSpec, Stage, Tick};

@@ -188,6 +188,8 @@ impl OutPort {
 }
 
 /// A fixed-size message by value, for sending through a port of its kind.
+// Moved once per send and never stored: boxing the large variant would only add an allocation.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 pub enum FixedValue {
     Odometry(Odometry),

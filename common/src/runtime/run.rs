@@ -21,6 +21,8 @@ use crate::msg::{Header, MsgKind, StageStats};
 /// Printed on stdout once a stage has handled its first message: from then on it
 /// is connected both ways. The launcher waits for it before retiring a swapped stage.
 pub const READY_MARKER: &str = "\u{1}pylonloc:ready";
+/// Printed on stdout by a stage in check mode whose configuration is valid.
+pub const CHECK_OK_MARKER: &str = "\u{1}pylonloc:check-ok";
 
 const STATS_PERIOD: Duration = Duration::from_secs(1);
 
@@ -40,7 +42,16 @@ pub fn run_main<S: Stage>(default_name: &str) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e}");
-            ExitCode::FAILURE
+            match e {
+                RuntimeError::Env { .. }
+                | RuntimeError::Params { .. }
+                | RuntimeError::Domain(_) => ExitCode::from(super::env::EXIT_CONFIG),
+                RuntimeError::Stage {
+                    source: StageError::InvalidParam { .. },
+                    ..
+                } => ExitCode::from(super::env::EXIT_CONFIG),
+                _ => ExitCode::FAILURE,
+            }
         }
     }
 }
@@ -53,6 +64,10 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         stage: env.name.clone(),
         source,
     })?;
+    if std::env::var_os(super::ENV_CHECK).is_some() {
+        println!("{CHECK_OK_MARKER}");
+        return Ok(());
+    }
 
     let config = env.domain.iceoryx2_config();
     let node_name: NodeName = env
@@ -242,6 +257,7 @@ struct StatsState {
     skipped_ticks: u64,
     last_seq: u64,
     received_at_last_report: u64,
+    published_at_last_report: u64,
     last_report_ns: u64,
     process: Percentiles,
     latency: Percentiles,
@@ -387,13 +403,18 @@ impl LoopState<'_> {
     fn publish_stats(&mut self, port: &OutPort, final_report: bool) {
         let now = monotonic_ns();
         let elapsed_s = now.saturating_sub(self.stats.last_report_ns) as f64 * 1e-9;
-        let fresh = self.stats.received - self.stats.received_at_last_report;
-        let input_hz = if self.stats.last_report_ns == 0 || elapsed_s <= 0.0 {
-            0.0
-        } else {
-            fresh as f64 / elapsed_s
+        let first = self.stats.last_report_ns == 0 || elapsed_s <= 0.0;
+        let rate = |now: u64, before: u64| {
+            if first {
+                0.0
+            } else {
+                (now - before) as f64 / elapsed_s
+            }
         };
+        let input_hz = rate(self.stats.received, self.stats.received_at_last_report);
+        let output_hz = rate(self.stats.published, self.stats.published_at_last_report);
         self.stats.received_at_last_report = self.stats.received;
+        self.stats.published_at_last_report = self.stats.published;
         self.stats.last_report_ns = now;
         let s = &self.stats;
         let report = StageStats {
@@ -407,6 +428,7 @@ impl LoopState<'_> {
             deadline_misses: s.deadline_misses,
             last_seq: s.last_seq,
             input_hz,
+            output_hz,
             process_p50_us: s.process.quantile_us(0.5),
             process_p99_us: s.process.quantile_us(0.99),
             latency_p50_us: s.latency.quantile_us(0.5),

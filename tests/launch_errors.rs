@@ -1,0 +1,181 @@
+//! A broken launch.toml, a missing executable or a bad override is reported with
+//! file, line and key before any process starts.
+
+mod support;
+
+use std::process::Command;
+
+use support::{chain, domain, stale_files, PYLONLOC};
+
+fn launch(
+    test: &str,
+    toml: &str,
+    args: &[&str],
+) -> (std::process::Output, String, tempfile::TempDir) {
+    support::build_stage_binaries();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("broken.toml");
+    std::fs::write(
+        &file,
+        toml.replace("{dir}", &dir.path().display().to_string()),
+    )
+    .unwrap();
+    let domain = domain(test);
+    let out = Command::new(PYLONLOC)
+        .arg("launch")
+        .arg(&file)
+        .args(["--duration", "2", "--out"])
+        .arg(dir.path().join("out"))
+        .args(args)
+        .env("PYLONLOC_DOMAIN", &domain)
+        .output()
+        .unwrap();
+    (out, domain, dir)
+}
+
+fn stderr(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Line (1-based) of the first line of `toml` containing `needle`.
+fn line_of(toml: &str, needle: &str) -> usize {
+    toml.lines().position(|l| l.contains(needle)).unwrap() + 1
+}
+
+#[test]
+fn a_misspelt_key_names_file_line_and_key_and_starts_nothing() {
+    let toml = chain(10.0, "").replace("restart = {", "restrat = {");
+    let (out, domain, _dir) = launch("misspelt", &toml, &[]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    let line = line_of(&toml, "restrat");
+    assert!(err.contains(&format!("broken.toml:{line}:")), "{err}");
+    assert!(err.contains("restrat"), "{err}");
+    assert!(!err.contains("started `"), "a stage was started: {err}");
+    assert!(stale_files(&domain).is_empty());
+}
+
+#[test]
+fn a_toml_syntax_error_names_its_line() {
+    let toml = chain(10.0, "").replace("rate_hz = 10", "rate_hz = = 10");
+    let (out, _, _dir) = launch("syntax", &toml, &[]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains(&format!("broken.toml:{}:", line_of(&toml, "rate_hz = ="))),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_wrongly_typed_value_names_the_key() {
+    let toml = chain(10.0, "").replace("stop_timeout_ms = 3000", "stop_timeout_ms = \"soon\"");
+    let (out, _, _dir) = launch("typed", &toml, &[]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains(&format!(
+            "broken.toml:{}:",
+            line_of(&toml, "stop_timeout_ms")
+        )),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_missing_executable_is_reported_before_anything_starts() {
+    let toml = chain(10.0, "").replace("executable = \"relay\"", "executable = \"no-such-stage\"");
+    let (out, domain, _dir) = launch("noexec", &toml, &[]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains(&format!("broken.toml:{}:", line_of(&toml, "no-such-stage"))),
+        "{err}"
+    );
+    assert!(
+        err.contains("stages.relay.executable") && err.contains("not found"),
+        "{err}"
+    );
+    assert!(!err.contains("started `"), "{err}");
+    assert!(stale_files(&domain).is_empty());
+}
+
+#[test]
+fn an_undeclared_topic_is_an_error() {
+    let toml = chain(10.0, "").replace(
+        "inputs = { in = \"relayed\" }",
+        "inputs = { in = \"relayd\" }",
+    );
+    let (out, _, _dir) = launch("topic", &toml, &[]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains(&format!("broken.toml:{}:", line_of(&toml, "relayd"))),
+        "{err}"
+    );
+    assert!(err.contains("relayd"), "{err}");
+}
+
+#[test]
+fn an_override_of_an_unknown_stage_or_key_or_with_the_wrong_type_is_an_error() {
+    let toml = chain(10.0, "");
+    for (arg, expect) in [
+        ("nosuch.points=1", "unknown stage `nosuch`"),
+        ("source.pionts=1", "unknown parameter `pionts`"),
+        ("source.points=many", "`many` is not a integer"),
+    ] {
+        let (out, _, _dir) = launch("override", &toml, &["--set", arg]);
+        assert!(!out.status.success(), "{arg} was accepted");
+        assert!(stderr(&out).contains(expect), "{arg}: {}", stderr(&out));
+    }
+}
+
+#[test]
+fn an_override_reaches_the_stage() {
+    let toml = chain(20.0, "");
+    let (out, _, dir) = launch("override-ok", &toml, &["--set", "source.points=1000"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let log = std::fs::read_to_string(dir.path().join("seq.log")).unwrap();
+    assert!(!log.is_empty());
+    assert!(
+        log.lines()
+            .all(|l| l.split_whitespace().nth(1) == Some("1000")),
+        "{log}"
+    );
+    // The run's folder records the file and the override.
+    let used = std::fs::read_to_string(dir.path().join("out/launch.toml")).unwrap();
+    assert!(used.contains("# --set source.points=1000"));
+}
+
+#[test]
+fn a_parameter_the_stage_rejects_is_reported_against_the_launch_file() {
+    for (from, to, expect) in [
+        (
+            "rate_hz = 10",
+            "rate_hz = \"fast\"",
+            "invalid type: string \"fast\", expected f64",
+        ),
+        (
+            "points = 262144",
+            "pionts = 262144",
+            "unknown field `pionts`",
+        ),
+        ("rate_hz = 10", "rate_hz = -1", "-1 is not in (0, 1000]"),
+    ] {
+        let toml = chain(10.0, "").replace(from, to);
+        let (out, domain, _dir) = launch("params", &toml, &[]);
+        assert!(!out.status.success(), "{to} was accepted");
+        let err = stderr(&out);
+        let key = to.split(' ').next().unwrap();
+        let line = line_of(&toml, to);
+        assert!(
+            err.contains(&format!(
+                "broken.toml:{line}:1: stages.source.params.{key}:"
+            )),
+            "{err}"
+        );
+        assert!(err.contains(expect), "{err}");
+        assert!(!err.contains("started `"), "a stage was started: {err}");
+        assert!(stale_files(&domain).is_empty());
+    }
+}

@@ -1,0 +1,202 @@
+//! The dataflow runtime end to end: real processes, real iceoryx2 services, each
+//! test in its own domain.
+
+mod support;
+
+use std::time::{Duration, Instant};
+
+use support::{alive, assert_contiguous, chain, stale_files, Pipeline};
+
+#[test]
+fn every_stage_runs_in_its_own_process_and_every_scan_arrives() {
+    let mut p = Pipeline::start("processes", &chain(20.0, ""), &[]);
+    let status = p.wait_for("20 scans at the sink", Duration::from_secs(30), |s| {
+        Pipeline::stage(s, "sink")["totals"]["received"].as_u64() >= Some(20)
+    });
+    let pids: Vec<u64> = status["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["pid"].as_u64().unwrap())
+        .collect();
+    let mut unique = pids.clone();
+    unique.sort();
+    unique.dedup();
+    assert_eq!(unique.len(), 3, "pids {pids:?}");
+    assert!(!pids.contains(&(p.launcher_pid() as u64)));
+
+    let stopped = p.stop();
+    assert!(stopped.status.success(), "{}", stopped.stderr);
+    assert_contiguous(&p.seq_log());
+    // The final report names every stage with its latency.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p.path("out/report.json")).unwrap()).unwrap();
+    let sink = report["status"]["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "sink")
+        .unwrap()
+        .clone();
+    assert!(sink["stats"]["latency_samples"].as_u64().unwrap() >= 20);
+    assert!(sink["stats"]["latency_p50_us"].as_f64().unwrap() > 0.0);
+    assert_eq!(sink["totals"]["gaps"].as_u64(), Some(0));
+}
+
+#[test]
+fn a_killed_middle_stage_is_restarted_while_source_and_sink_keep_running() {
+    let mut p = Pipeline::start("kill", &chain(20.0, ""), &[]);
+    let before = p.status().unwrap();
+    let pid = |s: &serde_json::Value, name| Pipeline::stage(s, name)["pid"].as_u64().unwrap();
+    let relay = pid(&before, "relay");
+    let sink_received = Pipeline::stage(&before, "sink")["totals"]["received"]
+        .as_u64()
+        .unwrap();
+
+    support::signal(relay as u32, libc::SIGKILL);
+    let killed = Instant::now();
+    let after = p.wait_for("relay restarted", Duration::from_secs(5), |s| {
+        Pipeline::stage(s, "relay")["pid"]
+            .as_u64()
+            .is_some_and(|p| p != relay)
+    });
+    let restart = killed.elapsed();
+    assert!(restart < Duration::from_secs(1), "restart took {restart:?}");
+    assert_eq!(
+        Pipeline::stage(&after, "relay")["restarts"].as_u64(),
+        Some(1)
+    );
+    assert_eq!(pid(&after, "source"), pid(&before, "source"));
+    assert_eq!(pid(&after, "sink"), pid(&before, "sink"));
+
+    // Scans flow again through the new relay.
+    p.wait_for("scans after the restart", Duration::from_secs(10), |s| {
+        Pipeline::stage(s, "sink")["totals"]["received"].as_u64() > Some(sink_received + 20)
+    });
+    let seqs = p.seq_log();
+    let stopped = p.stop();
+    assert!(stopped.status.success(), "{}", stopped.stderr);
+    assert!(
+        stopped.stderr.contains("killed by signal 9"),
+        "{}",
+        stopped.stderr
+    );
+    // Scans lost while the relay was down are gaps, never repeats.
+    assert!(
+        seqs.windows(2).all(|w| w[1] > w[0]),
+        "sink saw a repeat or reordering"
+    );
+}
+
+#[test]
+fn a_swap_during_a_run_loses_no_scan_and_duplicates_none() {
+    let mut p = Pipeline::start("swap", &chain(20.0, ""), &[]);
+    p.wait_for("scans flowing", Duration::from_secs(20), |s| {
+        Pipeline::stage(s, "sink")["totals"]["received"].as_u64() >= Some(10)
+    });
+    let old = Pipeline::stage(&p.status().unwrap(), "relay")["pid"]
+        .as_u64()
+        .unwrap();
+    let out = p.cli(&["swap", "relay", "--set", "tag=v2"]);
+    assert!(
+        out.status.success(),
+        "swap failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let said = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(said.contains(&format!("pid {old} ->")), "{said}");
+
+    let after = p.wait_for("scans after the swap", Duration::from_secs(20), |s| {
+        let relay = Pipeline::stage(s, "relay");
+        relay["swaps"].as_u64() == Some(1)
+            && relay["pid"].as_u64() != Some(old)
+            && relay["stats"]["received"].as_u64() >= Some(20)
+    });
+    assert!(!alive(old as u32), "the old relay still runs");
+    assert_eq!(
+        Pipeline::stage(&after, "relay")["restarts"].as_u64(),
+        Some(0)
+    );
+    let stopped = p.stop();
+    assert!(
+        stopped.stderr.contains("relay tag: v2"),
+        "the new relay did not get its parameter"
+    );
+    assert_contiguous(&p.seq_log());
+}
+
+#[test]
+fn ctrl_c_leaves_no_child_process_and_nothing_stale_in_shared_memory() {
+    let mut p = Pipeline::start("ctrlc", &chain(20.0, ""), &[]);
+    let domain = p.domain.clone();
+    let status = p.status().unwrap();
+    let pids: Vec<u32> = status["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["pid"].as_u64().unwrap() as u32)
+        .collect();
+    assert!(pids.iter().all(|&pid| alive(pid)));
+    assert!(
+        !stale_files(&domain).is_empty(),
+        "the running pipeline should have shared memory"
+    );
+
+    let stopped = p.stop();
+    assert!(stopped.status.success(), "{}", stopped.stderr);
+    for pid in pids {
+        assert!(!alive(pid), "stage pid {pid} survived Ctrl-C");
+    }
+    assert_eq!(stale_files(&domain), Vec::<String>::new());
+    // Stopped in reverse start order.
+    let order: Vec<&str> = stopped
+        .stderr
+        .lines()
+        .filter(|l| l.contains("stopping:"))
+        .collect();
+    assert_eq!(order.len(), 3, "{}", stopped.stderr);
+    assert!(
+        order[0].starts_with("[sink]") && order[2].starts_with("[source]"),
+        "{order:?}"
+    );
+}
+
+#[test]
+fn a_cloud_larger_than_the_capacity_is_refused_and_the_pipeline_keeps_running() {
+    let mut p = Pipeline::start("oversize", &chain(20.0, "oversize_every = 4"), &[]);
+    p.wait_for(
+        "scans past several oversized ones",
+        Duration::from_secs(30),
+        |s| {
+            Pipeline::stage(s, "source")["totals"]["errors"].as_u64() >= Some(3)
+                && Pipeline::stage(s, "sink")["totals"]["received"].as_u64() >= Some(12)
+        },
+    );
+    let status = p.status().unwrap();
+    assert_eq!(
+        Pipeline::stage(&status, "source")["restarts"].as_u64(),
+        Some(0)
+    );
+    let stopped = p.stop();
+    assert!(
+        stopped.stderr.contains(
+            "cloud of 262145 points on output `out` exceeds the capacity of 262144 points"
+        ),
+        "{}",
+        stopped.stderr
+    );
+    // Exactly the oversized scans are missing downstream.
+    let seqs = p.seq_log();
+    assert!(
+        seqs.iter().all(|s| s % 4 != 0),
+        "an oversized scan got through"
+    );
+    for w in seqs.windows(2) {
+        let expected = if (w[0] + 1) % 4 == 0 {
+            w[0] + 2
+        } else {
+            w[0] + 1
+        };
+        assert_eq!(w[1], expected, "unexpected hole after {}", w[0]);
+    }
+}

@@ -1,0 +1,301 @@
+//! Test harness: runs the real `pylonloc` launcher and stage binaries, each test in
+//! its own iceoryx2 domain and temporary folder, and talks to it through its CLI.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+pub const PYLONLOC: &str = env!("CARGO_BIN_EXE_pylonloc");
+
+/// The stage binaries live in other workspace packages; build them (same profile)
+/// once per test process, so `cargo test` alone is enough.
+pub fn build_stage_binaries() {
+    static BUILT: OnceLock<()> = OnceLock::new();
+    BUILT.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "--workspace", "--bins"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"));
+        if !cfg!(debug_assertions) {
+            cmd.arg("--release");
+        }
+        let status = cmd.status().expect("run cargo build");
+        assert!(status.success(), "building the stage binaries failed");
+    });
+}
+
+/// A unique iceoryx2 domain for one test.
+pub fn domain(test: &str) -> String {
+    format!("t{}-{}", std::process::id(), test)
+}
+
+pub struct Pipeline {
+    pub domain: String,
+    pub dir: tempfile::TempDir,
+    child: Option<Child>,
+    pub stdout: Arc<Mutex<Vec<String>>>,
+    pub stderr: Arc<Mutex<Vec<String>>>,
+}
+
+pub struct Stopped {
+    pub status: ExitStatus,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+impl Pipeline {
+    /// Starts `pylonloc launch` on `launch_toml` (with `{dir}` replaced by the test's
+    /// folder) and waits until every stage reports `running`.
+    pub fn start(test: &str, launch_toml: &str, args: &[&str]) -> Self {
+        let p = Self::spawn(test, launch_toml, args);
+        p.wait_for("all stages running", Duration::from_secs(30), |s| {
+            s["stages"]
+                .as_array()
+                .is_some_and(|st| st.iter().all(|x| x["state"] == "running"))
+        });
+        p
+    }
+
+    pub fn spawn(test: &str, launch_toml: &str, args: &[&str]) -> Self {
+        build_stage_binaries();
+        let domain = domain(test);
+        let dir = tempfile::tempdir().expect("temp dir");
+        let file = dir.path().join("launch.toml");
+        std::fs::write(
+            &file,
+            launch_toml.replace("{dir}", &dir.path().display().to_string()),
+        )
+        .unwrap();
+        let mut child = Command::new(PYLONLOC)
+            .arg("launch")
+            .arg(&file)
+            .arg("--out")
+            .arg(dir.path().join("out"))
+            .args(args)
+            .env("PYLONLOC_DOMAIN", &domain)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start pylonloc launch");
+        let stdout = collect(child.stdout.take().unwrap());
+        let stderr = collect(child.stderr.take().unwrap());
+        Self {
+            domain,
+            dir,
+            child: Some(child),
+            stdout,
+            stderr,
+        }
+    }
+
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+
+    pub fn launcher_pid(&self) -> u32 {
+        self.child.as_ref().map(|c| c.id()).unwrap_or(0)
+    }
+
+    /// Runs a `pylonloc` subcommand against this pipeline's domain.
+    pub fn cli(&self, args: &[&str]) -> std::process::Output {
+        Command::new(PYLONLOC)
+            .args(args)
+            .arg("--domain")
+            .arg(&self.domain)
+            .output()
+            .expect("run pylonloc")
+    }
+
+    pub fn status(&self) -> Option<serde_json::Value> {
+        let out = self.cli(&["status", "--json"]);
+        out.status
+            .success()
+            .then(|| serde_json::from_slice(&out.stdout).ok())
+            .flatten()
+    }
+
+    pub fn stage<'a>(status: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+        status["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["name"] == name)
+            .unwrap()
+    }
+
+    /// Polls `pylonloc status` until `pred` holds; panics with the logs after `timeout`.
+    pub fn wait_for(
+        &self,
+        what: &str,
+        timeout: Duration,
+        pred: impl Fn(&serde_json::Value) -> bool,
+    ) -> serde_json::Value {
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.status() {
+                if pred(&s) {
+                    return s;
+                }
+            }
+            if start.elapsed() > timeout {
+                panic!(
+                    "timed out waiting for {what}\nstatus: {:?}\nstderr:\n{}",
+                    self.status(),
+                    self.stderr.lock().unwrap().join("\n")
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Sends SIGINT (as Ctrl-C does) and waits for the launcher to exit.
+    pub fn stop(&mut self) -> Stopped {
+        let mut child = self.child.take().unwrap();
+        signal(child.id(), libc::SIGINT);
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let status = loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                break status;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "launcher did not stop after SIGINT"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        // Let the output threads drain.
+        std::thread::sleep(Duration::from_millis(100));
+        Stopped {
+            status,
+            stdout: self.stdout.lock().unwrap().join("\n"),
+            stderr: self.stderr.lock().unwrap().join("\n"),
+        }
+    }
+
+    /// Sequence numbers the sink logged (`seq_log = "{dir}/seq.log"`).
+    pub fn seq_log(&self) -> Vec<u64> {
+        read_seq_log(&self.path("seq.log"))
+    }
+}
+
+impl Drop for Pipeline {
+    fn drop(&mut self) {
+        // A failed test must not leave a pipeline running: the stages follow the
+        // launcher (parent-death signal).
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+pub fn read_seq_log(path: &Path) -> Vec<u64> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| l.split_whitespace().next()?.parse().ok())
+        .collect()
+}
+
+/// Asserts that `seqs` is strictly increasing by one: nothing lost, nothing twice.
+pub fn assert_contiguous(seqs: &[u64]) {
+    assert!(!seqs.is_empty(), "no scan arrived");
+    for w in seqs.windows(2) {
+        assert!(w[1] != w[0], "scan {} arrived twice", w[0]);
+        assert_eq!(w[1], w[0] + 1, "scans {}..{} lost", w[0] + 1, w[1]);
+    }
+}
+
+pub fn signal(pid: u32, sig: i32) {
+    unsafe {
+        libc::kill(pid as libc::pid_t, sig);
+    }
+}
+
+pub fn alive(pid: u32) -> bool {
+    // Zombies count as gone: /proc/<pid>/stat state Z.
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => !stat
+            .rsplit(')')
+            .next()
+            .unwrap_or("")
+            .trim_start()
+            .starts_with('Z'),
+        Err(_) => false,
+    }
+}
+
+/// Files of `domain` in /dev/shm and in iceoryx2's root directory, except the
+/// domain's management segment, which iceoryx2 keeps by design and reuses.
+pub fn stale_files(domain: &str) -> Vec<String> {
+    let prefix = format!("pyl_{domain}_");
+    let mut found = Vec::new();
+    let mut scan = |dir: &Path| {
+        let mut stack = vec![dir.to_path_buf()];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+                let name = e.file_name().to_string_lossy().to_string();
+                if e.path().is_dir() {
+                    stack.push(e.path());
+                } else if name.starts_with(&prefix) && !name.ends_with(".global_mgmt") {
+                    found.push(e.path().display().to_string());
+                }
+            }
+        }
+    };
+    scan(Path::new("/dev/shm"));
+    scan(&std::env::temp_dir().join("iceoryx2"));
+    found
+}
+
+fn collect(stream: impl std::io::Read + Send + 'static) -> Arc<Mutex<Vec<String>>> {
+    let lines = Arc::new(Mutex::new(Vec::new()));
+    let sink = lines.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stream).lines().map_while(Result::ok) {
+            sink.lock().unwrap().push(line);
+        }
+    });
+    lines
+}
+
+/// source -> relay -> sink, full-size clouds at `rate_hz`.
+pub fn chain(rate_hz: f64, extra_source_params: &str) -> String {
+    format!(
+        r#"
+[pipeline]
+namespace = "uav1"
+stop_timeout_ms = 3000
+
+[topics]
+scan = "cloud"
+relayed = "cloud"
+
+[stages.source]
+executable = "synth-source"
+outputs = {{ out = "scan" }}
+[stages.source.params]
+points = 262144
+rate_hz = {rate_hz}
+{extra_source_params}
+
+[stages.relay]
+executable = "relay"
+inputs = {{ in = "scan" }}
+outputs = {{ out = "relayed" }}
+restart = {{ policy = "on-failure", max_restarts = 5, backoff_ms = 100 }}
+[stages.relay.params]
+tag = "v1"
+
+[stages.sink]
+executable = "sink"
+inputs = {{ in = "relayed" }}
+[stages.sink.params]
+seq_log = "{{dir}}/seq.log"
+"#
+    )
+}
