@@ -427,7 +427,7 @@ inputs = { in = "scan" }
         let msg = LaunchFile::parse(&bad, Path::new("t.toml"))
             .unwrap_err()
             .to_string();
-        assert!(msg.starts_with("t.toml:18:"), "{msg}");
+        assert!(msg.starts_with("t.toml:16:17:"), "{msg}");
         assert!(msg.contains("scna"), "{msg}");
     }
 
