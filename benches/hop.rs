@@ -16,7 +16,10 @@ fn main() {
         .expect("cargo build");
     assert!(status.success());
 
-    let seconds: f64 = std::env::var("HOP_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(30.0);
+    let seconds: f64 = std::env::var("HOP_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30.0);
     let rate_hz = 20.0;
     let dir = tempfile::tempdir().expect("temp dir");
     let log = dir.path().join("hop.log");
@@ -47,10 +50,17 @@ params = {{ seq_log = "{}" }}
         .arg(&launch)
         .args(["--duration", &seconds.to_string(), "--out"])
         .arg(dir.path().join("out"))
-        .env("PYLONLOC_DOMAIN", format!("bench-hop-{}", std::process::id()))
+        .env(
+            "PYLONLOC_DOMAIN",
+            format!("bench-hop-{}", std::process::id()),
+        )
         .output()
         .expect("pylonloc launch");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 
     let mut us: Vec<f64> = std::fs::read_to_string(&log)
         .unwrap()

@@ -420,7 +420,10 @@ impl Supervisor {
             s.ready = true;
             return;
         }
-        if s.pending.as_ref().is_none_or(|p| p.proc.generation != generation) {
+        if s.pending
+            .as_ref()
+            .is_none_or(|p| p.proc.generation != generation)
+        {
             return;
         }
         // Make before break: the newcomer has handled a message, so it is connected

@@ -42,78 +42,68 @@ fn line_of(toml: &str, needle: &str) -> usize {
     toml.lines().position(|l| l.contains(needle)).unwrap() + 1
 }
 
-#[test]
-fn a_misspelt_key_names_file_line_and_key_and_starts_nothing() {
-    let toml = chain(10.0, "").replace("restart = {", "restrat = {");
-    let (out, domain, _dir) = launch("misspelt", &toml, &[]);
-    assert!(!out.status.success());
+/// Launches the test chain with `from` replaced by `to` and expects a refusal that
+/// names the line of `to` and contains every one of `expect`, with nothing started.
+fn assert_refused(test: &str, from: &str, to: &str, expect: &[&str]) {
+    let toml = chain(10.0, "").replace(from, to);
+    assert_ne!(toml, chain(10.0, ""), "`{from}` is not in the test file");
+    let (out, domain, _dir) = launch(test, &toml, &[]);
+    assert!(!out.status.success(), "`{to}` was accepted");
     let err = stderr(&out);
-    let line = line_of(&toml, "restrat");
-    assert!(err.contains(&format!("broken.toml:{line}:")), "{err}");
-    assert!(err.contains("restrat"), "{err}");
+    assert!(
+        err.contains(&format!("broken.toml:{}:", line_of(&toml, to))),
+        "{err}"
+    );
+    for e in expect {
+        assert!(err.contains(e), "expected `{e}` in: {err}");
+    }
     assert!(!err.contains("started `"), "a stage was started: {err}");
-    assert!(stale_files(&domain).is_empty());
+    assert!(stale_files(&domain).is_empty(), "shared memory was created");
 }
 
 #[test]
-fn a_toml_syntax_error_names_its_line() {
-    let toml = chain(10.0, "").replace("rate_hz = 10", "rate_hz = = 10");
-    let (out, _, _dir) = launch("syntax", &toml, &[]);
-    assert!(!out.status.success());
-    let err = stderr(&out);
-    assert!(
-        err.contains(&format!("broken.toml:{}:", line_of(&toml, "rate_hz = ="))),
-        "{err}"
+fn a_misspelt_key_names_file_line_and_key_and_starts_nothing() {
+    assert_refused(
+        "misspelt",
+        "restart = {",
+        "restrat = {",
+        &["unknown field `restrat`"],
     );
 }
 
 #[test]
+fn a_toml_syntax_error_names_its_line() {
+    assert_refused("syntax", "rate_hz = 10", "rate_hz = = 10", &[]);
+}
+
+#[test]
 fn a_wrongly_typed_value_names_the_key() {
-    let toml = chain(10.0, "").replace("stop_timeout_ms = 3000", "stop_timeout_ms = \"soon\"");
-    let (out, _, _dir) = launch("typed", &toml, &[]);
-    assert!(!out.status.success());
-    let err = stderr(&out);
-    assert!(
-        err.contains(&format!(
-            "broken.toml:{}:",
-            line_of(&toml, "stop_timeout_ms")
-        )),
-        "{err}"
+    assert_refused(
+        "typed",
+        "stop_timeout_ms = 3000",
+        "stop_timeout_ms = \"soon\"",
+        &["invalid type"],
     );
 }
 
 #[test]
 fn a_missing_executable_is_reported_before_anything_starts() {
-    let toml = chain(10.0, "").replace("executable = \"relay\"", "executable = \"no-such-stage\"");
-    let (out, domain, _dir) = launch("noexec", &toml, &[]);
-    assert!(!out.status.success());
-    let err = stderr(&out);
-    assert!(
-        err.contains(&format!("broken.toml:{}:", line_of(&toml, "no-such-stage"))),
-        "{err}"
+    assert_refused(
+        "noexec",
+        "executable = \"relay\"",
+        "executable = \"no-such-stage\"",
+        &["stages.relay.executable", "not found"],
     );
-    assert!(
-        err.contains("stages.relay.executable") && err.contains("not found"),
-        "{err}"
-    );
-    assert!(!err.contains("started `"), "{err}");
-    assert!(stale_files(&domain).is_empty());
 }
 
 #[test]
 fn an_undeclared_topic_is_an_error() {
-    let toml = chain(10.0, "").replace(
+    assert_refused(
+        "topic",
         "inputs = { in = \"relayed\" }",
         "inputs = { in = \"relayd\" }",
+        &["`relayd`", "not declared"],
     );
-    let (out, _, _dir) = launch("topic", &toml, &[]);
-    assert!(!out.status.success());
-    let err = stderr(&out);
-    assert!(
-        err.contains(&format!("broken.toml:{}:", line_of(&toml, "relayd"))),
-        "{err}"
-    );
-    assert!(err.contains("relayd"), "{err}");
 }
 
 #[test]
@@ -162,20 +152,7 @@ fn a_parameter_the_stage_rejects_is_reported_against_the_launch_file() {
         ),
         ("rate_hz = 10", "rate_hz = -1", "-1 is not in (0, 1000]"),
     ] {
-        let toml = chain(10.0, "").replace(from, to);
-        let (out, domain, _dir) = launch("params", &toml, &[]);
-        assert!(!out.status.success(), "{to} was accepted");
-        let err = stderr(&out);
-        let key = to.split(' ').next().unwrap();
-        let line = line_of(&toml, to);
-        assert!(
-            err.contains(&format!(
-                "broken.toml:{line}:1: stages.source.params.{key}:"
-            )),
-            "{err}"
-        );
-        assert!(err.contains(expect), "{err}");
-        assert!(!err.contains("started `"), "a stage was started: {err}");
-        assert!(stale_files(&domain).is_empty());
+        let key = format!("stages.source.params.{}:", to.split(' ').next().unwrap());
+        assert_refused("params", from, to, &[&key, expect]);
     }
 }

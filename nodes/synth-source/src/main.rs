@@ -74,7 +74,8 @@ impl Stage for SynthSource {
 
     fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
         out.header_mut().frame_id = FrameId::new(&self.params.frame_id);
-        let oversize = self.params.oversize_every > 0 && tick.seq.is_multiple_of(self.params.oversize_every);
+        let oversize =
+            self.params.oversize_every > 0 && tick.seq.is_multiple_of(self.params.oversize_every);
         let len = if oversize {
             self.cloud.len()
         } else {
