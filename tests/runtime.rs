@@ -200,3 +200,102 @@ fn a_cloud_larger_than_the_capacity_is_refused_and_the_pipeline_keeps_running() 
         assert_eq!(w[1], expected, "unexpected hole after {}", w[0]);
     }
 }
+
+#[test]
+fn a_restarted_source_continues_the_sequence_instead_of_restarting_it() {
+    let mut p = Pipeline::start("source-restart", &chain(20.0, ""), &[]);
+    p.wait_for("scans flowing", Duration::from_secs(20), |s| {
+        Pipeline::stage(s, "sink")["totals"]["received"].as_u64() >= Some(10)
+    });
+    let source = Pipeline::stage(&p.status().unwrap(), "source")["pid"]
+        .as_u64()
+        .unwrap();
+    let before = *p.seq_log().last().unwrap();
+    support::signal(source as u32, libc::SIGKILL);
+    p.wait_for("scans from the new source", Duration::from_secs(10), |s| {
+        let src = Pipeline::stage(s, "source");
+        src["pid"].as_u64() != Some(source) && src["stats"]["published"].as_u64() >= Some(10)
+    });
+    p.stop();
+    let seqs = p.seq_log();
+    assert!(
+        seqs.windows(2).all(|w| w[1] > w[0]),
+        "the sequence went back: {seqs:?}"
+    );
+    let after: Vec<_> = seqs.iter().filter(|&&s| s > before).collect();
+    assert!(after.len() >= 10, "{seqs:?}");
+}
+
+#[test]
+fn a_stage_past_its_restart_limit_fails_for_good_and_the_launcher_says_so() {
+    let toml = chain(20.0, "").replace("max_restarts = 5", "max_restarts = 1");
+    let mut p = Pipeline::start("give-up", &toml, &[]);
+    for round in 0..2 {
+        let status = p.status().unwrap();
+        let relay = Pipeline::stage(&status, "relay")["pid"].as_u64().unwrap();
+        support::signal(relay as u32, libc::SIGKILL);
+        p.wait_for("relay gone or back", Duration::from_secs(10), |s| {
+            let r = Pipeline::stage(s, "relay");
+            if round == 0 {
+                r["state"] == "running" && r["pid"].as_u64() != Some(relay)
+            } else {
+                r["state"] == "failed"
+            }
+        });
+    }
+    // The rest keeps running: the source still publishes.
+    let published = |s: &serde_json::Value| {
+        Pipeline::stage(s, "source")["totals"]["published"]
+            .as_u64()
+            .unwrap()
+    };
+    let before = published(&p.status().unwrap());
+    p.wait_for(
+        "the source still publishing",
+        Duration::from_secs(10),
+        |s| published(s) > before + 5,
+    );
+    let stopped = p.stop();
+    assert!(
+        !stopped.status.success(),
+        "exit code 0 although relay failed for good"
+    );
+    assert!(
+        stopped.stderr.contains("failed for good: relay"),
+        "{}",
+        stopped.stderr
+    );
+}
+
+#[test]
+fn echo_prints_the_headers_of_a_topic_live() {
+    let mut p = Pipeline::start("echo", &chain(20.0, ""), &[]);
+    let out = p.cli(&["echo", "relayed", "-n", "3"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3, "{text}");
+    let seqs: Vec<u64> = lines
+        .iter()
+        .map(|l| {
+            assert!(l.starts_with("uav1/relayed seq="), "{l}");
+            assert!(l.contains("262144 points"), "{l}");
+            // Two stages passed: source (0) and relay (1).
+            assert!(l.contains("trace=[0:") && l.contains(" 1:"), "{l}");
+            l.split("seq=")
+                .nth(1)
+                .unwrap()
+                .split(' ')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap()
+        })
+        .collect();
+    assert!(seqs.windows(2).all(|w| w[1] > w[0]), "{seqs:?}");
+    p.stop();
+}
