@@ -85,6 +85,12 @@ struct RawStage {
     order: Option<i64>,
     #[serde(default = "default_deadline_ms")]
     deadline_ms: u64,
+    /// When this stage finishes its work (a simulated flight, a recording), the run ends.
+    #[serde(default)]
+    ends_run: bool,
+    /// Only evaluation stages may read ground truth.
+    #[serde(default)]
+    evaluation: bool,
 }
 
 fn default_deadline_ms() -> u64 {
@@ -142,6 +148,7 @@ pub struct StageSpec {
     pub outputs: IndexMap<String, String>,
     pub restart: Restart,
     pub deadline_ms: u64,
+    pub ends_run: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -250,6 +257,17 @@ impl LaunchFile {
                     ));
                 }
             }
+            for (port, topic) in &stage.inputs {
+                if topics[topic.get_ref()].kind == MsgKind::GroundTruth && !stage.evaluation {
+                    return Err(at(
+                        topic.span(),
+                        format!(
+                            "stages.{name}: port `{port}` reads ground truth `{}`, which only stages with `evaluation = true` may do",
+                            topic.get_ref()
+                        ),
+                    ));
+                }
+            }
             let executable = resolve_executable(stage.executable.get_ref(), base).ok_or_else(|| {
                 at(
                     stage.executable.span(),
@@ -281,6 +299,7 @@ impl LaunchFile {
                         .collect(),
                     restart: stage.restart.clone(),
                     deadline_ms: stage.deadline_ms,
+                    ends_run: stage.ends_run,
                 },
             ));
         }

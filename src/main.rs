@@ -1,9 +1,12 @@
 //! `pylonloc`: launches the pipeline and inspects it while it runs.
 
 mod control;
+mod gen_tower_cmd;
 mod launch_file;
 mod preflight;
 mod report;
+mod scan_cmd;
+mod scan_view;
 mod shm;
 mod supervisor;
 
@@ -68,6 +71,26 @@ enum Cmd {
         #[command(flatten)]
         domain: DomainArg,
     },
+    /// Write the simulated scan at one moment of a flight as a PCD file or a PNG picture.
+    Scan {
+        /// Scenario file.
+        #[arg(long, default_value = "scenarios/emi.toml")]
+        scenario: PathBuf,
+        /// Override a scenario value: KEY.PATH=VALUE (e.g. lidar.columns=1024).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Time of the flight, s.
+        #[arg(long)]
+        at: f64,
+        /// Output file (.pcd, or .png for top and side views).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write pylonloc's procedural lattice tower model.
+    GenTower {
+        #[arg(long, default_value = "models/lattice_tower.pcd")]
+        out: PathBuf,
+    },
     /// Print the headers of a topic as they arrive.
     Echo {
         /// Topic name from the launch file, or a full service name.
@@ -111,6 +134,19 @@ fn main() -> ExitCode {
             out,
             duration,
         } => launch(&file, &set, out, duration),
+        Cmd::Scan {
+            scenario,
+            set,
+            at,
+            out,
+        } => scan_cmd::scan(&scenario, &set, at, &out).map(|m| {
+            println!("{m}");
+            ExitCode::SUCCESS
+        }),
+        Cmd::GenTower { out } => gen_tower_cmd::gen_tower(&out).map(|m| {
+            println!("{m}");
+            ExitCode::SUCCESS
+        }),
         Cmd::Swap {
             stage,
             exec,

@@ -14,7 +14,8 @@ use pylonloc_common::clock::realtime_ns;
 use pylonloc_common::domain::{Domain, DOMAIN_ENV};
 use pylonloc_common::msg::{MsgKind, StageStats};
 use pylonloc_common::runtime::{
-    self as rt, create_topic, stats_topic_name, tool_node, TopicReader, READY_MARKER,
+    self as rt, create_topic, stats_topic_name, tool_node, TopicReader, FINISHED_MARKER,
+    READY_MARKER,
 };
 
 use crate::control::{Incoming, Request, Response, StageStatus, StatusReport, SwapReport, Totals};
@@ -36,6 +37,9 @@ enum Event {
     Ready {
         stage: usize,
         generation: u32,
+    },
+    Finished {
+        stage: usize,
     },
     Control(Incoming),
     Stop(&'static str),
@@ -239,6 +243,13 @@ impl Supervisor {
                     log(&format!("stopping ({why})"));
                     break;
                 }
+                Ok(Event::Finished { stage }) if self.stages[stage].spec.ends_run => {
+                    log(&format!(
+                        "`{}` finished: ending the run",
+                        self.stages[stage].spec.name
+                    ));
+                    break;
+                }
                 Ok(event) => self.handle(event),
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
                 Err(mpsc::RecvTimeoutError::Disconnected) => break,
@@ -262,7 +273,7 @@ impl Supervisor {
                 }
                 Request::Swap { stage, exec, set } => self.begin_swap(&stage, exec, &set, reply),
             },
-            Event::Stop(_) => {}
+            Event::Stop(_) | Event::Finished { .. } => {}
         }
     }
 
@@ -382,6 +393,8 @@ impl Supervisor {
                             stage: index,
                             generation,
                         });
+                    } else if line == FINISHED_MARKER {
+                        let _ = tx.send(Event::Finished { stage: index });
                     } else {
                         println!("[{name}] {line}");
                     }
@@ -503,6 +516,7 @@ impl Supervisor {
             return;
         }
         let restart = match s.spec.restart.policy {
+            _ if s.spec.ends_run && status.success() => false,
             RestartPolicy::Never => false,
             RestartPolicy::OnFailure => !status.success(),
             RestartPolicy::Always => true,

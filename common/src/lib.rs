@@ -3,6 +3,8 @@
 
 pub mod clock;
 pub mod domain;
+pub mod io;
 pub mod msg;
 pub mod runtime;
+pub mod sim;
 pub mod topic;

@@ -20,7 +20,32 @@ pub struct Header {
     pub frame_id: FrameId,
     /// Sensor pose at capture as the flight controller reported it.
     pub pose: Pose,
+    /// How an organised cloud is laid out (zero for other messages).
+    pub layout: CloudLayout,
     pub trace: Trace,
+}
+
+/// Organised clouds are `height` rows (beams) of `width` columns, row-major, with
+/// NaN for missing returns, as ouster-ros publishes them. Column c was captured at
+/// `stamp_ns + c * sweep_ns / width`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("pylonloc::CloudLayout")]
+#[repr(C)]
+pub struct CloudLayout {
+    pub width: u32,
+    pub height: u32,
+    pub sweep_ns: u64,
+}
+
+impl CloudLayout {
+    /// Capture time offset of point `index` from the header stamp, ns.
+    pub fn point_time_ns(&self, index: usize) -> u64 {
+        if self.width == 0 {
+            return 0;
+        }
+        let col = (index % self.width as usize) as u64;
+        col * self.sweep_ns / self.width as u64
+    }
 }
 
 /// Position (m, world frame) and attitude (rad, intrinsic roll-pitch-yaw).

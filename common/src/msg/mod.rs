@@ -14,7 +14,7 @@ mod tower_fix;
 pub use estimate::Estimate;
 pub use frame_id::FrameId;
 pub use ground_truth::GroundTruth;
-pub use header::{Header, Pose, Trace, TraceEntry, TRACE_CAPACITY};
+pub use header::{CloudLayout, Header, Pose, Trace, TraceEntry, TRACE_CAPACITY};
 pub use kind::MsgKind;
 pub use odometry::{Odometry, OdometrySource};
 pub use point::{PointXYZI, CLOUD_CAPACITY};

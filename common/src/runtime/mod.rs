@@ -21,7 +21,7 @@ pub use error::{RuntimeError, StageError};
 pub use outputs::Outputs;
 pub use ports::FixedMessage;
 pub use reader::{remove_stale_resources, tool_node, TopicReader};
-pub use run::{run, run_main, CHECK_OK_MARKER, READY_MARKER};
+pub use run::{run, run_main, CHECK_OK_MARKER, FINISHED_MARKER, READY_MARKER};
 pub use seq::SeqTracker;
 pub use services::{create_topic, open_event, stats_topic_name, TopicFactory};
 pub use stage::{Input, Payload, PortSpec, Stage, Tick};

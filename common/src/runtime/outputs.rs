@@ -17,6 +17,7 @@ pub struct Outputs<'a> {
     pub(crate) stage_id: u32,
     pub(crate) received_ns: u64,
     pub(crate) published: u64,
+    pub(crate) finished: bool,
 }
 
 impl Outputs<'_> {
@@ -27,6 +28,12 @@ impl Outputs<'_> {
 
     pub fn header_mut(&mut self) -> &mut Header {
         &mut self.header
+    }
+
+    /// Ends the stage after this call (a source whose flight or recording is over).
+    /// The launcher ends the whole run if the stage is marked `ends_run`.
+    pub fn finish(&mut self) {
+        self.finished = true;
     }
 
     /// Publishes a cloud, copying `points` once into shared memory.

@@ -21,6 +21,8 @@ use crate::msg::{Header, MsgKind, StageStats};
 /// Printed on stdout once a stage has handled its first message: from then on it
 /// is connected both ways. The launcher waits for it before retiring a swapped stage.
 pub const READY_MARKER: &str = "\u{1}pylonloc:ready";
+/// Printed on stdout by a stage that finished its work (see `Outputs::finish`).
+pub const FINISHED_MARKER: &str = "\u{1}pylonloc:finished";
 /// Printed on stdout by a stage in check mode whose configuration is valid.
 pub const CHECK_OK_MARKER: &str = "\u{1}pylonloc:check-ok";
 
@@ -123,6 +125,7 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         notifiers: &notifiers,
         stats: StatsState::default(),
         ready: false,
+        finished: false,
     };
     tracing::info!(
         "stage `{}` (id {}) up in domain `{}`: inputs {:?}, outputs {:?}",
@@ -166,6 +169,11 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
             if let Some(tick) = clock.due() {
                 state.tick(&mut stage, tick);
             }
+        }
+        if state.finished {
+            tracing::info!("stage `{}` finished its work", env.name);
+            println!("{FINISHED_MARKER}");
+            break;
         }
     }
     stage.stop();
@@ -271,6 +279,7 @@ struct LoopState<'a> {
     notifiers: &'a [iceoryx2::port::notifier::Notifier<Ipc>],
     stats: StatsState,
     ready: bool,
+    finished: bool,
 }
 
 impl LoopState<'_> {
@@ -288,6 +297,7 @@ impl LoopState<'_> {
             stage_id: self.env.id,
             received_ns,
             published: 0,
+            finished: false,
         }
     }
 
@@ -315,7 +325,8 @@ impl LoopState<'_> {
                     },
                     &mut out,
                 );
-                let published = out.published;
+                let (published, finished) = (out.published, out.finished);
+                self.finished |= finished;
                 let done_ns = monotonic_ns();
                 self.finish(result, published, header.seq, received_ns, done_ns);
                 if let Some(origin) = header.trace.origin_ns() {
@@ -347,6 +358,7 @@ impl LoopState<'_> {
         let mut out = self.outputs(header, received_ns, S::OUTPUTS);
         let result = stage.tick(tick, &mut out);
         let published = out.published;
+        self.finished |= out.finished;
         self.finish(result, published, tick.seq, received_ns, monotonic_ns());
     }
 

@@ -1,0 +1,229 @@
+//! Scenario files (TOML): the scene, the flight, the sensors and the seed. Errors
+//! name the file, line, column and field.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use toml::Spanned;
+
+use super::flight_controller::{CompassConfig, FcuConfig};
+use super::gnss::GpsConfig;
+use super::lidar::LidarConfig;
+use super::scene::{Distractor, Ground};
+use super::trajectory::TrajectorySpec;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{file}: cannot read: {reason}")]
+    Read { file: String, reason: String },
+    #[error("{file}:{line}:{column}: {message}")]
+    Invalid {
+        file: String,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("{file}: {message}")]
+    Semantic { file: String, message: String },
+}
+
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    pub seed: u64,
+    /// Flight length; 0 takes the trajectory's own length.
+    #[serde(default)]
+    pub duration_s: f64,
+    #[serde(default)]
+    pub lidar: LidarConfig,
+    #[serde(default)]
+    pub ground: Ground,
+    pub models: BTreeMap<String, ModelSpec>,
+    pub towers: Vec<TowerSpec>,
+    #[serde(default)]
+    pub conductors: Vec<ConductorSpec>,
+    #[serde(default)]
+    pub distractors: Vec<Distractor>,
+    pub trajectory: TrajectorySpec,
+    #[serde(default)]
+    pub gps: GpsConfig,
+    #[serde(default)]
+    pub compass: CompassConfig,
+    #[serde(default)]
+    pub fcu: FcuConfig,
+    #[serde(default)]
+    pub mount: Mount,
+}
+
+/// A tower model: a PCD file, or pylonloc's generator.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    /// PCD path, relative to the scenario file; `${PYLONLOC_DATA}` expands to the data folder.
+    pub file: Spanned<String>,
+    /// Keep only the points inside this box (model frame), e.g. one tower of a line.
+    pub crop_min: Option<[f32; 3]>,
+    pub crop_max: Option<[f32; 3]>,
+    /// Subtract this from every point so the base centre is the origin.
+    #[serde(default)]
+    pub origin: [f32; 3],
+    pub disc_radius_m: f32,
+    pub symmetry: u32,
+    /// Conductor attachment points in the model frame.
+    #[serde(default)]
+    pub attach: Vec<[f32; 3]>,
+}
+
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TowerSpec {
+    pub id: u32,
+    pub x: f64,
+    pub y: f64,
+    #[serde(default)]
+    pub z: f64,
+    #[serde(default)]
+    pub yaw_deg: f64,
+    pub model: Spanned<String>,
+}
+
+/// Conductors between two towers: one per attachment point of the first tower,
+/// hung to the same attachment point of the second.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConductorSpec {
+    pub from: Spanned<u32>,
+    pub to: Spanned<u32>,
+    pub sag_m: f32,
+    #[serde(default = "default_conductor_radius")]
+    pub radius_m: f32,
+}
+
+fn default_conductor_radius() -> f32 {
+    0.015
+}
+
+/// Where the LiDAR sits on the UAV body.
+#[derive(Debug, Clone, Copy, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Mount {
+    pub z_m: f32,
+}
+
+impl Default for Mount {
+    fn default() -> Self {
+        Self { z_m: 0.09 }
+    }
+}
+
+/// `$PYLONLOC_DATA`, defaulting to `../shared/data`.
+pub fn data_dir() -> PathBuf {
+    std::env::var_os("PYLONLOC_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("../shared/data"))
+}
+
+impl Scenario {
+    pub fn load(path: &Path) -> Result<(Self, String), ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
+            file: file.clone(),
+            reason: e.to_string(),
+        })?;
+        let scenario = Self::parse(&text, &file)?;
+        Ok((scenario, text))
+    }
+
+    pub fn parse(text: &str, file: &str) -> Result<Self, ScenarioError> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| match e.span() {
+            Some(span) => invalid(text, file, span, e.message().to_owned()),
+            None => ScenarioError::Semantic {
+                file: file.to_owned(),
+                message: e.message().to_owned(),
+            },
+        })?;
+        scenario.validate(text, file)?;
+        Ok(scenario)
+    }
+
+    fn validate(&self, text: &str, file: &str) -> Result<(), ScenarioError> {
+        let semantic = |message: String| ScenarioError::Semantic {
+            file: file.to_owned(),
+            message,
+        };
+        self.lidar
+            .validate()
+            .map_err(|m| semantic(format!("[lidar] {m}")))?;
+        self.gps
+            .validate()
+            .map_err(|m| semantic(format!("[gps] {m}")))?;
+        if self.towers.is_empty() {
+            return Err(semantic("no [[towers]]".into()));
+        }
+        for t in &self.towers {
+            if !self.models.contains_key(t.model.get_ref()) {
+                let known: Vec<_> = self.models.keys().collect();
+                return Err(invalid(
+                    text,
+                    file,
+                    t.model.span(),
+                    format!(
+                        "towers.model: unknown model `{}` (models: {known:?})",
+                        t.model.get_ref()
+                    ),
+                ));
+            }
+        }
+        for c in &self.conductors {
+            for end in [&c.from, &c.to] {
+                if !self.towers.iter().any(|t| t.id == *end.get_ref()) {
+                    return Err(invalid(
+                        text,
+                        file,
+                        end.span(),
+                        format!("conductors: no tower with id {}", end.get_ref()),
+                    ));
+                }
+            }
+        }
+        for (name, m) in &self.models {
+            if m.disc_radius_m.is_nan() || m.disc_radius_m <= 0.0 || m.symmetry == 0 {
+                return Err(invalid(
+                    text,
+                    file,
+                    m.file.span(),
+                    format!("models.{name}: disc_radius_m must be > 0 and symmetry >= 1"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The model file path: `${PYLONLOC_DATA}` expanded, else relative to `base`.
+    pub fn model_path(&self, spec: &ModelSpec, base: &Path) -> PathBuf {
+        let raw = spec.file.get_ref();
+        match raw.strip_prefix("${PYLONLOC_DATA}/") {
+            Some(rest) => data_dir().join(rest),
+            None if Path::new(raw).is_absolute() => PathBuf::from(raw),
+            None => base.join(raw),
+        }
+    }
+}
+
+fn invalid(
+    text: &str,
+    file: &str,
+    span: core::ops::Range<usize>,
+    message: String,
+) -> ScenarioError {
+    let before = &text[..span.start.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    ScenarioError::Invalid {
+        file: file.to_owned(),
+        line,
+        column,
+        message,
+    }
+}

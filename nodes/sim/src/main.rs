@@ -1,0 +1,230 @@
+//! The simulated flight as a source stage: publishes what a real sensor driver and
+//! flight controller would (scans, GPS, FCU odometry) plus ground truth for
+//! evaluation, paced by the wall clock (real time).
+
+mod worker;
+
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use pylonloc_common::msg::{
+    CloudLayout, FrameId, GroundTruth, MsgKind, Odometry, OdometrySource, Pose,
+};
+use pylonloc_common::runtime::{run_main, Outputs, PortSpec, Stage, StageError, Tick};
+use pylonloc_common::sim::simulation::Simulation;
+
+use worker::ScanWorker;
+
+#[derive(Debug, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct Params {
+    /// Scenario file.
+    scenario: String,
+    /// Scenario overrides, `key.path=value`.
+    set: Vec<String>,
+    frame_id: String,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            scenario: "scenarios/emi.toml".into(),
+            set: Vec::new(),
+            frame_id: "uav1/os_sensor".into(),
+        }
+    }
+}
+
+const SCAN: usize = 0;
+const GPS: usize = 1;
+const FCU: usize = 2;
+const TRUTH: usize = 3;
+const FCU_PERIOD: Duration = Duration::from_millis(10);
+
+struct SimStage {
+    sim: Arc<Simulation>,
+    worker: ScanWorker,
+    frame_id: FrameId,
+    next_fcu: usize,
+    next_gps: usize,
+    next_scan: u64,
+}
+
+impl Stage for SimStage {
+    type Params = Params;
+    const INPUTS: &'static [PortSpec] = &[];
+    const OUTPUTS: &'static [PortSpec] = &[
+        PortSpec::new("scan", MsgKind::Cloud),
+        PortSpec::new("gps", MsgKind::Odometry),
+        PortSpec::new("fcu", MsgKind::Odometry),
+        PortSpec::new("truth", MsgKind::GroundTruth),
+    ];
+
+    fn new(params: Params) -> Result<Self, StageError> {
+        let sim = pylonloc_common::sim::load_with_overrides(
+            std::path::Path::new(&params.scenario),
+            &params.set,
+        )
+        .map_err(|e| StageError::InvalidParam {
+            key: "scenario",
+            reason: e.to_string(),
+        })?;
+        let sim = Arc::new(sim);
+        eprintln!(
+            "scenario `{}`: {:.0} s flight, {} scans of {} points, {} primitives, beams from {}",
+            sim.scenario.name,
+            sim.duration_s(),
+            sim.scans(),
+            sim.lidar.points_per_scan(),
+            sim.scene.primitives(),
+            sim.lidar.beams.source
+        );
+        Ok(Self {
+            worker: ScanWorker::start(sim.clone()),
+            sim,
+            frame_id: FrameId::new(&params.frame_id),
+            next_fcu: 0,
+            next_gps: 0,
+            next_scan: 0,
+        })
+    }
+
+    fn period(&self) -> Option<Duration> {
+        Some(FCU_PERIOD)
+    }
+
+    fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        // Flight time follows the pipeline clock, so a restarted simulator resumes
+        // the same flight at the same moment.
+        let epoch_ns = tick.stamp_ns - tick.seq * FCU_PERIOD.as_nanos() as u64;
+        let t = tick.seq as f64 * FCU_PERIOD.as_secs_f64();
+        let stamp = |time_s: f64| epoch_ns + (time_s * 1e9).round() as u64;
+        if t > self.sim.duration_s() {
+            out.finish();
+            return Ok(());
+        }
+        // Catch up on every 100 Hz sample since the last tick (a scan copy may delay one).
+        let upto = (tick.seq as usize).min(self.sim.fcu_samples() - 1);
+        self.next_fcu = self.next_fcu.max(upto.saturating_sub(10));
+        while self.next_fcu <= upto {
+            let i = self.next_fcu;
+            let time = i as f64 * FCU_PERIOD.as_secs_f64();
+            let f = *self.sim.fcu(i).expect("in range");
+            let truth = self.sim.truth(time);
+            set_header(
+                out,
+                i as u64,
+                stamp(time),
+                FrameId::new("uav1/fcu"),
+                Pose::default(),
+            );
+            out.send(
+                FCU,
+                Odometry {
+                    source: OdometrySource::FlightController,
+                    x: f.position.x,
+                    y: f.position.y,
+                    z: f.position.z,
+                    vx: f.velocity.x,
+                    vy: f.velocity.y,
+                    vz: f.velocity.z,
+                    roll: f.roll,
+                    pitch: f.pitch,
+                    heading: f.heading,
+                    horizontal_sigma: f64::NAN,
+                    vertical_sigma: f64::NAN,
+                    heading_sigma: self.sim.scenario.compass.white_sigma_deg.to_radians(),
+                },
+            )?;
+            out.send(
+                TRUTH,
+                GroundTruth {
+                    x: truth.position.x,
+                    y: truth.position.y,
+                    z: truth.position.z,
+                    vx: truth.velocity.x,
+                    vy: truth.velocity.y,
+                    vz: truth.velocity.z,
+                    roll: truth.roll,
+                    pitch: truth.pitch,
+                    yaw: truth.yaw,
+                },
+            )?;
+            self.next_fcu += 1;
+        }
+        let gps_rate = self.sim.scenario.gps.rate_hz;
+        let gps_upto = ((t * gps_rate).floor() as usize).min(self.sim.gps_fixes() - 1);
+        while self.next_gps <= gps_upto {
+            let j = self.next_gps;
+            let time = j as f64 / gps_rate;
+            let (p, e) = self.sim.gps(j).expect("in range");
+            set_header(
+                out,
+                j as u64,
+                stamp(time),
+                FrameId::new("uav1/gps"),
+                Pose::default(),
+            );
+            out.send(
+                GPS,
+                Odometry {
+                    source: OdometrySource::Gps,
+                    x: p.x,
+                    y: p.y,
+                    z: p.z,
+                    vx: f64::NAN,
+                    vy: f64::NAN,
+                    vz: f64::NAN,
+                    roll: f64::NAN,
+                    pitch: f64::NAN,
+                    heading: f64::NAN,
+                    horizontal_sigma: e.claimed_sigma_m,
+                    vertical_sigma: e.claimed_sigma_m * self.sim.scenario.gps.vertical_factor,
+                    heading_sigma: f64::NAN,
+                },
+            )?;
+            self.next_gps += 1;
+        }
+        let scan = (t * self.sim.scenario.lidar.rate_hz).floor() as u64;
+        if scan >= self.next_scan && scan < self.sim.scans() {
+            // Only the newest scan: a real sensor does not queue the ones it missed.
+            let points = self.worker.take(scan);
+            self.worker.request(scan + 1);
+            let start = self.sim.scan_time(scan);
+            let p = self.sim.reported_sensor_pose(start);
+            let (roll, pitch, yaw) = p.rotation.euler_angles();
+            let pose = Pose {
+                x: p.translation.x as f64,
+                y: p.translation.y as f64,
+                z: p.translation.z as f64,
+                roll: roll as f64,
+                pitch: pitch as f64,
+                yaw: yaw as f64,
+            };
+            set_header(out, scan, stamp(start), self.frame_id, pose);
+            out.header_mut().layout = CloudLayout {
+                width: self.sim.lidar.width() as u32,
+                height: self.sim.lidar.beams.beams() as u32,
+                sweep_ns: (self.sim.scenario.lidar.sweep_s() * 1e9) as u64,
+            };
+            out.send_cloud(SCAN, &points)?;
+            self.worker.recycle(points);
+            self.next_scan = scan + 1;
+        }
+        Ok(())
+    }
+}
+
+fn set_header(out: &mut Outputs<'_>, seq: u64, stamp_ns: u64, frame_id: FrameId, pose: Pose) {
+    let h = out.header_mut();
+    h.seq = seq;
+    h.stamp_ns = stamp_ns;
+    h.frame_id = frame_id;
+    h.pose = pose;
+    h.layout = CloudLayout::default();
+}
+
+fn main() -> ExitCode {
+    run_main::<SimStage>("sim")
+}
