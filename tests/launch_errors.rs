@@ -156,3 +156,23 @@ fn a_parameter_the_stage_rejects_is_reported_against_the_launch_file() {
         assert_refused("params", from, to, &[&key, expect]);
     }
 }
+
+#[test]
+fn only_an_evaluation_stage_may_read_ground_truth() {
+    let toml = chain(10.0, "")
+        .replace(
+            "relayed = \"cloud\"",
+            "relayed = \"cloud\"\ntruth = \"ground_truth\"",
+        )
+        .replace(
+            "inputs = { in = \"relayed\" }",
+            "inputs = { in = \"relayed\", truth = \"truth\" }",
+        );
+    let (out, _, _dir) = launch("truth", &toml, &[]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("reads ground truth `truth`") && err.contains("evaluation = true"),
+        "{err}"
+    );
+}

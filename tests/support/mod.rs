@@ -152,6 +152,13 @@ impl Pipeline {
         }
     }
 
+    /// The launcher's exit status, if it has exited.
+    pub fn try_wait(&mut self) -> Option<ExitStatus> {
+        self.child
+            .as_mut()
+            .and_then(|c| c.try_wait().ok().flatten())
+    }
+
     /// Sends SIGINT (as Ctrl-C does) and waits for the launcher to exit.
     pub fn stop(&mut self) -> Stopped {
         let mut child = self.child.take().unwrap();

@@ -33,8 +33,8 @@ pub(crate) enum OutPort {
 }
 
 macro_rules! subscriber {
-    ($node:expr, $name:expr, $payload:ty, $kind:expr) => {{
-        let factory = pubsub_factory!($node, $name, &Qos::for_kind($kind), $payload);
+    ($node:expr, $name:expr, $payload:ty, $kind:expr, $how:ident) => {{
+        let factory = pubsub_factory!($node, $name, &Qos::for_kind($kind), $payload, $how);
         factory
             .subscriber_builder()
             .create()
@@ -55,14 +55,45 @@ macro_rules! publisher {
 
 impl InPort {
     pub(crate) fn open(node: &Node<Ipc>, name: &str, kind: MsgKind) -> Result<Self, RuntimeError> {
+        Self::connect(node, name, kind, false)
+    }
+
+    /// With `existing_only`, fails instead of creating a service nobody publishes on.
+    pub(crate) fn connect(
+        node: &Node<Ipc>,
+        name: &str,
+        kind: MsgKind,
+        existing_only: bool,
+    ) -> Result<Self, RuntimeError> {
         let _ = service_name(name)?;
-        Ok(match kind {
-            MsgKind::Cloud => InPort::Cloud(subscriber!(node, name, [PointXYZI], kind)),
-            MsgKind::Odometry => InPort::Odometry(subscriber!(node, name, Odometry, kind)),
-            MsgKind::TowerFix => InPort::TowerFix(subscriber!(node, name, TowerFix, kind)),
-            MsgKind::Estimate => InPort::Estimate(subscriber!(node, name, Estimate, kind)),
-            MsgKind::GroundTruth => InPort::GroundTruth(subscriber!(node, name, GroundTruth, kind)),
-            MsgKind::StageStats => InPort::StageStats(subscriber!(node, name, StageStats, kind)),
+        macro_rules! by_kind {
+            ($how:ident) => {
+                match kind {
+                    MsgKind::Cloud => {
+                        InPort::Cloud(subscriber!(node, name, [PointXYZI], kind, $how))
+                    }
+                    MsgKind::Odometry => {
+                        InPort::Odometry(subscriber!(node, name, Odometry, kind, $how))
+                    }
+                    MsgKind::TowerFix => {
+                        InPort::TowerFix(subscriber!(node, name, TowerFix, kind, $how))
+                    }
+                    MsgKind::Estimate => {
+                        InPort::Estimate(subscriber!(node, name, Estimate, kind, $how))
+                    }
+                    MsgKind::GroundTruth => {
+                        InPort::GroundTruth(subscriber!(node, name, GroundTruth, kind, $how))
+                    }
+                    MsgKind::StageStats => {
+                        InPort::StageStats(subscriber!(node, name, StageStats, kind, $how))
+                    }
+                }
+            };
+        }
+        Ok(if existing_only {
+            by_kind!(open)
+        } else {
+            by_kind!(open_or_create)
         })
     }
 

@@ -32,11 +32,19 @@ impl TopicReader {
         })
     }
 
-    /// Subscribes with whichever message kind the existing service carries.
+    /// Subscribes to an existing service, with whichever message kind it carries.
     pub fn open_any(node: &Node<Ipc>, service: &str) -> Result<Self, RuntimeError> {
         let mut last = None;
         for kind in MsgKind::ALL {
-            match Self::open(node, service, kind) {
+            let opened = InPort::connect(node, service, kind, true).and_then(|port| {
+                let listener = listener(&open_event(node, service)?, service)?;
+                Ok(Self {
+                    port,
+                    listener,
+                    kind,
+                })
+            });
+            match opened {
                 Ok(reader) => return Ok(reader),
                 Err(e) => last = Some(e),
             }

@@ -30,7 +30,10 @@ pub(crate) fn service_name(name: &str) -> Result<ServiceName, RuntimeError> {
 }
 
 macro_rules! pubsub_factory {
-    ($node:expr, $name:expr, $qos:expr, $payload:ty) => {{
+    ($node:expr, $name:expr, $qos:expr, $payload:ty) => {
+        pubsub_factory!($node, $name, $qos, $payload, open_or_create)
+    };
+    ($node:expr, $name:expr, $qos:expr, $payload:ty, $how:ident) => {{
         let qos: &Qos = $qos;
         $node
             .service_builder(&service_name($name)?)
@@ -42,7 +45,7 @@ macro_rules! pubsub_factory {
             .subscriber_max_borrowed_samples(qos.subscriber_borrowed)
             .history_size(qos.history)
             .enable_safe_overflow(true)
-            .open_or_create()
+            .$how()
             .map_err(|e| RuntimeError::ipc(format!("open topic `{}`", $name), e))?
     }};
 }

@@ -104,6 +104,15 @@ impl Bvh {
     }
 }
 
+const BINS: usize = 16;
+
+fn area(b: &Aabb) -> f32 {
+    let d = (b.max - b.min).map(|v| v.max(0.0));
+    d.x * d.y + d.y * d.z + d.z * d.x
+}
+
+/// Binned surface-area heuristic: the split that minimises the expected cost of a
+/// ray through the node (Wald 2007), or a leaf when no split pays off.
 fn split(nodes: &mut Vec<Node>, index: usize, bounds: &[Aabb], order: &mut [u32], offset: usize) {
     let mut node_bounds = Aabb::empty();
     let mut centroids = Aabb::empty();
@@ -115,16 +124,74 @@ fn split(nodes: &mut Vec<Node>, index: usize, bounds: &[Aabb], order: &mut [u32]
     }
     nodes[index].bounds = node_bounds;
     let extent = centroids.max - centroids.min;
-    if order.len() <= LEAF_SIZE || extent.max() <= 0.0 || nodes.len() > (1 << 30) {
+    let leaf = |nodes: &mut Vec<Node>| {
         nodes[index].start = offset as u32;
         nodes[index].count = order.len() as u32;
-        return;
+    };
+    if order.len() <= LEAF_SIZE || extent.max() <= 0.0 {
+        return leaf(nodes);
     }
-    let axis = extent.imax();
-    let mid = order.len() / 2;
-    order.select_nth_unstable_by(mid, |&a, &b| {
-        bounds[a as usize].center()[axis].total_cmp(&bounds[b as usize].center()[axis])
-    });
+    let mut best = (f32::INFINITY, 0usize, 0usize);
+    for axis in 0..3 {
+        if extent[axis] <= 0.0 {
+            continue;
+        }
+        let bin_of = |i: u32| {
+            let c = bounds[i as usize].center()[axis];
+            (((c - centroids.min[axis]) / extent[axis] * BINS as f32) as usize).min(BINS - 1)
+        };
+        let mut bin_bounds = [Aabb::empty(); BINS];
+        let mut bin_count = [0usize; BINS];
+        for &i in order.iter() {
+            let b = bin_of(i);
+            bin_bounds[b].grow(&bounds[i as usize]);
+            bin_count[b] += 1;
+        }
+        // Sweep: cost of splitting after bin k = A(left) N(left) + A(right) N(right).
+        let mut right_area = [0.0f32; BINS];
+        let mut acc = Aabb::empty();
+        let mut n = 0;
+        let mut right_n = [0usize; BINS];
+        for k in (1..BINS).rev() {
+            acc.grow(&bin_bounds[k]);
+            n += bin_count[k];
+            right_area[k] = area(&acc);
+            right_n[k] = n;
+        }
+        let mut acc = Aabb::empty();
+        let mut n = 0;
+        for k in 0..BINS - 1 {
+            acc.grow(&bin_bounds[k]);
+            n += bin_count[k];
+            if n == 0 || right_n[k + 1] == 0 {
+                continue;
+            }
+            let cost = area(&acc) * n as f32 + right_area[k + 1] * right_n[k + 1] as f32;
+            if cost < best.0 {
+                best = (cost, axis, k);
+            }
+        }
+    }
+    let leaf_cost = area(&node_bounds) * order.len() as f32;
+    if !best.0.is_finite() || (best.0 >= leaf_cost && order.len() <= 4 * LEAF_SIZE) {
+        return leaf(nodes);
+    }
+    let (_, axis, k) = best;
+    let threshold = centroids.min[axis] + extent[axis] * (k + 1) as f32 / BINS as f32;
+    // Partition in place: left of the bin boundary first.
+    let mut mid = 0;
+    for i in 0..order.len() {
+        if bounds[order[i] as usize].center()[axis] < threshold {
+            order.swap(i, mid);
+            mid += 1;
+        }
+    }
+    if mid == 0 || mid == order.len() {
+        mid = order.len() / 2;
+        order.select_nth_unstable_by(mid, |&a, &b| {
+            bounds[a as usize].center()[axis].total_cmp(&bounds[b as usize].center()[axis])
+        });
+    }
     let left = nodes.len();
     nodes.push(Node {
         bounds: Aabb::empty(),

@@ -110,13 +110,40 @@ impl Aabb {
         (self.min + self.max) * 0.5
     }
 
-    /// Entry distance of the ray into the box if it enters before `t_max` (slab test).
+    /// Entry distance of the ray into the box if it enters before `t_max` (slab
+    /// test). Plain comparisons instead of NaN-aware min/max: this is the hot loop.
     #[inline]
     pub fn hit(&self, origin: &V3, inv_dir: &V3, t_max: f32) -> Option<f32> {
-        let t1 = (self.min - origin).component_mul(inv_dir);
-        let t2 = (self.max - origin).component_mul(inv_dir);
-        let near = t1.inf(&t2).max().max(0.0);
-        let far = t1.sup(&t2).min().min(t_max);
+        #[inline(always)]
+        fn lo(a: f32, b: f32) -> f32 {
+            if a < b {
+                a
+            } else {
+                b
+            }
+        }
+        #[inline(always)]
+        fn hi(a: f32, b: f32) -> f32 {
+            if a > b {
+                a
+            } else {
+                b
+            }
+        }
+        let (x1, x2) = (
+            (self.min.x - origin.x) * inv_dir.x,
+            (self.max.x - origin.x) * inv_dir.x,
+        );
+        let (y1, y2) = (
+            (self.min.y - origin.y) * inv_dir.y,
+            (self.max.y - origin.y) * inv_dir.y,
+        );
+        let (z1, z2) = (
+            (self.min.z - origin.z) * inv_dir.z,
+            (self.max.z - origin.z) * inv_dir.z,
+        );
+        let near = hi(hi(lo(x1, x2), lo(y1, y2)), hi(lo(z1, z2), 0.0));
+        let far = lo(lo(hi(x1, x2), hi(y1, y2)), lo(hi(z1, z2), t_max));
         (near <= far).then_some(near)
     }
 }

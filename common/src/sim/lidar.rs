@@ -80,13 +80,17 @@ pub struct Lidar {
     pub beams: BeamTable,
     /// Per beam: unit direction in the lidar frame at encoder angle 0, as (cos el, sin el, azimuth offset rad).
     beam_dirs: Vec<(f32, f32, f32)>,
+    /// Per column: (cos, sin) of the encoder angle.
+    encoder: Vec<(f32, f32)>,
+    /// Per beam: (cos, sin) of the azimuth offset.
+    azimuth: Vec<(f32, f32)>,
     /// Per (beam, column): distance at which the ray hits the UAV itself, NaN if it does not.
     self_hit: Vec<f32>,
 }
 
 impl Lidar {
     pub fn new(config: LidarConfig, beams: BeamTable) -> Self {
-        let beam_dirs = beams
+        let beam_dirs: Vec<(f32, f32, f32)> = beams
             .altitudes_deg
             .iter()
             .zip(&beams.azimuths_deg)
@@ -95,10 +99,23 @@ impl Lidar {
                 (c, s, -az.to_radians())
             })
             .collect();
+        let w = config.columns;
+        let encoder = (0..w)
+            .map(|col| {
+                let (s, c) = (core::f32::consts::TAU * (1.0 - col as f32 / w as f32)).sin_cos();
+                (c, s)
+            })
+            .collect();
+        let azimuth = beam_dirs
+            .iter()
+            .map(|&(_, _, az): &(f32, f32, f32)| (az.cos(), az.sin()))
+            .collect();
         let mut lidar = Self {
             config,
             beams,
             beam_dirs,
+            encoder,
+            azimuth,
             self_hit: Vec::new(),
         };
         lidar.self_hit = lidar.self_hit_mask();
@@ -115,12 +132,12 @@ impl Lidar {
 
     /// Origin and direction of beam `ring` at column `col`, in the sensor frame.
     pub fn ray_in_sensor(&self, ring: usize, col: usize) -> (V3, V3) {
-        let w = self.config.columns as f32;
-        let encoder = core::f32::consts::TAU * (1.0 - col as f32 / w);
-        let (cos_el, sin_el, az) = self.beam_dirs[ring];
-        let (s, c) = (encoder + az).sin_cos();
+        let (cos_el, sin_el, _) = self.beam_dirs[ring];
+        let (ce, se) = self.encoder[col];
+        let (ca, sa) = self.azimuth[ring];
+        // cos/sin of (encoder + azimuth offset) by the angle-sum identities.
+        let (c, s) = (ce * ca - se * sa, se * ca + ce * sa);
         let dir_l = V3::new(c * cos_el, s * cos_el, sin_el);
-        let (se, ce) = encoder.sin_cos();
         let origin_l = V3::new(ce, se, 0.0) * self.beams.beam_origin_m;
         let t = &self.beams.lidar_to_sensor;
         ((t * Point3::from(origin_l)).coords, t.rotation * dir_l)

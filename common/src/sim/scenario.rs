@@ -217,7 +217,26 @@ fn invalid(
     span: core::ops::Range<usize>,
     message: String,
 ) -> ScenarioError {
-    let before = &text[..span.start.min(text.len())];
+    // Tagged tables (trajectory, distractors) report their own start; point at the
+    // offending key inside them instead.
+    let mut start = span.start.min(text.len());
+    if let Some(key) = message
+        .strip_prefix("unknown field `")
+        .and_then(|m| m.split('`').next())
+    {
+        let mut offset = start;
+        for line in text[start..].split_inclusive('\n') {
+            let line_start = line.trim_start();
+            if line_start.starts_with(&format!("{key} "))
+                || line_start.starts_with(&format!("{key}="))
+            {
+                start = offset;
+                break;
+            }
+            offset += line.len();
+        }
+    }
+    let before = &text[..start];
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     ScenarioError::Invalid {

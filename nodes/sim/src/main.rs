@@ -186,9 +186,10 @@ impl Stage for SimStage {
             )?;
             self.next_gps += 1;
         }
-        let scan = (t * self.sim.scenario.lidar.rate_hz).floor() as u64;
-        if scan >= self.next_scan && scan < self.sim.scans() {
-            // Only the newest scan: a real sensor does not queue the ones it missed.
+        let due = (t * self.sim.scenario.lidar.rate_hz).floor() as u64;
+        // Every scan in order, each once it is due: a late one is late, not lost.
+        let scan = self.next_scan;
+        if scan <= due && scan < self.sim.scans() {
             let points = self.worker.take(scan);
             self.worker.request(scan + 1);
             let start = self.sim.scan_time(scan);
