@@ -259,30 +259,28 @@ fn the_committed_lattice_model_is_what_the_generator_writes() {
     );
 }
 
+/// `pylonloc scan` on the corridor scenario at t = 5 s.
+fn run_scan(extra: &[&str], out: &Path) {
+    let result = Command::new(support::PYLONLOC)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["scan", "--scenario", "scenarios/corridor.toml", "--at", "5"])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+}
+
 #[test]
 fn pylonloc_scan_writes_a_pcd_that_reads_back_and_a_png() {
     let dir = tempfile::tempdir().unwrap();
     let pcd = dir.path().join("scan.pcd");
-    let out = Command::new(support::PYLONLOC)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args([
-            "scan",
-            "--scenario",
-            "scenarios/corridor.toml",
-            "--set",
-            "lidar.columns=1024",
-            "--at",
-            "5",
-            "--out",
-        ])
-        .arg(&pcd)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_scan(&["--set", "lidar.columns=1024"], &pcd);
     let points = pylonloc_common::io::pcd::read_xyz(&pcd).unwrap();
     assert_eq!(points.len(), 1024 * 128);
     assert!(points.iter().filter(|p| p[0].is_finite()).count() > 20_000);
@@ -376,4 +374,43 @@ fn the_sim_stage_publishes_every_scan_of_a_flight_and_ends_the_run() {
             .all(|l| l.split_whitespace().nth(1) == Some("131072")),
         "organised 1024x128 clouds"
     );
+}
+
+#[test]
+fn in_lockstep_the_flight_runs_on_without_a_wall_clock_and_loses_no_scan() {
+    // Nobody answers on `done` here, so every scan is released by the timeout.
+    let toml = SIM_PIPELINE
+        .replace(
+            "SCENARIO",
+            &repo("scenarios/corridor.toml").display().to_string(),
+        )
+        .replace(
+            "truth = \"ground_truth\"",
+            "truth = \"ground_truth\"\nestimate = \"estimate\"",
+        )
+        .replace(
+            "outputs = { scan = \"scan\"",
+            "inputs = { done = \"estimate\" }\noutputs = { scan = \"scan\"",
+        )
+        .replace(
+            "set = [\"duration_s=5\"",
+            "pacing = \"lockstep\"\nlockstep_timeout_ms = 20\nset = [\"duration_s=4\"",
+        );
+    let mut p = support::Pipeline::spawn("sim-lockstep", &toml, &[]);
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(status) = p.try_wait() {
+            break status;
+        }
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(120),
+            "the lockstep run did not end"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert!(status.success());
+    let seqs = p.seq_log();
+    assert_eq!(seqs.first(), Some(&0));
+    support::assert_contiguous(&seqs);
+    assert_eq!(seqs.len(), 40, "every scan of a 4 s flight");
 }

@@ -18,6 +18,7 @@ pub struct Outputs<'a> {
     pub(crate) received_ns: u64,
     pub(crate) published: u64,
     pub(crate) finished: bool,
+    pub(crate) epoch_ns: u64,
 }
 
 impl Outputs<'_> {
@@ -28,6 +29,11 @@ impl Outputs<'_> {
 
     pub fn header_mut(&mut self) -> &mut Header {
         &mut self.header
+    }
+
+    /// The pipeline epoch (ns since the Unix epoch): time zero of sources' clocks.
+    pub fn epoch_ns(&self) -> u64 {
+        self.epoch_ns
     }
 
     /// Ends the stage after this call (a source whose flight or recording is over).

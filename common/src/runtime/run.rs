@@ -110,7 +110,8 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         .map_err(|e| RuntimeError::ipc("create waitset", e))?;
     let guards = listeners
         .iter()
-        .map(|l| waitset.attach_deadline(l, env.deadline))
+        .enumerate()
+        .map(|(i, l)| waitset.attach_deadline(l, stage.deadline(i).unwrap_or(env.deadline)))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| RuntimeError::ipc("attach input", e))?;
     let stats_guard = waitset
@@ -147,7 +148,7 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
                         let _ = listeners[i].try_wait(|_| {});
                         state.drain(&mut stage, i, &inputs[i]);
                     } else if id.has_missed_deadline(guard) {
-                        state.missed_deadline(i, &node);
+                        state.missed_deadline(&mut stage, i, &node);
                     }
                 }
                 if id.has_event_from(&stats_guard) {
@@ -298,6 +299,7 @@ impl LoopState<'_> {
             received_ns,
             published: 0,
             finished: false,
+            epoch_ns: self.env.epoch_ns,
         }
     }
 
@@ -391,17 +393,28 @@ impl LoopState<'_> {
         }
     }
 
-    fn missed_deadline(&mut self, port: usize, node: &Node<Ipc>) {
+    fn missed_deadline<S: Stage>(&mut self, stage: &mut S, port: usize, node: &Node<Ipc>) {
         self.stats.deadline_misses += 1;
-        if !std::mem::replace(&mut self.silent[port], true) {
+        if !std::mem::replace(&mut self.silent[port], true) && stage.warn_when_silent(port) {
             tracing::warn!(
                 "input `{}` silent for more than {} ms; still serving",
                 self.env.inputs[port],
-                self.env.deadline.as_millis()
+                stage
+                    .deadline(port)
+                    .unwrap_or(self.env.deadline)
+                    .as_millis()
             );
         }
         // The publisher may have died: release its resources so a replacement can connect.
         node.try_cleanup_dead_nodes();
+        let received_ns = monotonic_ns();
+        let mut out = self.outputs(Header::default(), received_ns, S::OUTPUTS);
+        let result = stage.on_idle(port, &mut out);
+        let (published, finished) = (out.published, out.finished);
+        self.finished |= finished;
+        if published > 0 || result.is_err() {
+            self.finish(result, published, 0, received_ns, monotonic_ns());
+        }
     }
 
     fn gaps(&self) -> u64 {

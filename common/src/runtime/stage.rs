@@ -47,6 +47,25 @@ pub trait Stage: Sized {
         Ok(())
     }
 
+    /// An input stayed silent for longer than its deadline (a lockstep source uses
+    /// this as its timeout).
+    fn on_idle(&mut self, port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let _ = (port, out);
+        Ok(())
+    }
+
+    /// The deadline of input `port`; `None` takes the launch file's `deadline_ms`.
+    fn deadline(&self, port: usize) -> Option<Duration> {
+        let _ = port;
+        None
+    }
+
+    /// Whether silence on input `port` is worth a warning (not for optional inputs).
+    fn warn_when_silent(&self, port: usize) -> bool {
+        let _ = port;
+        true
+    }
+
     /// Called once after the last message, before the process exits.
     fn stop(&mut self) {}
 }

@@ -11,7 +11,7 @@ use std::time::Duration;
 use pylonloc_common::msg::{
     CloudLayout, FrameId, GroundTruth, MsgKind, Odometry, OdometrySource, Pose,
 };
-use pylonloc_common::runtime::{run_main, Outputs, PortSpec, Stage, StageError, Tick};
+use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError, Tick};
 use pylonloc_common::sim::simulation::Simulation;
 
 use worker::ScanWorker;
@@ -24,6 +24,18 @@ struct Params {
     /// Scenario overrides, `key.path=value`.
     set: Vec<String>,
     frame_id: String,
+    /// `realtime`: 10 Hz wall clock, as a sensor. `lockstep`: scan k+1 only once the
+    /// pipeline has answered scan k on the `done` input (an estimate whose header
+    /// seq is k or later), or after `lockstep_timeout_ms`.
+    pacing: Pacing,
+    lockstep_timeout_ms: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Pacing {
+    Realtime,
+    Lockstep,
 }
 
 impl Default for Params {
@@ -32,6 +44,8 @@ impl Default for Params {
             scenario: "scenarios/emi.toml".into(),
             set: Vec::new(),
             frame_id: "uav1/os_sensor".into(),
+            pacing: Pacing::Realtime,
+            lockstep_timeout_ms: 200,
         }
     }
 }
@@ -49,11 +63,13 @@ struct SimStage {
     next_fcu: usize,
     next_gps: usize,
     next_scan: u64,
+    pacing: Pacing,
+    lockstep_timeout: Duration,
 }
 
 impl Stage for SimStage {
     type Params = Params;
-    const INPUTS: &'static [PortSpec] = &[];
+    const INPUTS: &'static [PortSpec] = &[PortSpec::new("done", MsgKind::Estimate)];
     const OUTPUTS: &'static [PortSpec] = &[
         PortSpec::new("scan", MsgKind::Cloud),
         PortSpec::new("gps", MsgKind::Odometry),
@@ -87,26 +103,80 @@ impl Stage for SimStage {
             next_fcu: 0,
             next_gps: 0,
             next_scan: 0,
+            pacing: params.pacing,
+            lockstep_timeout: Duration::from_millis(params.lockstep_timeout_ms.max(1)),
         })
     }
 
     fn period(&self) -> Option<Duration> {
-        Some(FCU_PERIOD)
+        (self.pacing == Pacing::Realtime).then_some(FCU_PERIOD)
+    }
+
+    fn deadline(&self, _port: usize) -> Option<Duration> {
+        Some(self.lockstep_timeout)
+    }
+
+    fn warn_when_silent(&self, _port: usize) -> bool {
+        false
+    }
+
+    /// Lockstep: the pipeline answered a scan.
+    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if self.pacing == Pacing::Lockstep && input.header.seq + 1 >= self.next_scan {
+            self.step(out)?;
+        }
+        Ok(())
+    }
+
+    /// Lockstep: nobody answered in time; go on (also starts the flight).
+    fn on_idle(&mut self, _port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if self.pacing == Pacing::Lockstep {
+            self.step(out)?;
+        }
+        Ok(())
     }
 
     fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
         // Flight time follows the pipeline clock, so a restarted simulator resumes
         // the same flight at the same moment.
-        let epoch_ns = tick.stamp_ns - tick.seq * FCU_PERIOD.as_nanos() as u64;
         let t = tick.seq as f64 * FCU_PERIOD.as_secs_f64();
-        let stamp = |time_s: f64| epoch_ns + (time_s * 1e9).round() as u64;
         if t > self.sim.duration_s() {
             out.finish();
             return Ok(());
         }
-        // Catch up on every 100 Hz sample since the last tick (a scan copy may delay one).
-        let upto = (tick.seq as usize).min(self.sim.fcu_samples() - 1);
-        self.next_fcu = self.next_fcu.max(upto.saturating_sub(10));
+        // A scan copy may delay a tick: catch up on every sample since the last one,
+        // but never on more than 0.1 s of them.
+        self.next_fcu = self.next_fcu.max((tick.seq as usize).saturating_sub(10));
+        self.publish_until(t, out)?;
+        let due = (t * self.sim.scenario.lidar.rate_hz).floor() as u64;
+        // Every scan in order, each once it is due: a late one is late, not lost.
+        if self.next_scan <= due {
+            self.publish_scan(out)?;
+        }
+        Ok(())
+    }
+}
+
+impl SimStage {
+    /// Lockstep: the samples of the next scan period, then its scan.
+    fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if self.next_scan >= self.sim.scans() {
+            out.finish();
+            return Ok(());
+        }
+        let end = self.sim.scan_time(self.next_scan + 1) - 1e-6;
+        self.publish_until(end, out)?;
+        self.publish_scan(out)
+    }
+
+    fn stamp(out: &Outputs<'_>, time_s: f64) -> u64 {
+        out.epoch_ns() + (time_s * 1e9).round() as u64
+    }
+
+    /// FCU, ground-truth and GPS samples up to flight time `t`.
+    fn publish_until(&mut self, t: f64, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let upto =
+            ((t / FCU_PERIOD.as_secs_f64()).floor() as usize).min(self.sim.fcu_samples() - 1);
         while self.next_fcu <= upto {
             let i = self.next_fcu;
             let time = i as f64 * FCU_PERIOD.as_secs_f64();
@@ -115,7 +185,7 @@ impl Stage for SimStage {
             set_header(
                 out,
                 i as u64,
-                stamp(time),
+                Self::stamp(out, time),
                 FrameId::new("uav1/fcu"),
                 Pose::default(),
             );
@@ -162,7 +232,7 @@ impl Stage for SimStage {
             set_header(
                 out,
                 j as u64,
-                stamp(time),
+                Self::stamp(out, time),
                 FrameId::new("uav1/gps"),
                 Pose::default(),
             );
@@ -186,34 +256,38 @@ impl Stage for SimStage {
             )?;
             self.next_gps += 1;
         }
-        let due = (t * self.sim.scenario.lidar.rate_hz).floor() as u64;
-        // Every scan in order, each once it is due: a late one is late, not lost.
-        let scan = self.next_scan;
-        if scan <= due && scan < self.sim.scans() {
-            let points = self.worker.take(scan);
-            self.worker.request(scan + 1);
-            let start = self.sim.scan_time(scan);
-            let p = self.sim.reported_sensor_pose(start);
-            let (roll, pitch, yaw) = p.rotation.euler_angles();
-            let pose = Pose {
-                x: p.translation.x as f64,
-                y: p.translation.y as f64,
-                z: p.translation.z as f64,
-                roll: roll as f64,
-                pitch: pitch as f64,
-                yaw: yaw as f64,
-            };
-            set_header(out, scan, stamp(start), self.frame_id, pose);
-            out.header_mut().layout = CloudLayout {
-                width: self.sim.lidar.width() as u32,
-                height: self.sim.lidar.beams.beams() as u32,
-                sweep_ns: (self.sim.scenario.lidar.sweep_s() * 1e9) as u64,
-            };
-            out.send_cloud(SCAN, &points)?;
-            self.worker.recycle(points);
-            self.next_scan = scan + 1;
-        }
         Ok(())
+    }
+
+    /// The next scan, with the pose the flight controller reported at its start.
+    fn publish_scan(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let scan = self.next_scan;
+        if scan >= self.sim.scans() {
+            return Ok(());
+        }
+        let points = self.worker.take(scan);
+        self.worker.request(scan + 1);
+        let start = self.sim.scan_time(scan);
+        let p = self.sim.reported_sensor_pose(start);
+        let (roll, pitch, yaw) = p.rotation.euler_angles();
+        let pose = Pose {
+            x: p.translation.x as f64,
+            y: p.translation.y as f64,
+            z: p.translation.z as f64,
+            roll: roll as f64,
+            pitch: pitch as f64,
+            yaw: yaw as f64,
+        };
+        set_header(out, scan, Self::stamp(out, start), self.frame_id, pose);
+        out.header_mut().layout = CloudLayout {
+            width: self.sim.lidar.width() as u32,
+            height: self.sim.lidar.beams.beams() as u32,
+            sweep_ns: (self.sim.scenario.lidar.sweep_s() * 1e9) as u64,
+        };
+        let result = out.send_cloud(SCAN, &points);
+        self.worker.recycle(points);
+        self.next_scan = scan + 1;
+        result
     }
 }
 
