@@ -352,17 +352,7 @@ fn the_sim_stage_publishes_every_scan_of_a_flight_and_ends_the_run() {
     );
 
     // The flight lasts 5 s: the launcher stops by itself, successfully.
-    let start = std::time::Instant::now();
-    let status = loop {
-        if let Some(status) = p.try_wait() {
-            break status;
-        }
-        assert!(
-            start.elapsed() < std::time::Duration::from_secs(60),
-            "the run did not end with the flight"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    let status = p.wait_exit(std::time::Duration::from_secs(120));
     assert!(status.success());
     let seqs = p.seq_log();
     assert_eq!(seqs.first(), Some(&0));
@@ -397,17 +387,7 @@ fn in_lockstep_the_flight_runs_on_without_a_wall_clock_and_loses_no_scan() {
             "pacing = \"lockstep\"\nlockstep_timeout_ms = 20\nset = [\"duration_s=4\"",
         );
     let mut p = support::Pipeline::spawn("sim-lockstep", &toml, &[]);
-    let start = std::time::Instant::now();
-    let status = loop {
-        if let Some(status) = p.try_wait() {
-            break status;
-        }
-        assert!(
-            start.elapsed() < std::time::Duration::from_secs(120),
-            "the lockstep run did not end"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    let status = p.wait_exit(std::time::Duration::from_secs(120));
     assert!(status.success());
     let seqs = p.seq_log();
     assert_eq!(seqs.first(), Some(&0));

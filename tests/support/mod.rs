@@ -159,6 +159,21 @@ impl Pipeline {
             .and_then(|c| c.try_wait().ok().flatten())
     }
 
+    /// Waits for the launcher to end by itself (a stage with `ends_run` finished).
+    pub fn wait_exit(&mut self, timeout: Duration) -> ExitStatus {
+        let start = Instant::now();
+        loop {
+            if let Some(status) = self.try_wait() {
+                return status;
+            }
+            assert!(
+                start.elapsed() < timeout,
+                "the run did not end within {timeout:?}"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     /// Sends SIGINT (as Ctrl-C does) and waits for the launcher to exit.
     pub fn stop(&mut self) -> Stopped {
         let mut child = self.child.take().unwrap();
