@@ -5,6 +5,8 @@ pub mod clock;
 pub mod domain;
 pub mod io;
 pub mod msg;
+pub mod noise;
+pub mod perception;
 pub mod runtime;
 pub mod sim;
 pub mod topic;

@@ -9,7 +9,8 @@ pub mod geometry;
 pub mod gnss;
 pub mod lattice;
 pub mod lidar;
-pub mod noise;
+/// Deterministic randomness (moved to the crate root; kept here for the sim's paths).
+pub use crate::noise;
 pub mod scenario;
 pub mod scene;
 pub mod simulation;

@@ -1,4 +1,4 @@
-//! Deterministic randomness for the simulation. Two kinds: a counter-based hash for
+//! Deterministic randomness (simulation noise, RANSAC sampling). Two kinds: a counter-based hash for
 //! per-point noise (the same point gets the same noise whatever the thread count),
 //! and a small sequential generator (xoshiro256++) for the sensor error processes.
 //! Both are specified bit for bit here, so a seed means the same flight forever.

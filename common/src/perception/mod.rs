@@ -1,0 +1,9 @@
+//! The perception algorithms of the method as plain functions over slices: no IPC,
+//! no stage state. The filter, segment and icp stages wire them to topics.
+
+pub mod cluster;
+pub mod crop;
+pub mod ground;
+pub mod level;
+pub mod pca;
+pub mod voxel;

@@ -1,0 +1,184 @@
+//! Voxel-grid downsampling: every occupied cubic voxel becomes the centroid of its
+//! points (PCL's VoxelGrid). Voxel indices are 64-bit, so no extent or leaf size
+//! overflows (PCL refuses to filter when dx*dy*dz exceeds i32).
+
+use std::collections::HashMap;
+
+use crate::msg::PointXYZI;
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VoxelParams {
+    /// Edge of a voxel, m.
+    pub leaf_m: f32,
+    /// Voxels with fewer points are dropped (1 keeps all: thin tower members are
+    /// often one point per voxel).
+    pub min_points: u32,
+}
+
+impl Default for VoxelParams {
+    fn default() -> Self {
+        Self {
+            leaf_m: 0.25,
+            min_points: 1,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Acc {
+    sum: [f64; 4],
+    n: u32,
+}
+
+impl Acc {
+    fn add(&mut self, p: &PointXYZI) {
+        self.sum[0] += p.x as f64;
+        self.sum[1] += p.y as f64;
+        self.sum[2] += p.z as f64;
+        self.sum[3] += p.intensity as f64;
+        self.n += 1;
+    }
+
+    fn centroid(&self) -> PointXYZI {
+        let n = self.n as f64;
+        PointXYZI::new(
+            (self.sum[0] / n) as f32,
+            (self.sum[1] / n) as f32,
+            (self.sum[2] / n) as f32,
+            (self.sum[3] / n) as f32,
+        )
+    }
+}
+
+/// Centroids of the occupied voxels, in order of first occupation. Non-finite
+/// points are skipped; an empty input or a non-positive leaf gives an empty output.
+///
+/// ```
+/// use pylonloc_common::msg::PointXYZI;
+/// use pylonloc_common::perception::voxel::{voxel_downsample, VoxelParams};
+/// let pts = [PointXYZI::new(0.1, 0.1, 0.1, 1.0), PointXYZI::new(0.3, 0.1, 0.1, 3.0), PointXYZI::new(2.0, 0.0, 0.0, 0.0)];
+/// let out = voxel_downsample(&pts, &VoxelParams { leaf_m: 1.0, min_points: 1 });
+/// assert_eq!(out.len(), 2);
+/// assert!((out[0].x - 0.2).abs() < 1e-6 && out[0].intensity == 2.0);
+/// ```
+pub fn voxel_downsample(points: &[PointXYZI], params: &VoxelParams) -> Vec<PointXYZI> {
+    let mut out = Vec::new();
+    voxel_downsample_into(points, params, &mut out);
+    out
+}
+
+/// As [`voxel_downsample`], reusing `out`'s allocation.
+pub fn voxel_downsample_into(points: &[PointXYZI], params: &VoxelParams, out: &mut Vec<PointXYZI>) {
+    out.clear();
+    if params.leaf_m.is_nan() || params.leaf_m <= 0.0 || points.is_empty() {
+        return;
+    }
+    let inv = 1.0 / params.leaf_m as f64;
+    let index = |v: f32| (v as f64 * inv).floor() as i64;
+    let finite = || points.iter().filter(|p| p.is_finite());
+    let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
+    for p in finite() {
+        for (a, v) in [p.x, p.y, p.z].into_iter().enumerate() {
+            let k = index(v);
+            lo[a] = lo[a].min(k);
+            hi[a] = hi[a].max(k);
+        }
+    }
+    if lo[0] > hi[0] {
+        return;
+    }
+    let fits = (0..3).all(|a| (hi[a] as i128 - lo[a] as i128) < (1 << 21));
+    let mut accs: Vec<Acc> = Vec::new();
+    if fits {
+        // 21 bits per axis in one u64, into an open-addressing table: no sort, no SipHash.
+        let key = |p: &PointXYZI| {
+            let k = |v: f32, a: usize| (index(v) - lo[a]) as u64;
+            k(p.x, 0) | k(p.y, 1) << 21 | k(p.z, 2) << 42
+        };
+        let capacity = (points.len() * 2).next_power_of_two().max(16);
+        let mask = capacity - 1;
+        let mut keys = vec![u64::MAX; capacity];
+        let mut slot_of = vec![u32::MAX; capacity];
+        for p in finite() {
+            let k = key(p);
+            let mut h = (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
+            loop {
+                if keys[h] == k {
+                    accs[slot_of[h] as usize].add(p);
+                    break;
+                }
+                if keys[h] == u64::MAX {
+                    keys[h] = k;
+                    slot_of[h] = accs.len() as u32;
+                    let mut acc = Acc::default();
+                    acc.add(p);
+                    accs.push(acc);
+                    break;
+                }
+                h = (h + 1) & mask;
+            }
+        }
+    } else {
+        // Kilometres at millimetre leaves: exact 64-bit indices per axis.
+        let mut map: HashMap<[i64; 3], u32> = HashMap::new();
+        for p in finite() {
+            let k = [index(p.x), index(p.y), index(p.z)];
+            let slot = *map.entry(k).or_insert_with(|| {
+                accs.push(Acc::default());
+                (accs.len() - 1) as u32
+            });
+            accs[slot as usize].add(p);
+        }
+    }
+    out.extend(
+        accs.iter()
+            .filter(|a| a.n >= params.min_points)
+            .map(Acc::centroid),
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn huge_extents_with_small_leaves_still_filter() {
+        // PCL refuses this one (index overflow); every point is its own voxel here.
+        let pts: Vec<PointXYZI> = (0..1000)
+            .map(|i| PointXYZI::new(i as f32 * 1000.0, -(i as f32) * 500.0, 0.0, 0.0))
+            .collect();
+        let out = voxel_downsample(
+            &pts,
+            &VoxelParams {
+                leaf_m: 0.001,
+                min_points: 1,
+            },
+        );
+        assert_eq!(out.len(), 1000);
+        let merged = voxel_downsample(
+            &[pts[0], pts[0], PointXYZI::new(f32::NAN, 0.0, 0.0, 0.0)],
+            &VoxelParams {
+                leaf_m: 0.001,
+                min_points: 2,
+            },
+        );
+        assert_eq!(merged.len(), 1);
+    }
+
+    #[test]
+    fn degenerate_input_gives_empty_output() {
+        assert!(voxel_downsample(&[], &VoxelParams::default()).is_empty());
+        let nan = [PointXYZI::new(f32::NAN, 1.0, 1.0, 0.0)];
+        assert!(voxel_downsample(&nan, &VoxelParams::default()).is_empty());
+        let p = [PointXYZI::new(1.0, 1.0, 1.0, 0.0)];
+        assert!(voxel_downsample(
+            &p,
+            &VoxelParams {
+                leaf_m: 0.0,
+                min_points: 1
+            }
+        )
+        .is_empty());
+    }
+}
