@@ -27,6 +27,8 @@ const SWAP_READY_TIMEOUT: Duration = Duration::from_secs(15);
 /// A stage that ran this long without failing starts its back-off from scratch.
 const STABLE_RUN: Duration = Duration::from_secs(10);
 const POLL: Duration = Duration::from_millis(250);
+/// How long the pipeline runs on after a stage with `ends_run` finished.
+const DRAIN: Duration = Duration::from_millis(1000);
 
 enum Event {
     Exited {
@@ -226,11 +228,11 @@ impl Supervisor {
         for i in 0..self.stages.len() {
             self.start(i);
         }
-        let end = duration.map(|d| Instant::now() + d);
+        let mut end = duration.map(|d| Instant::now() + d);
         loop {
             let now = Instant::now();
             if end.is_some_and(|end| now >= end) {
-                log("duration reached");
+                log("the run is over");
                 break;
             }
             let mut wake = now + POLL;
@@ -245,10 +247,12 @@ impl Supervisor {
                 }
                 Ok(Event::Finished { stage }) if self.stages[stage].spec.ends_run => {
                     log(&format!(
-                        "`{}` finished: ending the run",
+                        "`{}` finished: ending the run once the last messages are through",
                         self.stages[stage].spec.name
                     ));
-                    break;
+                    // Downstream stages still hold the last scan: let it through.
+                    let drain = Instant::now() + DRAIN;
+                    end = Some(end.map_or(drain, |e| e.min(drain)));
                 }
                 Ok(event) => self.handle(event),
                 Err(mpsc::RecvTimeoutError::Timeout) => {}

@@ -357,7 +357,7 @@ fn the_sim_stage_publishes_every_scan_of_a_flight_and_ends_the_run() {
     let seqs = p.seq_log();
     assert_eq!(seqs.first(), Some(&0));
     support::assert_contiguous(&seqs);
-    assert!(seqs.len() >= 48, "{} scans of a 5 s flight", seqs.len());
+    assert_eq!(seqs.len(), 50, "every scan of a 5 s flight");
     let log = std::fs::read_to_string(p.path("seq.log")).unwrap();
     assert!(
         log.lines()
@@ -393,4 +393,43 @@ fn in_lockstep_the_flight_runs_on_without_a_wall_clock_and_loses_no_scan() {
     assert_eq!(seqs.first(), Some(&0));
     support::assert_contiguous(&seqs);
     assert_eq!(seqs.len(), 40, "every scan of a 4 s flight");
+}
+
+#[test]
+fn the_filter_stage_turns_simulated_scans_into_levelled_groundless_clouds() {
+    let toml = SIM_PIPELINE
+        .replace("SCENARIO", &repo("scenarios/emi.toml").display().to_string())
+        .replace("scan = \"cloud\"", "scan = \"cloud\"\nfiltered = \"cloud\"")
+        .replace("set = [\"duration_s=5\", \"lidar.columns=1024\"]", "set = [\"duration_s=3\", \"lidar.columns=1024\"]")
+        .replace(
+            "[stages.sink]\nexecutable = \"sink\"\ninputs = { in = \"scan\" }",
+            "[stages.filter]\nexecutable = \"filter\"\ninputs = { scan = \"scan\" }\noutputs = { filtered = \"filtered\" }\n\n[stages.sink]\nexecutable = \"sink\"\ninputs = { in = \"filtered\" }",
+        );
+    if !data_dir().join("ctu_aerialcore").is_dir() {
+        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
+        return;
+    }
+    let mut p = support::Pipeline::spawn("filter-stage", &toml, &[]);
+    assert!(p.wait_exit(std::time::Duration::from_secs(120)).success());
+    let log = std::fs::read_to_string(p.path("seq.log")).unwrap();
+    let rows: Vec<(u64, usize)> = log
+        .lines()
+        .map(|l| {
+            let mut f = l.split_whitespace();
+            (
+                f.next().unwrap().parse().unwrap(),
+                f.next().unwrap().parse().unwrap(),
+            )
+        })
+        .collect();
+    let seqs: Vec<u64> = rows.iter().map(|r| r.0).collect();
+    support::assert_contiguous(&seqs);
+    assert_eq!(seqs.len(), 30, "every scan of a 3 s flight");
+    // 131,072 beams in, a few thousand voxels of tower, wires and trees out.
+    for (seq, points) in rows {
+        assert!(
+            (500..30_000).contains(&points),
+            "scan {seq}: {points} points after filtering"
+        );
+    }
 }

@@ -3,6 +3,7 @@
 
 pub mod cluster;
 pub mod crop;
+pub mod filter;
 pub mod ground;
 pub mod level;
 pub mod pca;

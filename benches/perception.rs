@@ -1,0 +1,84 @@
+//! Perception steps on full simulated OS0-128 2048x128 scans of the tower scene,
+//! single-threaded: filter (crop, untilt, voxel, ground) and segment (clusters,
+//! PCA). Goals from the issue: filter <= 3.5 ms, segment <= 1.8 ms (3x PCL).
+//! `cargo bench --bench perception`.
+
+use std::path::Path;
+use std::time::Instant;
+
+use pylonloc_common::msg::PointXYZI;
+use pylonloc_common::perception::cluster::{euclidean_clusters, ClusterParams};
+use pylonloc_common::perception::filter::{filter_scan, FilterParams, FilterScratch};
+use pylonloc_common::perception::pca::pca;
+use pylonloc_common::sim::load_with_overrides;
+
+fn median_p99(mut ms: Vec<f64>) -> (f64, f64) {
+    ms.sort_by(f64::total_cmp);
+    let q = |q: f64| ms[((q * ms.len() as f64).ceil() as usize).clamp(1, ms.len()) - 1];
+    (q(0.5), q(0.99))
+}
+
+fn main() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let sim = match load_with_overrides(&root.join("scenarios/emi.toml"), &[]) {
+        Ok(sim) => sim,
+        Err(e) => {
+            println!("skipped: {e}");
+            return;
+        }
+    };
+    let n = 30u64;
+    let step = sim.scans() / n;
+    let scans: Vec<(Vec<PointXYZI>, f64, f64)> = (0..n)
+        .map(|i| {
+            let k = i * step;
+            let mut points = vec![PointXYZI::default(); sim.lidar.points_per_scan()];
+            sim.scan_into(k, &mut points);
+            let pose = sim.reported_sensor_pose(sim.scan_time(k));
+            let (roll, pitch, _) = pose.rotation.euler_angles();
+            (points, roll as f64, pitch as f64)
+        })
+        .collect();
+    let returns: usize = scans
+        .iter()
+        .map(|s| s.0.iter().filter(|p| p.is_finite()).count())
+        .sum::<usize>()
+        / scans.len();
+    // The benchmark measures one thread, as the goals are stated.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let params = FilterParams::default();
+    let mut scratch = FilterScratch::default();
+    let mut out = Vec::new();
+    let (mut filter_ms, mut segment_ms, mut kept, mut clusters_found) =
+        (Vec::new(), Vec::new(), 0, 0);
+    pool.install(|| {
+        for (points, roll, pitch) in &scans {
+            let t = Instant::now();
+            let report = filter_scan(points, *roll, *pitch, &params, &mut scratch, &mut out);
+            filter_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            kept += report.after_ground;
+            let t = Instant::now();
+            let clusters = euclidean_clusters(&out, &ClusterParams::default());
+            let shapes: Vec<_> = clusters.iter().filter_map(|c| pca(&out, c)).collect();
+            segment_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            clusters_found += shapes.len();
+        }
+    });
+    let (f50, f99) = median_p99(filter_ms);
+    let (s50, s99) = median_p99(segment_ms);
+    println!(
+        "perception on {n} emi scans (262,144 beams, {returns} returns on average, voxel 0.25 m):"
+    );
+    println!("  filter  (crop, untilt, voxel, ground): median {f50:.2} ms, p99 {f99:.2} ms; {} points kept on average", kept / n as usize);
+    println!("  segment (clusters 0.8 m, PCA):         median {s50:.2} ms, p99 {s99:.2} ms; {:.1} clusters per scan", clusters_found as f64 / n as f64);
+    let dir = root.join("target/bench");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("perception.json"),
+        format!("{{\"filter_p50_ms\":{f50:.3},\"filter_p99_ms\":{f99:.3},\"segment_p50_ms\":{s50:.3},\"segment_p99_ms\":{s99:.3},\"returns\":{returns}}}\n"),
+    )
+    .unwrap();
+}

@@ -1,0 +1,68 @@
+//! The filter step of the method, wired from its parts: body crop (sensor frame,
+//! non-finite points dropped), untilt, voxel grid, ground removal.
+
+use super::crop::{remove_body_into, BodyBox};
+use super::ground::{remove_ground_into, GroundParams};
+use super::level::untilt_in_place;
+use super::voxel::{voxel_downsample_into, VoxelParams};
+use crate::msg::PointXYZI;
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FilterParams {
+    pub body: BodyBox,
+    pub voxel: VoxelParams,
+    pub ground: GroundParams,
+    /// Skip ground removal (e.g. for a scan of a model on a table).
+    pub keep_ground: bool,
+}
+
+/// Points left after each step, for logs, `pylonloc perceive` and benchmarks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FilterReport {
+    pub input: usize,
+    pub non_finite: usize,
+    pub after_body: usize,
+    pub after_voxel: usize,
+    pub ground_planes: usize,
+    pub after_ground: usize,
+}
+
+/// Buffers reused from scan to scan.
+#[derive(Debug, Default)]
+pub struct FilterScratch {
+    cropped: Vec<PointXYZI>,
+    voxels: Vec<PointXYZI>,
+}
+
+/// Filters one scan (sensor frame, tilted by `roll`/`pitch`) into `out`, in the
+/// untilted sensor frame.
+pub fn filter_scan(
+    points: &[PointXYZI],
+    roll: f64,
+    pitch: f64,
+    params: &FilterParams,
+    scratch: &mut FilterScratch,
+    out: &mut Vec<PointXYZI>,
+) -> FilterReport {
+    let mut report = FilterReport {
+        input: points.len(),
+        ..Default::default()
+    };
+    // The body box is fixed to the sensor, so crop before levelling.
+    report.non_finite = remove_body_into(points, &params.body, &mut scratch.cropped);
+    report.after_body = scratch.cropped.len();
+    untilt_in_place(&mut scratch.cropped, roll, pitch);
+    voxel_downsample_into(&scratch.cropped, &params.voxel, &mut scratch.voxels);
+    report.after_voxel = scratch.voxels.len();
+    if params.keep_ground {
+        out.clear();
+        out.extend_from_slice(&scratch.voxels);
+    } else {
+        report.ground_planes = remove_ground_into(&scratch.voxels, &params.ground, out)
+            .planes
+            .len();
+    }
+    report.after_ground = out.len();
+    report
+}

@@ -1,0 +1,65 @@
+//! The filter stage: a raw scan in, the levelled, downsampled cloud without the
+//! UAV's body and the ground out.
+
+use std::process::ExitCode;
+
+use pylonloc_common::msg::{CloudLayout, FrameId, MsgKind, PointXYZI};
+use pylonloc_common::perception::filter::{filter_scan, FilterParams, FilterScratch};
+use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError};
+
+struct Filter {
+    params: FilterParams,
+    scratch: FilterScratch,
+    out: Vec<PointXYZI>,
+}
+
+impl Stage for Filter {
+    type Params = FilterParams;
+    const INPUTS: &'static [PortSpec] = &[PortSpec::new("scan", MsgKind::Cloud)];
+    const OUTPUTS: &'static [PortSpec] = &[PortSpec::new("filtered", MsgKind::Cloud)];
+
+    fn new(params: FilterParams) -> Result<Self, StageError> {
+        if params.voxel.leaf_m.is_nan() || params.voxel.leaf_m <= 0.0 {
+            return Err(StageError::InvalidParam {
+                key: "voxel",
+                reason: format!("leaf_m = {} must be > 0", params.voxel.leaf_m),
+            });
+        }
+        Ok(Self {
+            params,
+            scratch: FilterScratch::default(),
+            out: Vec::with_capacity(pylonloc_common::msg::CLOUD_CAPACITY),
+        })
+    }
+
+    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let points = input
+            .payload
+            .as_cloud()
+            .ok_or_else(|| StageError::BadInput("expected a cloud".into()))?;
+        let pose = input.header.pose;
+        let report = filter_scan(
+            points,
+            pose.roll,
+            pose.pitch,
+            &self.params,
+            &mut self.scratch,
+            &mut self.out,
+        );
+        if report.after_ground == 0 {
+            eprintln!(
+                "seq {}: nothing left after filtering ({report:?})",
+                input.header.seq
+            );
+        }
+        let header = out.header_mut();
+        header.layout = CloudLayout::default();
+        let frame = format!("{}_untilted", header.frame_id.as_str());
+        header.frame_id = FrameId::new(&frame);
+        out.send_cloud(0, &self.out)
+    }
+}
+
+fn main() -> ExitCode {
+    run_main::<Filter>("filter")
+}
