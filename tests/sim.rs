@@ -433,3 +433,33 @@ fn the_filter_stage_turns_simulated_scans_into_levelled_groundless_clouds() {
         );
     }
 }
+
+#[test]
+fn a_recorded_drone_flight_is_replayed_beside_the_tower_at_its_real_speeds() {
+    let track =
+        data_dir().join("ctu_slam_trajectories/bull_rock_cave/0_front/trajectory_groundtruth.txt");
+    if !track.is_file() {
+        eprintln!("skipped: {} not found (set PYLONLOC_DATA)", track.display());
+        return;
+    }
+    let sim =
+        pylonloc_common::sim::load_with_overrides(&repo("scenarios/recorded.toml"), &[]).unwrap();
+    assert!(
+        (sim.duration_s() - 120.0).abs() < 0.1,
+        "{}",
+        sim.duration_s()
+    );
+    let start = sim.truth(0.0).position;
+    assert!(
+        (start.x + 12.0).abs() < 1e-6
+            && (start.y + 8.0).abs() < 1e-6
+            && (start.z - 6.0).abs() < 1e-6
+    );
+    // The recorded mission averaged 0.65 m/s; a UAV of that kind stays under 5 m/s.
+    let speeds: Vec<f64> = (0..1200)
+        .map(|i| sim.truth(i as f64 * 0.1).velocity.norm())
+        .collect();
+    let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
+    assert!(mean > 0.1 && mean < 2.0, "mean speed {mean}");
+    assert!(speeds.iter().all(|&v| v < 5.0));
+}
