@@ -51,6 +51,14 @@ impl Acc {
     }
 }
 
+/// floor() without the libm call (small_gicp's `fast_floor`): this runs three times
+/// per point. Saturates outside the i64 range, which no real coordinate reaches.
+#[inline(always)]
+fn fast_floor(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((t as f64) > x) as i64
+}
+
 /// Centroids of the occupied voxels, in order of first occupation. Non-finite
 /// points are skipped; an empty input or a non-positive leaf gives an empty output.
 ///
@@ -75,7 +83,7 @@ pub fn voxel_downsample_into(points: &[PointXYZI], params: &VoxelParams, out: &m
         return;
     }
     let inv = 1.0 / params.leaf_m as f64;
-    let index = |v: f32| (v as f64 * inv).floor() as i64;
+    let index = |v: f32| fast_floor(v as f64 * inv);
     let finite = || points.iter().filter(|p| p.is_finite());
     let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
     for p in finite() {
