@@ -54,6 +54,7 @@ fn main() {
     let mut out = Vec::new();
     let (mut filter_ms, mut segment_ms, mut kept, mut clusters_found) =
         (Vec::new(), Vec::new(), 0, 0);
+    let mut widest = Vec::new();
     pool.install(|| {
         for (points, roll, pitch) in &scans {
             let t = Instant::now();
@@ -65,6 +66,10 @@ fn main() {
             let shapes: Vec<_> = clusters.iter().filter_map(|c| pca(&out, c)).collect();
             segment_ms.push(t.elapsed().as_secs_f64() * 1e3);
             clusters_found += shapes.len();
+            // How wide the largest cluster is: conductors can chain towers together.
+            if let Some(big) = shapes.first() {
+                widest.push((big.max[0] - big.min[0]).max(big.max[1] - big.min[1]) as f64);
+            }
         }
     });
     let (f50, f99) = median_p99(filter_ms);
@@ -74,6 +79,10 @@ fn main() {
     );
     println!("  filter  (crop, untilt, voxel, ground): median {f50:.2} ms, p99 {f99:.2} ms; {} points kept on average", kept / n as usize);
     println!("  segment (clusters 0.8 m, PCA):         median {s50:.2} ms, p99 {s99:.2} ms; {:.1} clusters per scan", clusters_found as f64 / n as f64);
+    let (w50, _) = median_p99(widest);
+    println!(
+        "  largest cluster: median horizontal extent {w50:.1} m (a Danube tower alone is 14 m)"
+    );
     let dir = root.join("target/bench");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(
