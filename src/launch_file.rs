@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use indexmap::IndexMap;
 use pylonloc_common::msg::MsgKind;
+use pylonloc_common::text_position::line_column;
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -364,13 +365,6 @@ fn parse_like(current: &toml::Value, value: &str) -> Option<toml::Value> {
             (v.type_str() == other.type_str()).then_some(v)
         }
     }
-}
-
-fn line_column(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, column)
 }
 
 /// A workspace binary name is looked up beside the running `pylonloc`, then on PATH;

@@ -9,4 +9,5 @@ pub mod noise;
 pub mod perception;
 pub mod runtime;
 pub mod sim;
+pub mod text_position;
 pub mod topic;

@@ -236,9 +236,7 @@ fn invalid(
             offset += line.len();
         }
     }
-    let before = &text[..start];
-    let line = before.matches('\n').count() + 1;
-    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    let (line, column) = crate::text_position::line_column(text, start);
     ScenarioError::Invalid {
         file: file.to_owned(),
         line,
