@@ -155,6 +155,8 @@ pub struct StageSpec {
 #[derive(Debug, Clone)]
 pub struct LaunchFile {
     pub path: PathBuf,
+    /// The file as read, for locating errors found later (preflight) and for the run's record.
+    pub text: String,
     pub pipeline: Pipeline,
     pub topics: IndexMap<String, Topic>,
     /// In start order.
@@ -307,6 +309,7 @@ impl LaunchFile {
         stages.sort_by_key(|(order, index, _)| (*order, *index));
         Ok(Self {
             path: path.to_owned(),
+            text: text.to_owned(),
             pipeline: raw.pipeline,
             topics,
             stages: stages.into_iter().map(|(_, _, s)| s).collect(),

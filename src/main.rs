@@ -181,8 +181,7 @@ fn launch(
         launch.apply_override(arg).map_err(|e| e.to_string())?;
     }
     let domain = Domain::from_env_or(&launch.pipeline.domain).map_err(|e| e.to_string())?;
-    let text = std::fs::read_to_string(&launch.path).unwrap_or_default();
-    preflight::check_stages(&launch, &text)?;
+    preflight::check_stages(&launch)?;
     let stats: Vec<String> = launch
         .stages
         .iter()
@@ -220,7 +219,7 @@ fn launch(
         out_dir.display()
     ));
     // The run's results carry the launch file they came from, overrides listed.
-    let mut used = text;
+    let mut used = launch.text.clone();
     for arg in set {
         used.push_str(&format!("# --set {arg}\n"));
     }

@@ -12,14 +12,14 @@ const CHECK_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// Runs every stage in check mode; the first failure becomes an error naming the
 /// file, line and key of the offending parameter.
-pub fn check_stages(file: &LaunchFile, text: &str) -> Result<(), String> {
+pub fn check_stages(file: &LaunchFile) -> Result<(), String> {
     for spec in &file.stages {
-        check_stage(file, text, spec)?;
+        check_stage(file, spec)?;
     }
     Ok(())
 }
 
-fn check_stage(file: &LaunchFile, text: &str, spec: &StageSpec) -> Result<(), String> {
+fn check_stage(file: &LaunchFile, spec: &StageSpec) -> Result<(), String> {
     let params = toml::to_string(&spec.params).map_err(|e| e.to_string())?;
     let mut child = Command::new(&spec.executable)
         .args(&spec.args)
@@ -87,7 +87,7 @@ fn check_stage(file: &LaunchFile, text: &str, spec: &StageSpec) -> Result<(), St
     let key = offending_key(&params, &full);
     let location = key
         .as_deref()
-        .and_then(|k| locate_param(text, &spec.name, k))
+        .and_then(|k| locate_param(&file.text, &spec.name, k))
         .map_or_else(
             || file.path.display().to_string(),
             |(l, c)| format!("{}:{l}:{c}", file.path.display()),

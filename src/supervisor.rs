@@ -632,20 +632,15 @@ impl Supervisor {
         for index in (0..self.stages.len()).rev() {
             let s = &mut self.stages[index];
             s.restart_at = None;
-            let mut alive: Vec<u32> = s
-                .current
-                .iter()
-                .chain(s.pending.as_ref().map(|p| &p.proc))
-                .map(|p| p.pid)
-                .collect();
-            alive.extend(s.retiring.iter().map(|r| r.proc.pid));
-            let generations: Vec<u32> = s
+            let procs: Vec<Proc> = s
                 .current
                 .iter()
                 .chain(s.pending.as_ref().map(|p| &p.proc))
                 .chain(s.retiring.iter().map(|r| &r.proc))
-                .map(|p| p.generation)
+                .copied()
                 .collect();
+            let alive: Vec<u32> = procs.iter().map(|p| p.pid).collect();
+            let generations: Vec<u32> = procs.iter().map(|p| p.generation).collect();
             for &pid in &alive {
                 kill(pid, libc::SIGTERM);
             }

@@ -442,6 +442,8 @@ impl LoopState<'_> {
         self.stats.published_at_last_report = self.stats.published;
         self.stats.last_report_ns = now;
         let s = &self.stats;
+        let [process_p50_us, process_p99_us] = s.process.quantiles_us([0.5, 0.99]);
+        let [latency_p50_us, latency_p99_us] = s.latency.quantiles_us([0.5, 0.99]);
         let report = StageStats {
             stage_id: self.env.id,
             pid: std::process::id(),
@@ -454,10 +456,10 @@ impl LoopState<'_> {
             last_seq: s.last_seq,
             input_hz,
             output_hz,
-            process_p50_us: s.process.quantile_us(0.5),
-            process_p99_us: s.process.quantile_us(0.99),
-            latency_p50_us: s.latency.quantile_us(0.5),
-            latency_p99_us: s.latency.quantile_us(0.99),
+            process_p50_us,
+            process_p99_us,
+            latency_p50_us,
+            latency_p99_us,
             latency_max_us: s.latency.max_us(),
             latency_samples: s.latency.len() as u64,
             final_report,

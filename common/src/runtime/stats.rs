@@ -31,14 +31,21 @@ impl Percentiles {
 
     /// The q-quantile (0..=1) by nearest rank; 0 when there are no samples.
     pub fn quantile_us(&self, q: f64) -> f64 {
+        self.quantiles_us([q])[0]
+    }
+
+    /// Several quantiles from one sort (the runtime reports p50 and p99 every second).
+    pub fn quantiles_us<const N: usize>(&self, qs: [f64; N]) -> [f64; N] {
         if self.samples_us.is_empty() {
-            return 0.0;
+            return [0.0; N];
         }
         let mut sorted = self.samples_us.clone();
         sorted.sort_unstable_by(f32::total_cmp);
-        let rank =
-            ((q.clamp(0.0, 1.0) * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
-        sorted[rank - 1] as f64
+        qs.map(|q| {
+            let rank =
+                ((q.clamp(0.0, 1.0) * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+            sorted[rank - 1] as f64
+        })
     }
 }
 
