@@ -3,10 +3,12 @@
 
 use std::path::PathBuf;
 
+use nalgebra::{Isometry3, Matrix4};
 use pylonloc_common::msg::PointXYZI;
 use pylonloc_common::noise::Rng;
 use pylonloc_common::perception::cluster::{euclidean_clusters, ClusterParams};
 use pylonloc_common::perception::ground::{fit_plane, remove_ground_into, GroundParams};
+use pylonloc_common::perception::icp::{align, xy_yaw, yaw_of, Dof, IcpParams, IcpTarget, Metric};
 use pylonloc_common::perception::pca::pca;
 use pylonloc_common::perception::voxel::{voxel_downsample, VoxelParams};
 use pylonloc_common::sim::scenario::data_dir;
@@ -149,4 +151,115 @@ fn the_real_lamp_post_is_one_vertical_cluster() {
         shape.tilt_rad.to_degrees()
     );
     assert!(shape.max[2] - shape.min[2] > 5.0, "the pole is 5.9 m tall");
+}
+
+fn cloud(rel: &str) -> Option<Vec<PointXYZI>> {
+    let path = data(rel)?;
+    let file = pylonloc_common::io::cloud_file::read(&path).unwrap();
+    Some(
+        file.points
+            .into_iter()
+            .map(|[x, y, z]| PointXYZI::new(x, y, z, 0.0))
+            .collect(),
+    )
+}
+
+fn matrix4(rel: &str) -> Option<Matrix4<f64>> {
+    let text = std::fs::read_to_string(data(rel)?).unwrap();
+    let v: Vec<f64> = text
+        .split_whitespace()
+        .map(|s| s.parse().unwrap())
+        .collect();
+    Some(Matrix4::from_row_slice(&v[..16]))
+}
+
+#[test]
+fn icp_bun0_to_bun4_reaches_pcl_s_expected_transform() {
+    let (Some(bun0), Some(bun4)) = (pcd("pcl/test/bun0.pcd"), pcd("pcl/test/bun4.pcd")) else {
+        return;
+    };
+    // PCL's test: 50 iterations, transformation epsilon 1e-8 (m², i.e. 1e-4 m),
+    // max correspondence 0.05 m, SVD estimator.
+    let target = IcpTarget::new(&bun4, 10).unwrap();
+    let r = align(
+        &bun0,
+        &target,
+        &Isometry3::identity(),
+        &IcpParams {
+            dof: Dof::Full,
+            metric: Metric::PointToPoint,
+            max_iterations: 50,
+            max_correspondence_m: 0.05,
+            translation_epsilon_m: 1e-4,
+            rotation_epsilon_rad: (1.0f64 - 1e-8).acos(),
+        },
+    );
+    let want = Matrix4::new(
+        0.8806, 0.03648, -0.4724, 0.03453, //
+        -0.02354, 0.9992, 0.03326, -0.001519, //
+        0.4732, -0.01817, 0.8808, 0.04116, //
+        0.0, 0.0, 0.0, 1.0,
+    );
+    let got = r.transform.to_homogeneous();
+    for row in 0..3 {
+        for col in 0..4 {
+            let tol = if (row, col) == (0, 1) { 1e-2 } else { 1e-3 };
+            assert!(
+                (got[(row, col)] - want[(row, col)]).abs() < tol,
+                "element ({row},{col}): {} vs PCL {}\n{got}",
+                got[(row, col)],
+                want[(row, col)]
+            );
+        }
+    }
+}
+
+#[test]
+fn xy_yaw_icp_recovers_the_small_gicp_outdoor_pair_from_perturbed_starts() {
+    let (Some(source), Some(target), Some(truth)) = (
+        cloud("small_gicp/data/source.ply"),
+        cloud("small_gicp/data/target.ply"),
+        matrix4("small_gicp/data/T_target_source.txt"),
+    ) else {
+        return;
+    };
+    let voxel = VoxelParams {
+        leaf_m: 0.25,
+        min_points: 1,
+    };
+    let (source, target) = (
+        voxel_downsample(&source, &voxel),
+        voxel_downsample(&target, &voxel),
+    );
+    let target = IcpTarget::new(&target, 10).unwrap();
+    let truth_t = truth.fixed_view::<3, 1>(0, 3).into_owned();
+    let truth_yaw = truth[(1, 0)].atan2(truth[(0, 0)]);
+    let mut rng = Rng::new(5);
+    for metric in [Metric::PointToPoint, Metric::PointToPlane] {
+        for trial in 0..4 {
+            // small_gicp's noisy guesses: up to 0.5 m and 10 deg off.
+            let (dx, dy) = (rng.uniform() - 0.5, rng.uniform() - 0.5);
+            let dyaw = (rng.uniform() * 2.0 - 1.0) * 10f64.to_radians();
+            let init = xy_yaw(truth_t.x + dx, truth_t.y + dy, 0.0, truth_yaw + dyaw);
+            let r = align(
+                &source,
+                &target,
+                &init,
+                &IcpParams {
+                    metric,
+                    ..Default::default()
+                },
+            );
+            let t = r.transform.translation.vector;
+            let (et, eyaw) = (
+                ((t.x - truth_t.x).powi(2) + (t.y - truth_t.y).powi(2)).sqrt(),
+                (yaw_of(&r.transform) - truth_yaw).abs(),
+            );
+            eprintln!(
+                "{metric:?} trial {trial}: error {et:.4} m {eyaw:.5} rad, {} iterations, fitness {:.4} m², inliers {:.2}",
+                r.iterations, r.fitness_m2, r.inlier_fraction
+            );
+            assert!(et < 0.05 && eyaw < 0.05, "{metric:?} trial {trial}");
+        }
+    }
 }

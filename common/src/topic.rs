@@ -31,16 +31,18 @@ impl Qos {
                 publisher_loaned: 1,
             },
             // Small and frequent (GPS up to 100 Hz): buffer enough for one scan period.
-            MsgKind::Odometry | MsgKind::TowerFix | MsgKind::Estimate | MsgKind::GroundTruth => {
-                Qos {
-                    max_publishers: 2,
-                    max_subscribers: 8,
-                    subscriber_buffer: 16,
-                    subscriber_borrowed: 2,
-                    history: 1,
-                    publisher_loaned: 2,
-                }
-            }
+            MsgKind::Odometry
+            | MsgKind::Candidates
+            | MsgKind::TowerFix
+            | MsgKind::Estimate
+            | MsgKind::GroundTruth => Qos {
+                max_publishers: 2,
+                max_subscribers: 8,
+                subscriber_buffer: 16,
+                subscriber_borrowed: 2,
+                history: 1,
+                publisher_loaned: 2,
+            },
             // Only the latest report matters.
             MsgKind::StageStats => Qos {
                 max_publishers: 2,

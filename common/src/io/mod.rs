@@ -1,3 +1,32 @@
-//! Point-cloud files.
+//! Point-cloud and mesh files. Every error names the file.
 
+pub mod cloud_file;
+pub mod mesh;
 pub mod pcd;
+pub mod ply;
+
+use std::path::Path;
+
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("{file}: {reason}")]
+pub struct FileError {
+    pub file: String,
+    pub reason: String,
+}
+
+impl FileError {
+    pub fn new(path: &Path, reason: impl ToString) -> Self {
+        Self {
+            file: path.display().to_string(),
+            reason: reason.to_string(),
+        }
+    }
+}
+
+/// The lower-case file extension, or "" without one.
+pub fn extension(path: &Path) -> String {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}

@@ -7,22 +7,32 @@ use pcd_rs::{DataKind, DynReader, DynRecord, DynWriter, Field, ValueKind, ViewPo
 
 use crate::msg::PointXYZI;
 
-#[derive(Debug, thiserror::Error)]
-pub enum PcdError {
-    #[error("{file}: {reason}")]
-    Invalid { file: String, reason: String },
-}
+use super::FileError;
 
-fn invalid(path: &Path, reason: impl ToString) -> PcdError {
-    PcdError::Invalid {
-        file: path.display().to_string(),
-        reason: reason.to_string(),
-    }
+fn invalid(path: &Path, reason: impl ToString) -> FileError {
+    FileError::new(path, reason)
 }
 
 /// The x, y, z of every point (NaN ones included), whatever the other fields.
-pub fn read_xyz(path: &Path) -> Result<Vec<[f32; 3]>, PcdError> {
+pub fn read_xyz(path: &Path) -> Result<Vec<[f32; 3]>, FileError> {
+    read_xyz_with_viewpoint(path).map(|(points, _)| points)
+}
+
+/// The points and the VIEWPOINT (`None` when it is the identity).
+pub fn read_xyz_with_viewpoint(
+    path: &Path,
+) -> Result<(Vec<[f32; 3]>, Option<Viewpoint>), FileError> {
     let reader = DynReader::open(path).map_err(|e| invalid(path, e))?;
+    let vp = &reader.meta().viewpoint;
+    let viewpoint = Viewpoint {
+        translation: [vp.tx, vp.ty, vp.tz],
+        rotation_wxyz: [vp.qw, vp.qx, vp.qy, vp.qz],
+    };
+    let identity = Viewpoint {
+        translation: [0.0; 3],
+        rotation_wxyz: [1.0, 0.0, 0.0, 0.0],
+    };
+    let viewpoint = (viewpoint != identity).then_some(viewpoint);
     let fields: Vec<String> = reader
         .meta()
         .field_defs
@@ -57,7 +67,7 @@ pub fn read_xyz(path: &Path) -> Result<Vec<[f32; 3]>, PcdError> {
             }
         }
     }
-    Ok(points)
+    Ok((points, viewpoint))
 }
 
 /// The sensor pose of a PCD VIEWPOINT: translation and unit quaternion (w first).
@@ -73,7 +83,7 @@ pub fn write_xyzi(
     points: &[PointXYZI],
     width: usize,
     viewpoint: Viewpoint,
-) -> Result<(), PcdError> {
+) -> Result<(), FileError> {
     if width == 0 || !points.len().is_multiple_of(width) {
         return Err(invalid(
             path,

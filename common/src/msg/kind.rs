@@ -8,6 +8,7 @@ use core::str::FromStr;
 pub enum MsgKind {
     Cloud,
     Odometry,
+    Candidates,
     TowerFix,
     Estimate,
     GroundTruth,
@@ -15,8 +16,9 @@ pub enum MsgKind {
 }
 
 impl MsgKind {
-    pub const ALL: [MsgKind; 6] = [
+    pub const ALL: [MsgKind; 7] = [
         MsgKind::Cloud,
+        MsgKind::Candidates,
         MsgKind::Odometry,
         MsgKind::TowerFix,
         MsgKind::Estimate,
@@ -28,6 +30,7 @@ impl MsgKind {
         match self {
             MsgKind::Cloud => "cloud",
             MsgKind::Odometry => "odometry",
+            MsgKind::Candidates => "candidates",
             MsgKind::TowerFix => "tower_fix",
             MsgKind::Estimate => "estimate",
             MsgKind::GroundTruth => "ground_truth",
@@ -41,6 +44,7 @@ impl MsgKind {
         match self {
             MsgKind::Cloud => super::CLOUD_CAPACITY * size_of::<super::PointXYZI>(),
             MsgKind::Odometry => size_of::<super::Odometry>(),
+            MsgKind::Candidates => size_of::<super::Candidates>(),
             MsgKind::TowerFix => size_of::<super::TowerFix>(),
             MsgKind::Estimate => size_of::<super::Estimate>(),
             MsgKind::GroundTruth => size_of::<super::GroundTruth>(),

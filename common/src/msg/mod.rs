@@ -1,6 +1,7 @@
 //! Every message that crosses a process boundary. iceoryx2 matches types by their
 //! `type_name`, so all of them live here, in the one crate every stage links.
 
+mod candidates;
 mod estimate;
 mod frame_id;
 mod ground_truth;
@@ -11,6 +12,7 @@ mod point;
 mod stage_stats;
 mod tower_fix;
 
+pub use candidates::{Candidate, Candidates, Verdict, MAX_CANDIDATES};
 pub use estimate::Estimate;
 pub use frame_id::FrameId;
 pub use ground_truth::GroundTruth;

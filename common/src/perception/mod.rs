@@ -5,6 +5,7 @@ pub mod cluster;
 pub mod crop;
 pub mod filter;
 pub mod ground;
+pub mod icp;
 pub mod level;
 pub mod pca;
 pub mod voxel;

@@ -9,7 +9,7 @@ use super::services::{pubsub_factory, service_name, Ipc};
 use super::stage::Payload;
 use super::RuntimeError;
 use crate::msg::{
-    Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
+    Candidates, Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
     CLOUD_CAPACITY,
 };
 use crate::topic::Qos;
@@ -17,6 +17,7 @@ use crate::topic::Qos;
 pub(crate) enum InPort {
     Cloud(Subscriber<Ipc, [PointXYZI], Header>),
     Odometry(Subscriber<Ipc, Odometry, Header>),
+    Candidates(Subscriber<Ipc, Candidates, Header>),
     TowerFix(Subscriber<Ipc, TowerFix, Header>),
     Estimate(Subscriber<Ipc, Estimate, Header>),
     GroundTruth(Subscriber<Ipc, GroundTruth, Header>),
@@ -26,6 +27,7 @@ pub(crate) enum InPort {
 pub(crate) enum OutPort {
     Cloud(Publisher<Ipc, [PointXYZI], Header>),
     Odometry(Publisher<Ipc, Odometry, Header>),
+    Candidates(Publisher<Ipc, Candidates, Header>),
     TowerFix(Publisher<Ipc, TowerFix, Header>),
     Estimate(Publisher<Ipc, Estimate, Header>),
     GroundTruth(Publisher<Ipc, GroundTruth, Header>),
@@ -75,6 +77,9 @@ impl InPort {
                     MsgKind::Odometry => {
                         InPort::Odometry(subscriber!(node, name, Odometry, kind, $how))
                     }
+                    MsgKind::Candidates => {
+                        InPort::Candidates(subscriber!(node, name, Candidates, kind, $how))
+                    }
                     MsgKind::TowerFix => {
                         InPort::TowerFix(subscriber!(node, name, TowerFix, kind, $how))
                     }
@@ -116,6 +121,7 @@ impl InPort {
         Ok(match self {
             InPort::Cloud(s) => take!(s, Cloud, payload),
             InPort::Odometry(s) => take!(s, Odometry, payload),
+            InPort::Candidates(s) => take!(s, Candidates, payload),
             InPort::TowerFix(s) => take!(s, TowerFix, payload),
             InPort::Estimate(s) => take!(s, Estimate, payload),
             InPort::GroundTruth(s) => take!(s, GroundTruth, payload),
@@ -140,6 +146,7 @@ impl OutPort {
                 )
             }
             MsgKind::Odometry => OutPort::Odometry(publisher!(node, name, Odometry, kind)),
+            MsgKind::Candidates => OutPort::Candidates(publisher!(node, name, Candidates, kind)),
             MsgKind::TowerFix => OutPort::TowerFix(publisher!(node, name, TowerFix, kind)),
             MsgKind::Estimate => OutPort::Estimate(publisher!(node, name, Estimate, kind)),
             MsgKind::GroundTruth => OutPort::GroundTruth(publisher!(node, name, GroundTruth, kind)),
@@ -151,6 +158,7 @@ impl OutPort {
         match self {
             OutPort::Cloud(_) => MsgKind::Cloud,
             OutPort::Odometry(_) => MsgKind::Odometry,
+            OutPort::Candidates(_) => MsgKind::Candidates,
             OutPort::TowerFix(_) => MsgKind::TowerFix,
             OutPort::Estimate(_) => MsgKind::Estimate,
             OutPort::GroundTruth(_) => MsgKind::GroundTruth,
@@ -209,6 +217,7 @@ impl OutPort {
         }
         match (self, value) {
             (OutPort::Odometry(p), FixedValue::Odometry(v)) => send!(p, v),
+            (OutPort::Candidates(p), FixedValue::Candidates(v)) => send!(p, v),
             (OutPort::TowerFix(p), FixedValue::TowerFix(v)) => send!(p, v),
             (OutPort::Estimate(p), FixedValue::Estimate(v)) => send!(p, v),
             (OutPort::GroundTruth(p), FixedValue::GroundTruth(v)) => send!(p, v),
@@ -224,6 +233,7 @@ impl OutPort {
 #[derive(Debug, Clone, Copy)]
 pub enum FixedValue {
     Odometry(Odometry),
+    Candidates(Candidates),
     TowerFix(TowerFix),
     Estimate(Estimate),
     GroundTruth(GroundTruth),
@@ -247,6 +257,7 @@ macro_rules! fixed_message {
     };
 }
 fixed_message!(Odometry);
+fixed_message!(Candidates);
 fixed_message!(TowerFix);
 fixed_message!(Estimate);
 fixed_message!(GroundTruth);

@@ -9,7 +9,7 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use super::RuntimeError;
 use crate::msg::{
-    Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
+    Candidates, Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
 };
 use crate::topic::Qos;
 
@@ -56,6 +56,7 @@ pub(crate) use pubsub_factory;
 pub enum TopicFactory {
     Cloud(publish_subscribe::PortFactory<Ipc, [PointXYZI], Header>),
     Odometry(publish_subscribe::PortFactory<Ipc, Odometry, Header>),
+    Candidates(publish_subscribe::PortFactory<Ipc, Candidates, Header>),
     TowerFix(publish_subscribe::PortFactory<Ipc, TowerFix, Header>),
     Estimate(publish_subscribe::PortFactory<Ipc, Estimate, Header>),
     GroundTruth(publish_subscribe::PortFactory<Ipc, GroundTruth, Header>),
@@ -72,6 +73,9 @@ pub fn create_topic(
     let factory = match kind {
         MsgKind::Cloud => TopicFactory::Cloud(pubsub_factory!(node, name, qos, [PointXYZI])),
         MsgKind::Odometry => TopicFactory::Odometry(pubsub_factory!(node, name, qos, Odometry)),
+        MsgKind::Candidates => {
+            TopicFactory::Candidates(pubsub_factory!(node, name, qos, Candidates))
+        }
         MsgKind::TowerFix => TopicFactory::TowerFix(pubsub_factory!(node, name, qos, TowerFix)),
         MsgKind::Estimate => TopicFactory::Estimate(pubsub_factory!(node, name, qos, Estimate)),
         MsgKind::GroundTruth => {

@@ -4,7 +4,7 @@ use serde::de::DeserializeOwned;
 
 use super::{Outputs, StageError};
 use crate::msg::{
-    Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
+    Candidates, Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
 };
 
 /// A named input or output of a stage and what it carries. The launch file maps
@@ -93,6 +93,7 @@ pub struct Input<'a> {
 pub enum Payload<'a> {
     Cloud(&'a [PointXYZI]),
     Odometry(&'a Odometry),
+    Candidates(&'a Candidates),
     TowerFix(&'a TowerFix),
     Estimate(&'a Estimate),
     GroundTruth(&'a GroundTruth),
@@ -104,6 +105,7 @@ impl<'a> Payload<'a> {
         match self {
             Payload::Cloud(_) => MsgKind::Cloud,
             Payload::Odometry(_) => MsgKind::Odometry,
+            Payload::Candidates(_) => MsgKind::Candidates,
             Payload::TowerFix(_) => MsgKind::TowerFix,
             Payload::Estimate(_) => MsgKind::Estimate,
             Payload::GroundTruth(_) => MsgKind::GroundTruth,

@@ -1,0 +1,507 @@
+//! Iterative closest point, constrained to the degrees of freedom a levelled UAV
+//! needs: x, y, yaw (the method's), x, y, z, yaw, or all six for experiments.
+//! Correspondences are nearest neighbours in 3D within a radius (an xy-only search
+//! mixes the members stacked on a lattice tower). The point-to-point step is
+//! closed-form (2D Kabsch for yaw, Umeyama/SVD for 6 DOF); point-to-plane is a
+//! Gauss-Newton step weighted by each target point's local structure.
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{
+    DMatrix, DVector, Isometry3, Matrix3, Matrix3x6, Matrix6, Point3, Rotation3, Translation3,
+    UnitQuaternion, Vector3, Vector6,
+};
+
+use crate::msg::PointXYZI;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Dof {
+    /// x, y and yaw (z, roll and pitch stay at the initial guess).
+    XyYaw,
+    /// x, y, z and yaw.
+    XyzYaw,
+    /// Full rigid transform.
+    Full,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Metric {
+    PointToPoint,
+    PointToPlane,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IcpParams {
+    pub dof: Dof,
+    pub metric: Metric,
+    pub max_iterations: u32,
+    /// Correspondences farther apart than this are not used, m.
+    pub max_correspondence_m: f32,
+    /// Converged when one iteration moves less than this, m ...
+    pub translation_epsilon_m: f64,
+    /// ... and turns less than this, rad.
+    pub rotation_epsilon_rad: f64,
+}
+
+impl Default for IcpParams {
+    fn default() -> Self {
+        Self {
+            dof: Dof::XyYaw,
+            metric: Metric::PointToPoint,
+            max_iterations: 50,
+            max_correspondence_m: 1.0,
+            translation_epsilon_m: 1e-4,
+            rotation_epsilon_rad: 1e-4,
+        }
+    }
+}
+
+impl IcpParams {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.max_correspondence_m.is_nan() || self.max_correspondence_m <= 0.0 {
+            return Err(format!(
+                "max_correspondence_m = {} must be > 0",
+                self.max_correspondence_m
+            ));
+        }
+        if self.max_iterations == 0 {
+            return Err("max_iterations must be >= 1".into());
+        }
+        if self.translation_epsilon_m.is_nan()
+            || self.rotation_epsilon_rad.is_nan()
+            || self.translation_epsilon_m < 0.0
+            || self.rotation_epsilon_rad < 0.0
+        {
+            return Err("translation_epsilon_m and rotation_epsilon_rad must be >= 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// The cloud aligned to: a k-d tree and, per point, a weight matrix from its local
+/// shape (the plane normal for surfaces, the two directions across a thin member).
+pub struct IcpTarget {
+    points: Vec<[f32; 3]>,
+    tree: ImmutableKdTree<f32, 3>,
+    weights: Vec<Matrix3<f64>>,
+}
+
+/// Share of the cross-directions kept in a weight matrix, so that no direction is
+/// entirely free and the normal equations stay regular.
+const WEIGHT_FLOOR: f64 = 0.05;
+
+impl IcpTarget {
+    /// `None` for an empty cloud or one with non-finite points.
+    pub fn new(points: &[PointXYZI], neighbours: usize) -> Option<Self> {
+        if points.is_empty() || points.iter().any(|p| !p.is_finite()) {
+            return None;
+        }
+        let points: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&points).ok()?;
+        let k = std::num::NonZero::new(neighbours.clamp(3, points.len().max(3)))?;
+        let weights = points
+            .iter()
+            .map(|q| {
+                let nb = tree
+                    .query(q)
+                    .nearest_n::<SquaredEuclidean<f32>>(k)
+                    .execute();
+                local_weight(nb.iter().map(|n| points[n.item as usize]))
+            })
+            .collect();
+        Some(Self {
+            points,
+            tree,
+            weights,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Nearest target point of `p` within `r2` (squared), as (index, squared distance).
+    fn nearest(&self, p: &[f32; 3], r2: f32) -> Option<(usize, f32)> {
+        let nn = self
+            .tree
+            .query(p)
+            .nearest_one::<SquaredEuclidean<f32>>()
+            .execute();
+        (nn.distance <= r2).then_some((nn.item as usize, nn.distance))
+    }
+}
+
+/// Weight of a residual at a point whose neighbourhood is `nb`: a plane constrains
+/// its normal, a line (a thin member) the two directions across it.
+fn local_weight(nb: impl Iterator<Item = [f32; 3]>) -> Matrix3<f64> {
+    let pts: Vec<Vector3<f64>> = nb
+        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
+    let n = pts.len() as f64;
+    let mean = pts.iter().sum::<Vector3<f64>>() / n;
+    let cov = pts
+        .iter()
+        .map(|p| (p - mean) * (p - mean).transpose())
+        .sum::<Matrix3<f64>>()
+        / n;
+    let eig = cov.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let l = order.map(|i| eig.eigenvalues[i].max(0.0));
+    let e = order.map(|i| eig.eigenvectors.column(i).into_owned());
+    let proj = |v: &Vector3<f64>| v * v.transpose();
+    if l[0] <= 0.0 {
+        Matrix3::identity()
+    } else if l[1] < 0.1 * l[0] {
+        // Line-like: free along the member, constrained across it.
+        proj(&e[1]) + proj(&e[2]) + WEIGHT_FLOOR * proj(&e[0])
+    } else {
+        proj(&e[2]) + WEIGHT_FLOOR * (proj(&e[0]) + proj(&e[1]))
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IcpResult {
+    /// Maps source points onto the target.
+    pub transform: Isometry3<f64>,
+    pub iterations: u32,
+    /// The last step was below both epsilons (reaching max_iterations is not).
+    pub converged: bool,
+    /// Mean squared distance of the inlier correspondences, m² (PCL's fitness score
+    /// restricted to the correspondence radius).
+    pub fitness_m2: f64,
+    pub inliers: usize,
+    /// Inliers over source points.
+    pub inlier_fraction: f64,
+    /// Information (inverse covariance up to the residual variance) of x, y, yaw of
+    /// a left perturbation of `transform`, from the target's local structure.
+    pub information_xy_yaw: Matrix3<f64>,
+}
+
+/// Aligns `source` to `target` starting from `init`.
+pub fn align(
+    source: &[PointXYZI],
+    target: &IcpTarget,
+    init: &Isometry3<f64>,
+    params: &IcpParams,
+) -> IcpResult {
+    let r2 = params.max_correspondence_m * params.max_correspondence_m;
+    let src: Vec<Vector3<f64>> = source
+        .iter()
+        .filter(|p| p.is_finite())
+        .map(|p| Vector3::new(p.x as f64, p.y as f64, p.z as f64))
+        .collect();
+    let mut transform = *init;
+    let mut pairs: Vec<(Vector3<f64>, usize)> = Vec::with_capacity(src.len());
+    let mut iterations = 0;
+    let mut converged = false;
+    while iterations < params.max_iterations {
+        iterations += 1;
+        correspondences(&src, target, &transform, r2, &mut pairs);
+        let step = match (params.metric, params.dof) {
+            (Metric::PointToPoint, Dof::Full) => umeyama_step(&pairs, target),
+            (Metric::PointToPoint, dof) => kabsch_2d_step(&pairs, target, dof == Dof::XyzYaw),
+            (Metric::PointToPlane, dof) => gauss_newton_step(&pairs, target, dof),
+        };
+        let Some(step) = step else { break };
+        transform = step * transform;
+        if step.translation.vector.norm() < params.translation_epsilon_m
+            && step.rotation.angle() < params.rotation_epsilon_rad
+        {
+            converged = true;
+            break;
+        }
+    }
+    correspondences(&src, target, &transform, r2, &mut pairs);
+    let sq: f64 = pairs
+        .iter()
+        .map(|(p, j)| (p - target_point(target, *j)).norm_squared())
+        .sum();
+    let inliers = pairs.len();
+    let (h, _) = normal_equations(&pairs, target);
+    let idx = free(Dof::XyYaw);
+    let information = Matrix3::from_fn(|r, c| h[(idx[r], idx[c])]);
+    IcpResult {
+        transform,
+        iterations,
+        converged,
+        fitness_m2: if inliers > 0 {
+            sq / inliers as f64
+        } else {
+            f64::MAX
+        },
+        inliers,
+        inlier_fraction: if src.is_empty() {
+            0.0
+        } else {
+            inliers as f64 / src.len() as f64
+        },
+        information_xy_yaw: information,
+    }
+}
+
+fn target_point(target: &IcpTarget, j: usize) -> Vector3<f64> {
+    let q = target.points[j];
+    Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64)
+}
+
+/// Transformed source points paired with their nearest target point within the radius.
+fn correspondences(
+    src: &[Vector3<f64>],
+    target: &IcpTarget,
+    transform: &Isometry3<f64>,
+    r2: f32,
+    pairs: &mut Vec<(Vector3<f64>, usize)>,
+) {
+    pairs.clear();
+    for s in src {
+        let p = transform * Point3::from(*s);
+        if let Some((j, _)) = target.nearest(&[p.x as f32, p.y as f32, p.z as f32], r2) {
+            pairs.push((p.coords, j));
+        }
+    }
+}
+
+/// Closed-form x, y, yaw step (PCL's TransformationEstimation2D), with the mean z
+/// offset too when `with_z`.
+fn kabsch_2d_step(
+    pairs: &[(Vector3<f64>, usize)],
+    target: &IcpTarget,
+    with_z: bool,
+) -> Option<Isometry3<f64>> {
+    if pairs.len() < 3 {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let (mut ps, mut qs) = (Vector3::zeros(), Vector3::zeros());
+    for (p, j) in pairs {
+        ps += p;
+        qs += target_point(target, *j);
+    }
+    let (pm, qm) = (ps / n, qs / n);
+    let (mut sxx, mut syy, mut sxy, mut syx) = (0.0, 0.0, 0.0, 0.0);
+    for (p, j) in pairs {
+        let (a, b) = (p - pm, target_point(target, *j) - qm);
+        sxx += a.x * b.x;
+        syy += a.y * b.y;
+        sxy += a.x * b.y;
+        syx += a.y * b.x;
+    }
+    let theta = (sxy - syx).atan2(sxx + syy);
+    let (s, c) = theta.sin_cos();
+    let t = Vector3::new(
+        qm.x - (c * pm.x - s * pm.y),
+        qm.y - (s * pm.x + c * pm.y),
+        if with_z { qm.z - pm.z } else { 0.0 },
+    );
+    Some(Isometry3::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta),
+    ))
+}
+
+/// Closed-form rigid step (Umeyama 1991 without scale; PCL's TransformationEstimationSVD).
+fn umeyama_step(pairs: &[(Vector3<f64>, usize)], target: &IcpTarget) -> Option<Isometry3<f64>> {
+    if pairs.len() < 3 {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let (mut ps, mut qs) = (Vector3::zeros(), Vector3::zeros());
+    for (p, j) in pairs {
+        ps += p;
+        qs += target_point(target, *j);
+    }
+    let (pm, qm) = (ps / n, qs / n);
+    let mut h = Matrix3::zeros();
+    for (p, j) in pairs {
+        h += (p - pm) * (target_point(target, *j) - qm).transpose();
+    }
+    let svd = h.svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    let mut r = v_t.transpose() * u.transpose();
+    if r.determinant() < 0.0 {
+        let mut v = v_t.transpose();
+        v.column_mut(2).neg_mut();
+        r = v * u.transpose();
+    }
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    let t = qm - rot * pm;
+    Some(Isometry3::from_parts(Translation3::from(t), rot))
+}
+
+/// d(point)/d(tx, ty, tz, rx, ry, rz) of a left perturbation (translation, then a
+/// small rotation about the origin).
+fn jacobian(p: &Vector3<f64>) -> Matrix3x6<f64> {
+    Matrix3x6::new(
+        1.0, 0.0, 0.0, 0.0, p.z, -p.y, //
+        0.0, 1.0, 0.0, -p.z, 0.0, p.x, //
+        0.0, 0.0, 1.0, p.y, -p.x, 0.0,
+    )
+}
+
+/// Indices of the free parameters among (tx, ty, tz, rx, ry, rz).
+fn free(dof: Dof) -> &'static [usize] {
+    match dof {
+        Dof::XyYaw => &[0, 1, 5],
+        Dof::XyzYaw => &[0, 1, 2, 5],
+        Dof::Full => &[0, 1, 2, 3, 4, 5],
+    }
+}
+
+/// The structure-weighted normal equations over all six parameters.
+fn normal_equations(
+    pairs: &[(Vector3<f64>, usize)],
+    target: &IcpTarget,
+) -> (Matrix6<f64>, Vector6<f64>) {
+    let mut h = Matrix6::zeros();
+    let mut g = Vector6::zeros();
+    for (p, j) in pairs {
+        let jac = jacobian(p);
+        let jtw = jac.transpose() * target.weights[*j];
+        h += jtw * jac;
+        g += jtw * (p - target_point(target, *j));
+    }
+    (h, g)
+}
+
+/// One Gauss-Newton step of the structure-weighted point-to-plane cost.
+fn gauss_newton_step(
+    pairs: &[(Vector3<f64>, usize)],
+    target: &IcpTarget,
+    dof: Dof,
+) -> Option<Isometry3<f64>> {
+    let idx = free(dof);
+    if pairs.len() < idx.len() {
+        return None;
+    }
+    let (h, g) = normal_equations(pairs, target);
+    let hs = DMatrix::from_fn(idx.len(), idx.len(), |r, c| h[(idx[r], idx[c])]);
+    let gs = DVector::from_fn(idx.len(), |r, _| -g[idx[r]]);
+    let solved = hs.cholesky()?.solve(&gs);
+    let mut delta = Vector6::zeros();
+    for (k, &i) in idx.iter().enumerate() {
+        delta[i] = solved[k];
+    }
+    Some(Isometry3::from_parts(
+        Translation3::new(delta[0], delta[1], delta[2]),
+        UnitQuaternion::from_scaled_axis(Vector3::new(delta[3], delta[4], delta[5])),
+    ))
+}
+
+/// Rotation about z by `yaw` and a translation: the pose of a levelled frame.
+pub fn xy_yaw(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    )
+}
+
+/// The yaw of a (nearly levelled) transform, rad.
+pub fn yaw_of(t: &Isometry3<f64>) -> f64 {
+    t.rotation.euler_angles().2
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two walls and a post, sampled at random: enough structure for x, y and yaw.
+    fn scene() -> Vec<PointXYZI> {
+        let mut rng = crate::noise::Rng::new(3);
+        let mut pts = Vec::new();
+        for _ in 0..400 {
+            let (a, z) = (rng.uniform() as f32 * 4.0, rng.uniform() as f32 * 2.0);
+            pts.push(PointXYZI::new(a, 0.0, z, 0.0));
+            pts.push(PointXYZI::new(0.0, a * 0.7, z, 0.0));
+            let phi = rng.uniform() as f32 * std::f32::consts::TAU;
+            pts.push(PointXYZI::new(
+                2.0 + 0.2 * phi.cos(),
+                1.5 + 0.2 * phi.sin(),
+                z,
+                0.0,
+            ));
+        }
+        pts
+    }
+
+    fn moved(points: &[PointXYZI], t: &Isometry3<f64>) -> Vec<PointXYZI> {
+        points
+            .iter()
+            .map(|p| {
+                let q = t * Point3::new(p.x as f64, p.y as f64, p.z as f64);
+                PointXYZI::new(q.x as f32, q.y as f32, q.z as f32, 0.0)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_mode_recovers_a_small_xy_yaw_offset() {
+        let target_pts = scene();
+        let target = IcpTarget::new(&target_pts, 10).unwrap();
+        let truth = xy_yaw(0.2, -0.15, 0.0, 0.06);
+        let source = moved(&target_pts, &truth.inverse());
+        for metric in [Metric::PointToPoint, Metric::PointToPlane] {
+            for dof in [Dof::XyYaw, Dof::XyzYaw, Dof::Full] {
+                let r = align(
+                    &source,
+                    &target,
+                    &Isometry3::identity(),
+                    &IcpParams {
+                        dof,
+                        metric,
+                        ..Default::default()
+                    },
+                );
+                let err = r.transform.inverse() * truth;
+                assert!(
+                    err.translation.vector.norm() < 1e-3 && err.rotation.angle() < 1e-3,
+                    "{metric:?} {dof:?}: {err:?}"
+                );
+                assert!(r.converged && r.fitness_m2 < 1e-6 && r.inlier_fraction > 0.99);
+            }
+        }
+    }
+
+    #[test]
+    fn xy_yaw_mode_keeps_z_where_it_started() {
+        let target_pts = scene();
+        let target = IcpTarget::new(&target_pts, 10).unwrap();
+        let source = moved(&target_pts, &xy_yaw(0.1, 0.1, 0.3, 0.0));
+        let r = align(
+            &source,
+            &target,
+            &Isometry3::identity(),
+            &IcpParams::default(),
+        );
+        assert_eq!(r.transform.translation.z, 0.0);
+    }
+
+    #[test]
+    fn a_wall_alone_leaves_its_direction_unconstrained_in_the_information() {
+        let wall: Vec<PointXYZI> = (0..400)
+            .map(|i| PointXYZI::new((i % 40) as f32 * 0.1, 0.0, (i / 40) as f32 * 0.2, 0.0))
+            .collect();
+        let target = IcpTarget::new(&wall, 10).unwrap();
+        let r = align(
+            &wall,
+            &target,
+            &Isometry3::identity(),
+            &IcpParams::default(),
+        );
+        // Across the wall (y) is constrained far better than along it (x).
+        let info = r.information_xy_yaw;
+        assert!(info[(1, 1)] > 10.0 * info[(0, 0)], "{info}");
+    }
+
+    #[test]
+    fn no_target_from_nothing_or_nan() {
+        assert!(IcpTarget::new(&[], 10).is_none());
+        assert!(IcpTarget::new(&[PointXYZI::new(f32::NAN, 0.0, 0.0, 0.0)], 10).is_none());
+    }
+}
