@@ -268,46 +268,12 @@ fn correspondences(
     }
 }
 
-/// Closed-form x, y, yaw step (PCL's TransformationEstimation2D), with the mean z
-/// offset too when `with_z`.
-fn kabsch_2d_step(
+/// Centroids of the paired source and target points and their cross-covariance
+/// H = sum (p - p_mean)(q - q_mean)^T; `None` below three pairs.
+fn cross_covariance(
     pairs: &[(Vector3<f64>, usize)],
     target: &IcpTarget,
-    with_z: bool,
-) -> Option<Isometry3<f64>> {
-    if pairs.len() < 3 {
-        return None;
-    }
-    let n = pairs.len() as f64;
-    let (mut ps, mut qs) = (Vector3::zeros(), Vector3::zeros());
-    for (p, j) in pairs {
-        ps += p;
-        qs += target_point(target, *j);
-    }
-    let (pm, qm) = (ps / n, qs / n);
-    let (mut sxx, mut syy, mut sxy, mut syx) = (0.0, 0.0, 0.0, 0.0);
-    for (p, j) in pairs {
-        let (a, b) = (p - pm, target_point(target, *j) - qm);
-        sxx += a.x * b.x;
-        syy += a.y * b.y;
-        sxy += a.x * b.y;
-        syx += a.y * b.x;
-    }
-    let theta = (sxy - syx).atan2(sxx + syy);
-    let (s, c) = theta.sin_cos();
-    let t = Vector3::new(
-        qm.x - (c * pm.x - s * pm.y),
-        qm.y - (s * pm.x + c * pm.y),
-        if with_z { qm.z - pm.z } else { 0.0 },
-    );
-    Some(Isometry3::from_parts(
-        Translation3::from(t),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta),
-    ))
-}
-
-/// Closed-form rigid step (Umeyama 1991 without scale; PCL's TransformationEstimationSVD).
-fn umeyama_step(pairs: &[(Vector3<f64>, usize)], target: &IcpTarget) -> Option<Isometry3<f64>> {
+) -> Option<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)> {
     if pairs.len() < 3 {
         return None;
     }
@@ -322,6 +288,33 @@ fn umeyama_step(pairs: &[(Vector3<f64>, usize)], target: &IcpTarget) -> Option<I
     for (p, j) in pairs {
         h += (p - pm) * (target_point(target, *j) - qm).transpose();
     }
+    Some((pm, qm, h))
+}
+
+/// Closed-form x, y, yaw step (PCL's TransformationEstimation2D), with the mean z
+/// offset too when `with_z`.
+fn kabsch_2d_step(
+    pairs: &[(Vector3<f64>, usize)],
+    target: &IcpTarget,
+    with_z: bool,
+) -> Option<Isometry3<f64>> {
+    let (pm, qm, h) = cross_covariance(pairs, target)?;
+    let theta = (h[(0, 1)] - h[(1, 0)]).atan2(h[(0, 0)] + h[(1, 1)]);
+    let (s, c) = theta.sin_cos();
+    let t = Vector3::new(
+        qm.x - (c * pm.x - s * pm.y),
+        qm.y - (s * pm.x + c * pm.y),
+        if with_z { qm.z - pm.z } else { 0.0 },
+    );
+    Some(Isometry3::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta),
+    ))
+}
+
+/// Closed-form rigid step (Umeyama 1991 without scale; PCL's TransformationEstimationSVD).
+fn umeyama_step(pairs: &[(Vector3<f64>, usize)], target: &IcpTarget) -> Option<Isometry3<f64>> {
+    let (pm, qm, h) = cross_covariance(pairs, target)?;
     let svd = h.svd(true, true);
     let (u, v_t) = (svd.u?, svd.v_t?);
     let mut r = v_t.transpose() * u.transpose();
