@@ -1,15 +1,16 @@
 //! Perception steps on full simulated OS0-128 2048x128 scans of the tower scene,
-//! single-threaded: filter (crop, untilt, voxel, ground) and segment (clusters,
-//! PCA). Goals from the issue: filter <= 3.5 ms, segment <= 1.8 ms (3x PCL).
+//! single-threaded: filter (crop, untilt, voxel, ground), segment (clusters, PCA)
+//! and icp. Goals from the issue: filter <= 3.5 ms, segment <= 1.8 ms, icp <= 5 ms.
 //! `cargo bench --bench perception`.
 
 use std::path::Path;
 use std::time::Instant;
 
-use pylonloc_common::msg::PointXYZI;
-use pylonloc_common::perception::cluster::{euclidean_clusters, ClusterParams};
+use pylonloc_common::msg::{Candidates, PointXYZI, Pose};
 use pylonloc_common::perception::filter::{filter_scan, FilterParams, FilterScratch};
-use pylonloc_common::perception::pca::pca;
+use pylonloc_common::perception::segment::{pack, segment, SegmentParams};
+use pylonloc_common::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
+use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::sim::load_with_overrides;
 
 fn median_p99(mut ms: Vec<f64>) -> (f64, f64) {
@@ -29,14 +30,23 @@ fn main() {
     };
     let n = 30u64;
     let step = sim.scans() / n;
-    let scans: Vec<(Vec<PointXYZI>, f64, f64)> = (0..n)
+    let scans: Vec<(Vec<PointXYZI>, f64, f64, u64, Pose)> = (0..n)
         .map(|i| {
             let k = i * step;
             let mut points = vec![PointXYZI::default(); sim.lidar.points_per_scan()];
             sim.scan_into(k, &mut points);
             let pose = sim.reported_sensor_pose(sim.scan_time(k));
-            let (roll, pitch, _) = pose.rotation.euler_angles();
-            (points, roll as f64, pitch as f64)
+            let (roll, pitch, yaw) = pose.rotation.euler_angles();
+            let t = pose.translation.vector;
+            let prior = Pose {
+                x: t.x as f64,
+                y: t.y as f64,
+                z: t.z as f64,
+                roll: roll as f64,
+                pitch: pitch as f64,
+                yaw: yaw as f64,
+            };
+            (points, roll as f64, pitch as f64, k, prior)
         })
         .collect();
     let returns: usize = scans
@@ -55,30 +65,44 @@ fn main() {
     let (mut filter_ms, mut segment_ms, mut kept, mut clusters_found) =
         (Vec::new(), Vec::new(), 0, 0);
     let mut widest = Vec::new();
+    let mut localizer = TowerLocalizer::new(
+        TowerMap::load(&root.join("scenarios/emi.toml")).expect("the emi tower map"),
+        LocalizerParams::default(),
+    );
+    let (mut candidates, mut clusters) = (Candidates::default(), Vec::new());
+    let (mut icp_ms, mut fixes) = (Vec::new(), 0);
     pool.install(|| {
-        for (points, roll, pitch) in &scans {
+        for (points, roll, pitch, seq, prior) in &scans {
             let t = Instant::now();
             let report = filter_scan(points, *roll, *pitch, &params, &mut scratch, &mut out);
             filter_ms.push(t.elapsed().as_secs_f64() * 1e3);
             kept += report.after_ground;
             let t = Instant::now();
-            let clusters = euclidean_clusters(&out, &ClusterParams::default());
-            let shapes: Vec<_> = clusters.iter().filter_map(|c| pca(&out, c)).collect();
+            let found = segment(&out, &SegmentParams::default());
+            pack(&out, &found, &mut candidates, &mut clusters);
             segment_ms.push(t.elapsed().as_secs_f64() * 1e3);
-            clusters_found += shapes.len();
+            clusters_found += found.len();
             // How wide the largest cluster is: conductors can chain towers together.
-            if let Some(big) = shapes.first() {
+            if let Some((big, _)) = found.first() {
                 widest.push((big.max[0] - big.min[0]).max(big.max[1] - big.min[1]) as f64);
             }
+            // Scans are 4 s apart: every one is a new acquisition (all yaw starts),
+            // the icp step's worst case; tracked scans need one start.
+            let t = Instant::now();
+            let outcomes = localizer.update(*seq, prior, candidates.as_slice(), &clusters);
+            icp_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            fixes += outcomes.iter().filter(|o| o.fix.is_some()).count();
         }
     });
     let (f50, f99) = median_p99(filter_ms);
     let (s50, s99) = median_p99(segment_ms);
+    let (i50, i99) = median_p99(icp_ms);
     println!(
         "perception on {n} emi scans (262,144 beams, {returns} returns on average, voxel 0.25 m):"
     );
     println!("  filter  (crop, untilt, voxel, ground): median {f50:.2} ms, p99 {f99:.2} ms; {} points kept on average", kept / n as usize);
     println!("  segment (clusters 0.8 m, PCA):         median {s50:.2} ms, p99 {s99:.2} ms; {:.1} clusters per scan", clusters_found as f64 / n as f64);
+    println!("  icp     (associate, align, gate):      median {i50:.2} ms, p99 {i99:.2} ms; {fixes} fixes in {n} scans");
     let (w50, _) = median_p99(widest);
     println!(
         "  largest cluster: median horizontal extent {w50:.1} m (a Danube tower alone is 14 m)"
@@ -87,7 +111,7 @@ fn main() {
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(
         dir.join("perception.json"),
-        format!("{{\"filter_p50_ms\":{f50:.3},\"filter_p99_ms\":{f99:.3},\"segment_p50_ms\":{s50:.3},\"segment_p99_ms\":{s99:.3},\"returns\":{returns}}}\n"),
+        format!("{{\"filter_p50_ms\":{f50:.3},\"filter_p99_ms\":{f99:.3},\"segment_p50_ms\":{s50:.3},\"segment_p99_ms\":{s99:.3},\"icp_p50_ms\":{i50:.3},\"icp_p99_ms\":{i99:.3},\"returns\":{returns}}}\n"),
     )
     .unwrap();
 }

@@ -3,6 +3,8 @@
 mod control;
 mod gen_tower_cmd;
 mod launch_file;
+mod model_cmd;
+mod perceive_cmd;
 mod preflight;
 mod report;
 mod scan_cmd;
@@ -31,6 +33,38 @@ use supervisor::{log, Supervisor};
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum ModelCmd {
+    /// Area-weighted uniform samples of an STL, OBJ or PLY mesh.
+    FromMesh {
+        mesh: PathBuf,
+        #[arg(long, default_value_t = 1000)]
+        points: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// The tower cluster of one or more scans (merged by their VIEWPOINTs), without
+    /// ground and clutter, origin at the centre of its base.
+    FromScan {
+        #[arg(required = true)]
+        scans: Vec<PathBuf>,
+        /// Rotate the tower's main axis to vertical (scans in a tilted frame).
+        #[arg(long)]
+        level: bool,
+        /// Keep only x0,y0,z0,x1,y1,z1 (world frame) before segmenting.
+        #[arg(long, allow_hyphen_values = true)]
+        crop: Option<String>,
+        #[arg(long, default_value_t = 1000)]
+        points: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Extent, point count and rotational symmetry of a model, as JSON.
+    Info { model: PathBuf },
 }
 
 #[derive(Subcommand)]
@@ -86,6 +120,28 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Run filter -> segment -> icp on one point-cloud file (PCD or PLY; the prior
+    /// pose from the PCD VIEWPOINT) and print every step as JSON.
+    Perceive {
+        scan: PathBuf,
+        /// Tower map (a map or scenario file).
+        #[arg(long, conflicts_with = "model")]
+        map: Option<PathBuf>,
+        /// A single tower model (PCD, PLY or x y z text) ...
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// ... placed at X,Y,YAW_DEG in the scan's world frame.
+        #[arg(long, requires = "model")]
+        tower: Option<String>,
+        /// A parameter: filter.KEY=VALUE, segment.KEY=VALUE or icp.KEY=VALUE.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Make tower models and describe them.
+    Model {
+        #[command(subcommand)]
+        cmd: ModelCmd,
+    },
     /// Write pylonloc's procedural lattice tower model.
     GenTower {
         #[arg(long, default_value = "models/lattice_tower.pcd")]
@@ -101,6 +157,9 @@ enum Cmd {
         /// Give up after this many seconds without a message.
         #[arg(long, default_value_t = 10.0)]
         timeout: f64,
+        /// One JSON object per message, with the payload (clouds: the point count).
+        #[arg(long)]
+        json: bool,
         #[command(flatten)]
         domain: DomainArg,
     },
@@ -143,6 +202,43 @@ fn main() -> ExitCode {
             println!("{m}");
             ExitCode::SUCCESS
         }),
+        Cmd::Perceive {
+            scan,
+            map,
+            model,
+            tower,
+            set,
+        } => perceive_cmd::run(perceive_cmd::Args {
+            scan: &scan,
+            map: map.as_deref(),
+            model: model.as_deref(),
+            tower: tower.as_deref(),
+            set: &set,
+        })
+        .map(|m| {
+            println!("{m}");
+            ExitCode::SUCCESS
+        }),
+        Cmd::Model { cmd } => match cmd {
+            ModelCmd::FromMesh {
+                mesh,
+                points,
+                seed,
+                out,
+            } => model_cmd::from_mesh(&mesh, points, seed, &out),
+            ModelCmd::FromScan {
+                scans,
+                level,
+                crop,
+                points,
+                out,
+            } => model_cmd::from_scan(&scans, crop.as_deref(), level, points, &out),
+            ModelCmd::Info { model } => model_cmd::info(&model),
+        }
+        .map(|m| {
+            println!("{m}");
+            ExitCode::SUCCESS
+        }),
         Cmd::GenTower { out } => gen_tower_cmd::gen_tower(&out).map(|m| {
             println!("{m}");
             ExitCode::SUCCESS
@@ -158,8 +254,9 @@ fn main() -> ExitCode {
             topic,
             count,
             timeout,
+            json,
             domain,
-        } => echo(&domain, &topic, count, timeout),
+        } => echo(&domain, &topic, count, timeout, json),
     };
     match result {
         Ok(code) => code,
@@ -323,11 +420,35 @@ fn status(domain: &DomainArg, json: bool) -> Result<ExitCode, String> {
     }
 }
 
+fn echo_json(service: &str, h: &pylonloc_common::msg::Header, payload: &Payload<'_>) -> String {
+    let value = match payload {
+        Payload::Cloud(points) => serde_json::json!({ "points": points.len() }),
+        Payload::Odometry(m) => serde_json::json!(m),
+        Payload::Candidates(m) => serde_json::json!({
+            "clusters_found": m.clusters_found,
+            "candidates": m.as_slice(),
+        }),
+        Payload::TowerFix(m) => serde_json::json!(m),
+        Payload::Estimate(m) => serde_json::json!(m),
+        Payload::GroundTruth(m) => serde_json::json!(m),
+        Payload::StageStats(m) => serde_json::json!(m),
+    };
+    serde_json::json!({
+        "topic": service,
+        "seq": h.seq,
+        "stamp_ns": h.stamp_ns,
+        "frame_id": h.frame_id,
+        "payload": value,
+    })
+    .to_string()
+}
+
 fn echo(
     domain: &DomainArg,
     topic: &str,
     count: Option<u64>,
     timeout: f64,
+    json: bool,
 ) -> Result<ExitCode, String> {
     let domain = domain.resolve()?;
     // Resolve the launch file's topic name through the running launcher, if any.
@@ -351,6 +472,10 @@ fn echo(
     while !stop.load(std::sync::atomic::Ordering::Relaxed) && count.is_none_or(|c| seen < c) {
         let got = reader
             .receive(|h, payload| {
+                if json {
+                    println!("{}", echo_json(&service, h, &payload));
+                    return;
+                }
                 let size = match payload {
                     Payload::Cloud(points) => format!("{} points", points.len()),
                     other => other.kind().to_string(),

@@ -4,7 +4,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub const MAX_CANDIDATES: usize = 16;
 
 /// Why the segment stage did not take a cluster for a tower.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize)]
 #[type_name("pylonloc::Verdict")]
 #[repr(C)]
 pub enum Verdict {
@@ -32,7 +32,7 @@ impl Verdict {
 /// One Euclidean cluster and its shape, in the frame of the cloud it came from.
 /// Accepted clusters' points are `points[first..first + len]` of the cloud
 /// published with the same seq; rejected ones are described but not shipped.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("pylonloc::Candidate")]
 #[repr(C)]
 pub struct Candidate {
@@ -52,7 +52,7 @@ pub struct Candidate {
 }
 
 /// The clusters of one scan, largest first.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("pylonloc::Candidates")]
 #[repr(C)]
 pub struct Candidates {

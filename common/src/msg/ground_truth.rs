@@ -1,7 +1,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The true UAV state, published by simulated and replayed sources for evaluation.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("pylonloc::GroundTruth")]
 #[repr(C)]
 pub struct GroundTruth {

@@ -1,7 +1,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Where an odometry message came from.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize)]
 #[type_name("pylonloc::OdometrySource")]
 #[repr(C)]
 pub enum OdometrySource {
@@ -15,7 +15,7 @@ pub enum OdometrySource {
 
 /// GPS or flight-controller odometry in the local world frame (ENU, m; yaw from
 /// east, counter-clockwise, rad). The capture time is in the header.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("pylonloc::Odometry")]
 #[repr(C)]
 pub struct Odometry {

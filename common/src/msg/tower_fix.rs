@@ -2,7 +2,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// An absolute UAV position and heading from aligning a tower model to a scan.
 /// The header carries the capture stamp of the scan the fix was computed from.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("pylonloc::TowerFix")]
 #[repr(C)]
 pub struct TowerFix {
@@ -20,4 +20,8 @@ pub struct TowerFix {
     pub covariance: [f64; 9],
     /// PCL-style fitness: mean squared distance of inliers, m².
     pub fitness: f64,
+    /// Share of the cluster's points within the correspondence radius of the model.
+    pub inlier_fraction: f64,
+    /// Candidate heading spacing from the model's symmetry, rad (pi for 2-fold).
+    pub heading_ambiguity: f64,
 }

@@ -3,9 +3,16 @@
 
 pub mod cluster;
 pub mod crop;
+pub mod densify;
 pub mod filter;
 pub mod ground;
 pub mod icp;
 pub mod level;
+pub mod localize;
+pub mod model;
 pub mod pca;
+pub mod perceive;
+pub mod segment;
+pub mod tower_localizer;
+pub mod tower_map;
 pub mod voxel;

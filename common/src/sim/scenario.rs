@@ -124,6 +124,16 @@ pub fn data_dir() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("../shared/data"))
 }
 
+/// A path written in a scenario or map file: `${PYLONLOC_DATA}/` expanded to the
+/// data folder, else relative to the file's folder `base`.
+pub fn resolve_path(raw: &str, base: &Path) -> PathBuf {
+    match raw.strip_prefix("${PYLONLOC_DATA}/") {
+        Some(rest) => data_dir().join(rest),
+        None if Path::new(raw).is_absolute() => PathBuf::from(raw),
+        None => base.join(raw),
+    }
+}
+
 impl Scenario {
     pub fn load(path: &Path) -> Result<(Self, String), ScenarioError> {
         let file = path.display().to_string();
@@ -198,16 +208,6 @@ impl Scenario {
             }
         }
         Ok(())
-    }
-
-    /// The model file path: `${PYLONLOC_DATA}` expanded, else relative to `base`.
-    pub fn model_path(&self, spec: &ModelSpec, base: &Path) -> PathBuf {
-        let raw = spec.file.get_ref();
-        match raw.strip_prefix("${PYLONLOC_DATA}/") {
-            Some(rest) => data_dir().join(rest),
-            None if Path::new(raw).is_absolute() => PathBuf::from(raw),
-            None => base.join(raw),
-        }
     }
 }
 

@@ -64,7 +64,7 @@ impl Simulation {
         };
         let mut models = Vec::new();
         for (name, spec) in &scenario.models {
-            let path = scenario.model_path(spec, base);
+            let path = super::scenario::resolve_path(spec.file.get_ref(), base);
             let crop = spec.crop_min.zip(spec.crop_max);
             let origin = V3::from(spec.origin);
             let points = TowerModel::points_from_pcd(&path, crop)

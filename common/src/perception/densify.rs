@@ -1,0 +1,124 @@
+//! Densification: the clusters of the last few scans kept in a world-fixed frame
+//! (from each scan's pose) and merged into the current scan's frame, so that ICP
+//! sees more of the tower than one scan's sparse rings.
+
+use std::collections::VecDeque;
+
+use crate::msg::{PointXYZI, Pose};
+
+/// Levelled sensor frame -> world, by the pose's position and yaw.
+fn to_world(pose: &Pose, p: &PointXYZI) -> [f64; 3] {
+    let (s, c) = pose.yaw.sin_cos();
+    let (x, y) = (p.x as f64, p.y as f64);
+    [
+        pose.x + c * x - s * y,
+        pose.y + s * x + c * y,
+        pose.z + p.z as f64,
+    ]
+}
+
+fn from_world(pose: &Pose, w: &[f64; 3], intensity: f32) -> PointXYZI {
+    let (s, c) = pose.yaw.sin_cos();
+    let (dx, dy) = (w[0] - pose.x, w[1] - pose.y);
+    PointXYZI::new(
+        (c * dx + s * dy) as f32,
+        (-s * dx + c * dy) as f32,
+        (w[2] - pose.z) as f32,
+        intensity,
+    )
+}
+
+struct Entry {
+    seq: u64,
+    key: u32,
+    points: Vec<([f64; 3], f32)>,
+}
+
+/// The clusters of the last `scans` scans, per key (the map tower).
+pub struct Densifier {
+    scans: u64,
+    history: VecDeque<Entry>,
+}
+
+impl Densifier {
+    pub fn new(scans: u32) -> Self {
+        Self {
+            scans: scans.max(1) as u64,
+            history: VecDeque::new(),
+        }
+    }
+
+    /// Stores `points` (levelled sensor frame at `pose`) of scan `seq` under `key`,
+    /// and forgets what is `scans` scans old.
+    pub fn add(&mut self, seq: u64, key: u32, pose: &Pose, points: &[PointXYZI]) {
+        self.history
+            .retain(|e| e.seq + self.scans > seq && e.seq <= seq);
+        self.history.push_back(Entry {
+            seq,
+            key,
+            points: points
+                .iter()
+                .map(|p| (to_world(pose, p), p.intensity))
+                .collect(),
+        });
+    }
+
+    /// Every stored point under `key`, in the levelled sensor frame at `pose`.
+    pub fn merged_into(&self, key: u32, pose: &Pose, out: &mut Vec<PointXYZI>) {
+        out.clear();
+        for e in self.history.iter().filter(|e| e.key == key) {
+            out.extend(e.points.iter().map(|(w, i)| from_world(pose, w, *i)));
+        }
+    }
+
+    /// Places the newest scan under `key` again, at `pose` (its own fix, once known).
+    pub fn replace_last(&mut self, key: u32, pose: &Pose, points: &[PointXYZI]) {
+        if let Some(e) = self.history.iter_mut().rev().find(|e| e.key == key) {
+            e.points.clear();
+            e.points
+                .extend(points.iter().map(|p| (to_world(pose, p), p.intensity)));
+        }
+    }
+
+    /// Forgets the newest scan under `key` (one that gave no fix is placed by an
+    /// uncorrected prior and would smear the next merges).
+    pub fn drop_last(&mut self, key: u32) {
+        if let Some(i) = self.history.iter().rposition(|e| e.key == key) {
+            self.history.remove(i);
+        }
+    }
+
+    /// Scans stored under `key`.
+    pub fn depth(&self, key: u32) -> usize {
+        self.history.iter().filter(|e| e.key == key).count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fixed_point_seen_from_moving_poses_merges_onto_itself() {
+        let mut d = Densifier::new(3);
+        let world = [10.0, 5.0, 2.0];
+        for seq in 0..5u64 {
+            let pose = Pose {
+                x: seq as f64,
+                y: -(seq as f64) * 0.5,
+                z: 1.0,
+                yaw: 0.3 * seq as f64,
+                ..Default::default()
+            };
+            d.add(seq, 7, &pose, &[from_world(&pose, &world, 1.0)]);
+            let mut out = Vec::new();
+            d.merged_into(7, &pose, &mut out);
+            assert_eq!(out.len(), (seq as usize + 1).min(3));
+            let here = from_world(&pose, &world, 1.0);
+            assert!(out
+                .iter()
+                .all(|p| (p.x - here.x).abs() < 1e-4 && (p.y - here.y).abs() < 1e-4));
+        }
+        assert_eq!(d.depth(8), 0);
+    }
+}

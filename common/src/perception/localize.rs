@@ -1,0 +1,305 @@
+//! From a tower cluster to an absolute UAV fix: align the cluster (levelled sensor
+//! frame) to the map tower's model, gate the fit, and turn it into a position and
+//! heading in the world frame. With T the fitted transform (sensor -> tower frame,
+//! rotation theta, translation t), the sensor sits at t in the tower frame, so
+//! x_abs = x_tower + R(yaw_tower) t and heading = yaw_tower + theta; this is the
+//! original method's x_abs = x_tower - R(heading)(x_icp + x_centroid) written for
+//! the inverse transform. The symmetric headings are resolved towards the prior.
+
+use std::f64::consts::TAU;
+
+use nalgebra::{Isometry3, Matrix3, Vector3};
+
+use super::icp::{align, xy_yaw, yaw_of, IcpParams, IcpResult};
+use super::model::wrap;
+use super::tower_map::{MapTower, TowerModel};
+use crate::msg::{PointXYZI, Pose};
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LocalizeParams {
+    /// The final alignment (its radius is the inlier radius of the fitness).
+    pub icp: IcpParams,
+    /// Radius of the coarse alignment from each start, m.
+    pub coarse_correspondence_m: f32,
+    pub coarse_iterations: u32,
+    /// Starting yaws per symmetry period when no recent fix of the tower exists.
+    pub yaw_starts: u32,
+    /// Source points used by the coarse alignment and in all (subsampled evenly).
+    pub coarse_points: usize,
+    pub max_points: usize,
+    /// Fewer cluster points give no fix: a few rings of a distant tower fit anywhere.
+    pub min_points: usize,
+    /// Rejected above this mean squared inlier distance, m².
+    pub max_fitness_m2: f64,
+    /// Rejected below this share of cluster points near the model.
+    pub min_inlier_fraction: f64,
+    /// Rejected when the fix is farther than this from the prior position, m.
+    pub max_jump_m: f64,
+    /// Rejected when the fit leaves a horizontal direction this uncertain (1 sigma,
+    /// m): a few rings of a distant tower slide along it.
+    pub max_sigma_m: f64,
+    /// Residual standard deviation never taken below this, m (model error).
+    pub residual_floor_m: f64,
+    /// Neighbouring points are not independent: inflates the covariance.
+    pub covariance_scale: f64,
+}
+
+impl Default for LocalizeParams {
+    fn default() -> Self {
+        Self {
+            icp: IcpParams::default(),
+            coarse_correspondence_m: 3.0,
+            coarse_iterations: 15,
+            yaw_starts: 4,
+            coarse_points: 200,
+            max_points: 1500,
+            min_points: 80,
+            max_fitness_m2: 0.08,
+            min_inlier_fraction: 0.6,
+            max_jump_m: 25.0,
+            max_sigma_m: 1.5,
+            residual_floor_m: 0.05,
+            covariance_scale: 20.0,
+        }
+    }
+}
+
+impl LocalizeParams {
+    pub fn validate(&self) -> Result<(), String> {
+        self.icp.validate().map_err(|e| format!("icp: {e}"))?;
+        if self.yaw_starts == 0 || self.coarse_points < 3 || self.max_points < 3 {
+            return Err("yaw_starts >= 1, coarse_points >= 3 and max_points >= 3".into());
+        }
+        if self.coarse_correspondence_m.is_nan() || self.coarse_correspondence_m <= 0.0 {
+            return Err("coarse_correspondence_m must be > 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// Where the tower was last seen, to start the next alignment there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Track {
+    /// Fix minus prior: position (world) and heading offsets.
+    pub offset: [f64; 3],
+    pub heading_offset: f64,
+}
+
+/// Why a fit gave no fix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rejection {
+    TooFewPoints,
+    Fitness,
+    Inliers,
+    Jump,
+    Unconstrained,
+}
+
+impl Rejection {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Rejection::TooFewPoints => "too few points",
+            Rejection::Fitness => "fitness above threshold",
+            Rejection::Inliers => "too few inliers",
+            Rejection::Jump => "too far from the prior",
+            Rejection::Unconstrained => "position poorly constrained",
+        }
+    }
+}
+
+/// A tower fix in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Fix {
+    pub position: [f64; 3],
+    pub heading: f64,
+    /// Row-major covariance of (x, y, heading).
+    pub covariance: [f64; 9],
+    /// Spacing of the symmetric heading candidates, rad.
+    pub heading_ambiguity: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    pub icp: Option<IcpResult>,
+    pub result: Result<Fix, Rejection>,
+    /// Alignments run (starts plus the final one).
+    pub alignments: u32,
+}
+
+/// Evenly spaced subset of at most `n` points.
+fn subsample(points: &[PointXYZI], n: usize) -> Vec<PointXYZI> {
+    let step = points.len().div_ceil(n.max(1)).max(1);
+    points.iter().step_by(step).copied().collect()
+}
+
+/// Aligns `cluster` (levelled sensor frame, prior pose `prior`) to `tower`.
+pub fn localize(
+    cluster: &[PointXYZI],
+    prior: &Pose,
+    tower: &MapTower,
+    model: &TowerModel,
+    track: Option<&Track>,
+    params: &LocalizeParams,
+) -> Outcome {
+    let source = subsample(cluster, params.max_points);
+    if cluster.len() < params.min_points.max(10) {
+        return Outcome {
+            icp: None,
+            result: Err(Rejection::TooFewPoints),
+            alignments: 0,
+        };
+    }
+    let [tx, ty, tz] = tower.position;
+    let psi = tower.yaw;
+    // The sensor's height in the tower frame: 3-DOF keeps it.
+    let z0 = prior.z - tz;
+    let start = |x_world: f64, y_world: f64, heading: f64| {
+        let (s, c) = (-psi).sin_cos();
+        let (dx, dy) = (x_world - tx, y_world - ty);
+        xy_yaw(c * dx - s * dy, s * dx + c * dy, z0, heading - psi)
+    };
+    let mut starts: Vec<Isometry3<f64>> = Vec::new();
+    if let Some(t) = track {
+        starts.push(start(
+            prior.x + t.offset[0],
+            prior.y + t.offset[1],
+            prior.yaw + t.heading_offset,
+        ));
+    } else {
+        // From the cluster centroid: yaws over one symmetry period.
+        let n = source.len() as f64;
+        let cx = source.iter().map(|p| p.x as f64).sum::<f64>() / n;
+        let cy = source.iter().map(|p| p.y as f64).sum::<f64>() / n;
+        let period = TAU / model.symmetry as f64;
+        for k in 0..params.yaw_starts {
+            let theta = prior.yaw - psi + k as f64 * period / params.yaw_starts as f64;
+            let (s, c) = theta.sin_cos();
+            starts.push(xy_yaw(-(c * cx - s * cy), -(s * cx + c * cy), z0, theta));
+        }
+    }
+    let coarse = subsample(&source, params.coarse_points);
+    let coarse_params = IcpParams {
+        max_correspondence_m: params.coarse_correspondence_m,
+        max_iterations: params.coarse_iterations,
+        ..params.icp
+    };
+    let score_params = IcpParams {
+        max_iterations: 1,
+        ..params.icp
+    };
+    let mut alignments = 0;
+    let best = starts
+        .iter()
+        .map(|init| {
+            alignments += 1;
+            let r = align(&coarse, &model.target, init, &coarse_params);
+            // Judge every start at the final radius: the coarse one is forgiving.
+            let s = align(&coarse, &model.target, &r.transform, &score_params);
+            (r.transform, s.inliers)
+        })
+        .max_by_key(|(_, inliers)| *inliers)
+        .map(|(t, _)| t)
+        .unwrap_or_else(Isometry3::identity);
+    alignments += 1;
+    let r = align(&source, &model.target, &best, &params.icp);
+    let result = judge(&r, prior, tower, model, params);
+    Outcome {
+        icp: Some(r),
+        result,
+        alignments,
+    }
+}
+
+fn judge(
+    r: &IcpResult,
+    prior: &Pose,
+    tower: &MapTower,
+    model: &TowerModel,
+    params: &LocalizeParams,
+) -> Result<Fix, Rejection> {
+    if r.fitness_m2 > params.max_fitness_m2 {
+        return Err(Rejection::Fitness);
+    }
+    if r.inlier_fraction < params.min_inlier_fraction {
+        return Err(Rejection::Inliers);
+    }
+    let psi = tower.yaw;
+    let theta = yaw_of(&r.transform);
+    let t = r.transform.translation.vector;
+    // Of the headings the symmetry allows, the one nearest the prior (compass).
+    let period = TAU / model.symmetry as f64;
+    let k = (wrap(prior.yaw - (psi + theta)) / period).round();
+    let alpha = k * period;
+    let heading = wrap(psi + theta + alpha);
+    let (s, c) = (psi + alpha).sin_cos();
+    let position = [
+        tower.position[0] + c * t.x - s * t.y,
+        tower.position[1] + s * t.x + c * t.y,
+        tower.position[2] + t.z,
+    ];
+    if (position[0] - prior.x).hypot(position[1] - prior.y) > params.max_jump_m {
+        return Err(Rejection::Jump);
+    }
+    // Covariance of the left perturbation (tower frame), then of (t, theta), then
+    // rotated into the world.
+    let sigma2 = r.fitness_m2.max(params.residual_floor_m.powi(2));
+    let info = r.information_xy_yaw + Matrix3::identity() * 1e-9;
+    let cov_delta =
+        info.try_inverse().unwrap_or(Matrix3::identity() * 1e6) * sigma2 * params.covariance_scale;
+    let a = Matrix3::new(1.0, 0.0, -t.y, 0.0, 1.0, t.x, 0.0, 0.0, 1.0);
+    let rot = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+    let j = rot * a;
+    let cov = j * cov_delta * j.transpose();
+    let worst = cov.fixed_view::<2, 2>(0, 0).symmetric_eigenvalues().max();
+    if worst.is_nan() || worst.sqrt() > params.max_sigma_m {
+        return Err(Rejection::Unconstrained);
+    }
+    let mut covariance = [0.0; 9];
+    for r in 0..3 {
+        for c in 0..3 {
+            covariance[r * 3 + c] = cov[(r, c)];
+        }
+    }
+    Ok(Fix {
+        position,
+        heading,
+        covariance,
+        heading_ambiguity: period,
+    })
+}
+
+impl Track {
+    /// The prior moved by this track's offsets: where the fix would put it.
+    pub fn corrected(&self, prior: &Pose) -> Pose {
+        Pose {
+            x: prior.x + self.offset[0],
+            y: prior.y + self.offset[1],
+            z: prior.z + self.offset[2],
+            yaw: prior.yaw + self.heading_offset,
+            ..*prior
+        }
+    }
+
+    pub fn from_fix(fix: &Fix, prior: &Pose) -> Self {
+        Self {
+            offset: [
+                fix.position[0] - prior.x,
+                fix.position[1] - prior.y,
+                fix.position[2] - prior.z,
+            ],
+            heading_offset: wrap(fix.heading - prior.yaw),
+        }
+    }
+}
+
+/// The centroid of points, for reports.
+pub fn centroid(points: &[PointXYZI]) -> Vector3<f64> {
+    let n = points.len().max(1) as f64;
+    points
+        .iter()
+        .map(|p| Vector3::new(p.x as f64, p.y as f64, p.z as f64))
+        .sum::<Vector3<f64>>()
+        / n
+}

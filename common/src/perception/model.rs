@@ -1,0 +1,296 @@
+//! Tower models as the ICP stage uses them: a cloud in the tower frame (z up,
+//! origin at the centre of the base) of about a thousand points, and its
+//! rotational symmetry about the vertical axis. Also how users make one: sampling
+//! a mesh, or cutting the tower out of a scan.
+
+use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
+
+use super::icp::{align, xy_yaw, yaw_of, IcpParams, IcpTarget};
+use super::pca::pca;
+use super::voxel::{voxel_downsample, VoxelParams};
+use crate::io::mesh::Triangle;
+use crate::msg::PointXYZI;
+use crate::noise::Rng;
+
+/// Points of a model, as PointXYZI with zero intensity.
+pub fn to_points(xyz: &[[f32; 3]]) -> Vec<PointXYZI> {
+    xyz.iter()
+        .map(|&[x, y, z]| PointXYZI::new(x, y, z, 0.0))
+        .collect()
+}
+
+/// Voxel-downsamples to about `n` points (never more), searching the leaf size.
+pub fn downsample_to(points: &[PointXYZI], n: usize) -> Vec<PointXYZI> {
+    let finite: Vec<PointXYZI> = points.iter().copied().filter(|p| p.is_finite()).collect();
+    if finite.len() <= n || n == 0 {
+        return finite;
+    }
+    let at = |leaf: f32| {
+        voxel_downsample(
+            &finite,
+            &VoxelParams {
+                leaf_m: leaf,
+                min_points: 1,
+            },
+        )
+    };
+    // Bisect the leaf on a log scale: the count falls monotonically, near enough.
+    let (mut lo, mut hi) = (1e-4f32, 100.0f32);
+    let mut best = at(hi);
+    for _ in 0..30 {
+        let mid = (lo * hi).sqrt();
+        let out = at(mid);
+        if out.len() > n {
+            lo = mid;
+        } else {
+            hi = mid;
+            best = out;
+        }
+        if hi / lo < 1.01 {
+            break;
+        }
+    }
+    best
+}
+
+/// Area-weighted uniform samples of a triangle mesh, deterministic for a seed.
+pub fn sample_mesh(triangles: &[Triangle], n: usize, seed: u64) -> Vec<PointXYZI> {
+    let v = |p: [f32; 3]| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+    let mut cumulative = Vec::with_capacity(triangles.len());
+    let mut total = 0.0;
+    for t in triangles {
+        total += 0.5 * (v(t[1]) - v(t[0])).cross(&(v(t[2]) - v(t[0]))).norm();
+        cumulative.push(total);
+    }
+    if total <= 0.0 {
+        return Vec::new();
+    }
+    let mut rng = Rng::new(seed);
+    (0..n)
+        .map(|_| {
+            let target = rng.uniform() * total;
+            let k = cumulative
+                .partition_point(|&c| c < target)
+                .min(triangles.len() - 1);
+            let t = &triangles[k];
+            // Uniform in the triangle: fold the unit square's upper half back.
+            let (mut a, mut b) = (rng.uniform(), rng.uniform());
+            if a + b > 1.0 {
+                (a, b) = (1.0 - a, 1.0 - b);
+            }
+            let p = v(t[0]) + a * (v(t[1]) - v(t[0])) + b * (v(t[2]) - v(t[0]));
+            PointXYZI::new(p.x as f32, p.y as f32, p.z as f32, 0.0)
+        })
+        .collect()
+}
+
+/// With `level`, rotates the cloud so that its main axis is vertical (for a scan
+/// in a tilted sensor frame; a one-sided view of a tower has a leaning main axis,
+/// so clouds already in a levelled frame are better left as they are). Then moves
+/// the origin to the centre of the base (the horizontal centre of the lowest
+/// metre, at its lowest point): the tower frame the ICP stage expects.
+pub fn level_and_center(points: &[PointXYZI], level: bool) -> Vec<PointXYZI> {
+    let idx: Vec<u32> = (0..points.len() as u32)
+        .filter(|&i| points[i as usize].is_finite())
+        .collect();
+    let Some(shape) = pca(points, &idx) else {
+        return Vec::new();
+    };
+    let axis = Vector3::new(
+        shape.main_axis[0] as f64,
+        shape.main_axis[1] as f64,
+        shape.main_axis[2] as f64,
+    );
+    let level = if level {
+        Rotation3::rotation_between(&axis, &Vector3::z()).unwrap_or_else(Rotation3::identity)
+    } else {
+        Rotation3::identity()
+    };
+    let rotated: Vec<Vector3<f64>> = idx
+        .iter()
+        .map(|&i| {
+            let p = points[i as usize];
+            level * Vector3::new(p.x as f64, p.y as f64, p.z as f64)
+        })
+        .collect();
+    let z_min = rotated.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    let base: Vec<&Vector3<f64>> = rotated.iter().filter(|p| p.z < z_min + 1.0).collect();
+    let (bx, by) = base.iter().fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
+    let n = base.len().max(1) as f64;
+    let origin = Vector3::new(bx / n, by / n, z_min);
+    rotated
+        .iter()
+        .map(|p| {
+            let q = p - origin;
+            PointXYZI::new(q.x as f32, q.y as f32, q.z as f32, 0.0)
+        })
+        .collect()
+}
+
+/// How well the model matches itself turned by an angle about the vertical.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SelfMatch {
+    pub angle_deg: f64,
+    pub inlier_fraction: f64,
+    pub rms_m: f64,
+}
+
+/// The n-fold rotational symmetry about the vertical (4, 2 or 1) found by aligning
+/// the model with itself turned by pi/2 and pi, and the matches behind the verdict.
+pub fn estimate_symmetry(model: &[PointXYZI]) -> (u32, Vec<SelfMatch>) {
+    let Some(target) = IcpTarget::new(model, 10) else {
+        return (1, Vec::new());
+    };
+    // "Matches" means most points land within a few point spacings of the model.
+    let spacing = mean_spacing(model);
+    let params = IcpParams {
+        max_correspondence_m: (3.0 * spacing) as f32,
+        max_iterations: 30,
+        ..Default::default()
+    };
+    let mut matches = Vec::new();
+    let mut symmetric = |angle: f64| {
+        let r = align(model, &target, &xy_yaw(0.0, 0.0, 0.0, angle), &params);
+        // Sliding back to identity is not a symmetry.
+        let stayed = (wrap(yaw_of(&r.transform) - angle)).abs() < 0.2;
+        let m = SelfMatch {
+            angle_deg: angle.to_degrees(),
+            inlier_fraction: if stayed { r.inlier_fraction } else { 0.0 },
+            rms_m: r.fitness_m2.sqrt(),
+        };
+        matches.push(m);
+        stayed && r.inlier_fraction > 0.9 && r.fitness_m2.sqrt() < 1.5 * spacing
+    };
+    let half = symmetric(std::f64::consts::PI);
+    let quarter = symmetric(std::f64::consts::FRAC_PI_2);
+    let n = match (quarter, half) {
+        (true, true) => 4,
+        (_, true) => 2,
+        _ => 1,
+    };
+    (n, matches)
+}
+
+/// Mean distance from each point to its nearest other point.
+fn mean_spacing(model: &[PointXYZI]) -> f64 {
+    let pts: Vec<[f32; 3]> = model.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let Ok(tree) = kiddo::ImmutableKdTree::<f32, 3>::new_from_slice(&pts) else {
+        return 0.1;
+    };
+    let two = std::num::NonZero::new(2).expect("2 > 0");
+    let sum: f64 = pts
+        .iter()
+        .map(|p| {
+            let nb = tree
+                .query(p)
+                .nearest_n::<kiddo::SquaredEuclidean<f32>>(two)
+                .execute();
+            nb.last().map_or(0.0, |n| (n.distance as f64).sqrt())
+        })
+        .sum();
+    (sum / pts.len().max(1) as f64).max(1e-3)
+}
+
+/// An angle wrapped into (-pi, pi].
+pub fn wrap(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let w = a.rem_euclid(t);
+    if w > std::f64::consts::PI {
+        w - t
+    } else {
+        w
+    }
+}
+
+/// Applies a rigid transform to points.
+pub fn transformed(points: &[PointXYZI], t: &Isometry3<f64>) -> Vec<PointXYZI> {
+    points
+        .iter()
+        .map(|p| {
+            let q = t * Point3::new(p.x as f64, p.y as f64, p.z as f64);
+            PointXYZI::new(q.x as f32, q.y as f32, q.z as f32, p.intensity)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A box frame of four legs and a cross-arm along y: 2-fold symmetric.
+    fn danube_like(arms_both_ways: bool) -> Vec<PointXYZI> {
+        let mut pts = Vec::new();
+        for k in 0..200 {
+            let z = k as f32 * 0.1;
+            for (x, y) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                pts.push(PointXYZI::new(
+                    x * (1.0 - z / 40.0),
+                    y * (1.0 - z / 40.0),
+                    z,
+                    0.0,
+                ));
+            }
+        }
+        for k in 0..120 {
+            let a = -6.0 + k as f32 * 0.1;
+            pts.push(PointXYZI::new(0.0, a, 15.0, 0.0));
+            if arms_both_ways {
+                pts.push(PointXYZI::new(a, 0.0, 15.0, 0.0));
+            } else if a > 0.0 {
+                // A one-sided arm breaks the 2-fold symmetry.
+                for z in [12.0, 12.5, 13.0] {
+                    pts.push(PointXYZI::new(a, 0.0, z, 0.0));
+                }
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn symmetry_of_cross_and_single_arm_towers() {
+        assert_eq!(estimate_symmetry(&danube_like(true)).0, 4);
+        let mut two = danube_like(false);
+        two.retain(|p| !(11.9..13.1).contains(&p.z));
+        assert_eq!(estimate_symmetry(&two).0, 2);
+        assert_eq!(estimate_symmetry(&danube_like(false)).0, 1);
+    }
+
+    #[test]
+    fn downsample_to_stays_at_or_below_n_and_close_to_it() {
+        let model = danube_like(true);
+        let out = downsample_to(&model, 500);
+        assert!(out.len() <= 500 && out.len() > 400, "{}", out.len());
+    }
+
+    #[test]
+    fn mesh_samples_are_uniform_over_area() {
+        // Two triangles: the big one has 3x the area of the small one.
+        let tris = [
+            [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            [[10.0, 0.0, 0.0], [11.0, 0.0, 0.0], [10.0, 1.0, 0.0]],
+        ];
+        let s = sample_mesh(&tris, 4000, 1);
+        let big = s.iter().filter(|p| p.x < 5.0).count() as f64;
+        assert!((big / 4000.0 - 0.75).abs() < 0.03, "{big}");
+        assert!(s
+            .iter()
+            .all(|p| p.z == 0.0 && p.x + 3.0 * p.y <= 3.0 + 1e-5 || p.x >= 10.0));
+    }
+
+    #[test]
+    fn a_leaning_offset_tower_is_levelled_onto_its_base_centre() {
+        let model = danube_like(true);
+        let lean = xy_yaw(5.0, -3.0, 2.0, 0.4)
+            * nalgebra::UnitQuaternion::from_euler_angles(0.1, 0.05, 0.0);
+        let out = level_and_center(&transformed(&model, &lean), true);
+        let z_min = out.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
+        let z_max = out.iter().map(|p| p.z).fold(f32::NEG_INFINITY, f32::max);
+        assert!(
+            z_min.abs() < 1e-3 && (z_max - 19.9).abs() < 0.3,
+            "{z_min} {z_max}"
+        );
+        let base: Vec<_> = out.iter().filter(|p| p.z < 1.0).collect();
+        let cx = base.iter().map(|p| p.x).sum::<f32>() / base.len() as f32;
+        assert!(cx.abs() < 0.05, "{cx}");
+    }
+}

@@ -1,0 +1,89 @@
+//! filter -> segment -> icp on one scan, with everything a person debugging a
+//! stage wants to see: points kept per step, every candidate and why it was
+//! taken or not, and the fix. Behind `pylonloc perceive`.
+
+use super::filter::{filter_scan, FilterParams, FilterReport, FilterScratch};
+use super::localize::Fix;
+use super::segment::{pack, segment, SegmentParams};
+use super::tower_localizer::{CandidateOutcome, LocalizerParams, TowerLocalizer};
+use crate::msg::{Candidates, PointXYZI, Pose};
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PerceiveParams {
+    pub filter: FilterParams,
+    pub segment: SegmentParams,
+    pub icp: LocalizerParams,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CandidateReport {
+    pub size: u32,
+    pub centroid: [f32; 3],
+    pub extent: [f32; 3],
+    pub main_axis_tilt_deg: f32,
+    pub eigenvalues: [f32; 3],
+    pub accepted: bool,
+    pub verdict: &'static str,
+    /// Association, alignment and gating, for accepted candidates.
+    pub icp: Option<CandidateOutcome>,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PerceiveReport {
+    pub filter: FilterReport,
+    pub clusters_found: u32,
+    pub candidates: Vec<CandidateReport>,
+    /// The fix from the best accepted candidate (lowest fitness).
+    pub fix: Option<Fix>,
+    pub fix_tower_id: Option<u32>,
+}
+
+/// Runs the three steps on one scan (sensor frame) with prior pose `pose`.
+pub fn perceive(
+    points: &[PointXYZI],
+    pose: &Pose,
+    localizer: &mut TowerLocalizer,
+    params: &PerceiveParams,
+) -> PerceiveReport {
+    let mut filtered = Vec::new();
+    let filter = filter_scan(
+        points,
+        pose.roll,
+        pose.pitch,
+        &params.filter,
+        &mut FilterScratch::default(),
+        &mut filtered,
+    );
+    let found = segment(&filtered, &params.segment);
+    let (mut candidates, mut clusters) = (Candidates::default(), Vec::new());
+    pack(&filtered, &found, &mut candidates, &mut clusters);
+    let outcomes = localizer.update(0, pose, candidates.as_slice(), &clusters);
+    let reports = candidates
+        .as_slice()
+        .iter()
+        .enumerate()
+        .map(|(i, c)| CandidateReport {
+            size: c.size,
+            centroid: c.centroid,
+            extent: [0, 1, 2].map(|a| c.max[a] - c.min[a]),
+            main_axis_tilt_deg: c.tilt_rad.to_degrees(),
+            eigenvalues: c.eigenvalues,
+            accepted: c.verdict == crate::msg::Verdict::Accepted,
+            verdict: c.verdict.as_str(),
+            icp: outcomes.iter().find(|o| o.index == i).cloned(),
+        })
+        .collect();
+    let best = outcomes.iter().filter(|o| o.fix.is_some()).min_by(|a, b| {
+        a.fitness_m2
+            .unwrap_or(f64::MAX)
+            .total_cmp(&b.fitness_m2.unwrap_or(f64::MAX))
+    });
+    PerceiveReport {
+        filter,
+        clusters_found: candidates.clusters_found,
+        candidates: reports,
+        fix: best.and_then(|o| o.fix),
+        fix_tower_id: best.and_then(|o| o.tower_id),
+    }
+}

@@ -1,0 +1,216 @@
+//! The icp step of the method, wired from its parts: associate each accepted
+//! candidate with a map tower, densify it with the last scans' clusters of that
+//! tower, align, gate, and remember the tower for the next scan's start. Used by
+//! the icp stage and by `pylonloc perceive`.
+
+use std::collections::HashMap;
+
+use super::densify::Densifier;
+use super::localize::{localize, Fix, LocalizeParams, Rejection, Track};
+use super::tower_map::TowerMap;
+use super::voxel::{voxel_downsample_into, VoxelParams};
+use crate::msg::{Candidate, PointXYZI, Pose, Verdict};
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LocalizerParams {
+    /// The alignment and its gates.
+    pub fit: LocalizeParams,
+    /// A candidate belongs to the nearest map tower within this distance of its
+    /// centroid placed in the world by the prior pose, m.
+    pub association_gate_m: f64,
+    /// Scans whose clusters are merged (1: the current scan only).
+    pub densify_scans: u32,
+    /// A fix older than this many scans no longer seeds the next alignment.
+    pub track_scans: u64,
+    /// Voxel leaf the merged scans are thinned to, m.
+    pub merge_leaf_m: f32,
+}
+
+impl Default for LocalizerParams {
+    fn default() -> Self {
+        Self {
+            fit: LocalizeParams::default(),
+            association_gate_m: 20.0,
+            densify_scans: 1,
+            track_scans: 10,
+            merge_leaf_m: 0.25,
+        }
+    }
+}
+
+impl LocalizerParams {
+    pub fn validate(&self) -> Result<(), String> {
+        self.fit.validate().map_err(|e| format!("fit: {e}"))?;
+        if self.association_gate_m.is_nan() || self.association_gate_m <= 0.0 {
+            return Err("association_gate_m must be > 0".into());
+        }
+        if self.merge_leaf_m.is_nan() || self.merge_leaf_m <= 0.0 {
+            return Err("merge_leaf_m must be > 0".into());
+        }
+        if !(1..=32).contains(&self.densify_scans) {
+            return Err(format!(
+                "densify_scans = {} must be within 1..=32",
+                self.densify_scans
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What became of one candidate.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CandidateOutcome {
+    pub index: usize,
+    /// The associated map tower; `None` when no tower is within the gate.
+    pub tower_id: Option<u32>,
+    pub points: usize,
+    /// Points after merging the last scans.
+    pub densified_points: usize,
+    pub fitness_m2: Option<f64>,
+    pub inlier_fraction: Option<f64>,
+    pub iterations: Option<u32>,
+    pub converged: Option<bool>,
+    pub alignments: u32,
+    pub fix: Option<Fix>,
+    pub rejected: Option<&'static str>,
+}
+
+pub struct TowerLocalizer {
+    pub map: TowerMap,
+    params: LocalizerParams,
+    densifier: Densifier,
+    tracks: HashMap<u32, (u64, Track)>,
+    voxel: VoxelParams,
+    unmerged: Vec<PointXYZI>,
+    merged: Vec<PointXYZI>,
+}
+
+impl TowerLocalizer {
+    pub fn new(map: TowerMap, params: LocalizerParams) -> Self {
+        Self {
+            map,
+            densifier: Densifier::new(params.densify_scans),
+            params,
+            tracks: HashMap::new(),
+            voxel: VoxelParams {
+                leaf_m: params.merge_leaf_m,
+                min_points: 1,
+            },
+            unmerged: Vec::new(),
+            merged: Vec::new(),
+        }
+    }
+
+    /// Localizes against every accepted candidate of scan `seq`; `clusters` holds
+    /// the accepted candidates' points (levelled sensor frame) as `first`/`len` say.
+    pub fn update(
+        &mut self,
+        seq: u64,
+        prior: &Pose,
+        candidates: &[Candidate],
+        clusters: &[PointXYZI],
+    ) -> Vec<CandidateOutcome> {
+        let mut outcomes = Vec::new();
+        let mut taken = Vec::new();
+        for (index, c) in candidates.iter().enumerate() {
+            if c.verdict != Verdict::Accepted {
+                continue;
+            }
+            let range = c.first as usize..(c.first as usize + c.len as usize);
+            let Some(points) = clusters.get(range) else {
+                continue;
+            };
+            let (s, co) = prior.yaw.sin_cos();
+            let (cx, cy) = (c.centroid[0] as f64, c.centroid[1] as f64);
+            let world = [prior.x + co * cx - s * cy, prior.y + s * cx + co * cy];
+            let mut outcome = CandidateOutcome {
+                index,
+                tower_id: None,
+                points: points.len(),
+                densified_points: 0,
+                fitness_m2: None,
+                inlier_fraction: None,
+                iterations: None,
+                converged: None,
+                alignments: 0,
+                fix: None,
+                rejected: None,
+            };
+            let Some((tower, _)) = self.map.nearest(world, self.params.association_gate_m) else {
+                outcome.rejected = Some("no map tower within the association gate");
+                outcomes.push(outcome);
+                continue;
+            };
+            let tower = *tower;
+            outcome.tower_id = Some(tower.id);
+            // Candidates are largest first: a smaller one on the same tower is a fragment.
+            if taken.contains(&tower.id) {
+                outcome.rejected = Some("a larger candidate took this tower");
+                outcomes.push(outcome);
+                continue;
+            }
+            taken.push(tower.id);
+            if points.len() < self.params.fit.min_points {
+                outcome.rejected = Some(Rejection::TooFewPoints.as_str());
+                outcomes.push(outcome);
+                continue;
+            }
+            let track = self
+                .tracks
+                .get(&tower.id)
+                .filter(|(at, _)| seq.saturating_sub(*at) <= self.params.track_scans)
+                .map(|(_, t)| *t);
+            // Past scans are placed by their poses corrected with the latest fix: the
+            // raw prior's compass and GPS errors change from scan to scan and would
+            // smear the merged tower.
+            let placed = track.map_or(*prior, |t| t.corrected(prior));
+            self.densifier.add(seq, tower.id, &placed, points);
+            self.densifier
+                .merged_into(tower.id, &placed, &mut self.unmerged);
+            voxel_downsample_into(&self.unmerged, &self.voxel, &mut self.merged);
+            outcome.densified_points = self.merged.len();
+            let model = &self.map.models[tower.model];
+            let mut r = localize(
+                &self.merged,
+                prior,
+                &tower,
+                model,
+                track.as_ref(),
+                &self.params.fit,
+            );
+            if track.is_some() && r.result.is_err() {
+                // Lost it: search again from the centroid before giving up.
+                let again = localize(&self.merged, prior, &tower, model, None, &self.params.fit);
+                let alignments = r.alignments + again.alignments;
+                r = again;
+                r.alignments = alignments;
+            }
+            if let Some(icp) = &r.icp {
+                outcome.fitness_m2 = Some(icp.fitness_m2);
+                outcome.inlier_fraction = Some(icp.inlier_fraction);
+                outcome.iterations = Some(icp.iterations);
+                outcome.converged = Some(icp.converged);
+            }
+            outcome.alignments = r.alignments;
+            match r.result {
+                Ok(fix) => {
+                    let track = Track::from_fix(&fix, prior);
+                    self.densifier
+                        .replace_last(tower.id, &track.corrected(prior), points);
+                    self.tracks.insert(tower.id, (seq, track));
+                    outcome.fix = Some(fix);
+                }
+                Err(why) => {
+                    self.densifier.drop_last(tower.id);
+                    if why != Rejection::TooFewPoints {
+                        self.tracks.remove(&tower.id);
+                    }
+                    outcome.rejected = Some(why.as_str());
+                }
+            }
+            outcomes.push(outcome);
+        }
+        outcomes
+    }
+}

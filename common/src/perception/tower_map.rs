@@ -1,0 +1,214 @@
+//! The surveyed towers the ICP stage localizes against: id, position, yaw and
+//! model of each, from a TOML map file. A scenario file is also a valid map (its
+//! `[models.*]` and `[[towers]]` tables; everything else is ignored), so a
+//! simulated flight and its map cannot disagree.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::icp::IcpTarget;
+use super::model::{downsample_to, estimate_symmetry, to_points};
+use crate::msg::PointXYZI;
+use crate::sim::scenario::{resolve_path, TowerSpec};
+
+#[derive(Debug, thiserror::Error)]
+pub enum MapError {
+    #[error("{file}: cannot read: {reason}")]
+    Read { file: String, reason: String },
+    #[error("{file}:{line}:{column}: {message}")]
+    Invalid {
+        file: String,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("{file}: models.{model}: {reason}")]
+    Model {
+        file: String,
+        model: String,
+        reason: String,
+    },
+    #[error("{file}: {message}")]
+    Semantic { file: String, message: String },
+}
+
+#[derive(Debug, Clone, serde::Deserialize)]
+struct MapFile {
+    models: BTreeMap<String, ModelEntry>,
+    towers: Vec<TowerSpec>,
+}
+
+/// A model as a map names it; the rendering keys of scenario files are ignored.
+#[derive(Debug, Clone, serde::Deserialize)]
+struct ModelEntry {
+    file: String,
+    crop_min: Option<[f32; 3]>,
+    crop_max: Option<[f32; 3]>,
+    #[serde(default)]
+    origin: [f32; 3],
+    /// n-fold symmetry about the vertical; estimated from the model when absent.
+    symmetry: Option<u32>,
+}
+
+/// A model ready for ICP.
+pub struct TowerModel {
+    pub name: String,
+    pub points: Vec<PointXYZI>,
+    pub target: IcpTarget,
+    pub symmetry: u32,
+    pub height_m: f32,
+    /// Largest horizontal distance of a point from the vertical axis, m.
+    pub radius_m: f32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapTower {
+    pub id: u32,
+    pub position: [f64; 3],
+    pub yaw: f64,
+    /// Index into `TowerMap::models`.
+    pub model: usize,
+}
+
+pub struct TowerMap {
+    pub models: Vec<TowerModel>,
+    pub towers: Vec<MapTower>,
+}
+
+/// Points kept per model (the original method used 1,000).
+pub const MODEL_POINTS: usize = 1000;
+
+impl TowerModel {
+    /// Prepares a model cloud given in the tower frame.
+    pub fn new(name: &str, points: &[PointXYZI], symmetry: Option<u32>) -> Result<Self, String> {
+        let points = downsample_to(points, MODEL_POINTS);
+        if points.len() < 10 {
+            return Err(format!(
+                "{} finite points; a tower model needs at least 10",
+                points.len()
+            ));
+        }
+        let target = IcpTarget::new(&points, 10).ok_or("cannot index the model points")?;
+        let symmetry = match symmetry {
+            Some(0) => return Err("symmetry must be >= 1".into()),
+            Some(n) => n,
+            None => estimate_symmetry(&points).0,
+        };
+        Ok(Self {
+            name: name.to_owned(),
+            height_m: points.iter().map(|p| p.z).fold(0.0, f32::max),
+            radius_m: points.iter().map(|p| p.x.hypot(p.y)).fold(0.0, f32::max),
+            points,
+            target,
+            symmetry,
+        })
+    }
+
+    /// Reads a model file (PCD, PLY or x y z text), crops and shifts it.
+    pub fn load(
+        name: &str,
+        path: &Path,
+        crop: Option<([f32; 3], [f32; 3])>,
+        origin: [f32; 3],
+        symmetry: Option<u32>,
+    ) -> Result<Self, String> {
+        let file = crate::io::cloud_file::read(path).map_err(|e| e.to_string())?;
+        let inside = |p: &[f32; 3]| {
+            crop.is_none_or(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]))
+        };
+        let xyz: Vec<[f32; 3]> = file
+            .points
+            .iter()
+            .filter(|p| inside(p))
+            .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
+            .collect();
+        Self::new(name, &to_points(&xyz), symmetry).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+impl TowerMap {
+    pub fn load(path: &Path) -> Result<Self, MapError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| MapError::Read {
+            file: file.clone(),
+            reason: e.to_string(),
+        })?;
+        let map: MapFile = toml::from_str(&text).map_err(|e| {
+            let (line, column) =
+                crate::text_position::line_column(&text, e.span().map_or(0, |s| s.start));
+            MapError::Invalid {
+                file: file.clone(),
+                line,
+                column,
+                message: e.message().to_owned(),
+            }
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let mut models = Vec::new();
+        let mut index = BTreeMap::new();
+        for (name, m) in &map.models {
+            let crop = match (m.crop_min, m.crop_max) {
+                (Some(lo), Some(hi)) => Some((lo, hi)),
+                (None, None) => None,
+                _ => {
+                    return Err(MapError::Model {
+                        file,
+                        model: name.clone(),
+                        reason: "crop_min and crop_max go together".into(),
+                    })
+                }
+            };
+            let model = TowerModel::load(
+                name,
+                &resolve_path(&m.file, base),
+                crop,
+                m.origin,
+                m.symmetry,
+            )
+            .map_err(|reason| MapError::Model {
+                file: file.clone(),
+                model: name.clone(),
+                reason,
+            })?;
+            index.insert(name.clone(), models.len());
+            models.push(model);
+        }
+        let mut towers = Vec::new();
+        for t in &map.towers {
+            let Some(&model) = index.get(t.model.get_ref()) else {
+                let (line, column) = crate::text_position::line_column(&text, t.model.span().start);
+                return Err(MapError::Invalid {
+                    file,
+                    line,
+                    column,
+                    message: format!("towers.model: unknown model `{}`", t.model.get_ref()),
+                });
+            };
+            towers.push(MapTower {
+                id: t.id,
+                position: [t.x, t.y, t.z],
+                yaw: t.yaw_deg.to_radians(),
+                model,
+            });
+        }
+        if towers.is_empty() {
+            return Err(MapError::Semantic {
+                file,
+                message: "no [[towers]]".into(),
+            });
+        }
+        Ok(Self { models, towers })
+    }
+
+    /// The map tower nearest to `world_xy` within `gate_m`, with its distance.
+    pub fn nearest(&self, world_xy: [f64; 2], gate_m: f64) -> Option<(&MapTower, f64)> {
+        self.towers
+            .iter()
+            .map(|t| {
+                let d = (t.position[0] - world_xy[0]).hypot(t.position[1] - world_xy[1]);
+                (t, d)
+            })
+            .filter(|(_, d)| *d <= gate_m)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+}

@@ -1,0 +1,114 @@
+//! The icp stage: tower candidates (shapes and points, paired by seq) in, tower
+//! fixes out, one per map tower that was found and passed the gates.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use pylonloc_common::msg::{Candidates, MsgKind, PointXYZI, TowerFix};
+use pylonloc_common::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
+use pylonloc_common::perception::tower_map::TowerMap;
+use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
+
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+struct Params {
+    /// The tower map (a map file or a scenario file), relative to the working folder.
+    map: PathBuf,
+    #[serde(flatten)]
+    localizer: LocalizerParams,
+}
+
+struct Icp {
+    localizer: TowerLocalizer,
+    candidates: Option<(u64, Candidates)>,
+    clusters: Option<u64>,
+    points: Vec<PointXYZI>,
+}
+
+impl Stage for Icp {
+    type Params = Params;
+    const INPUTS: &'static [PortSpec] = &[
+        PortSpec::new("candidates", MsgKind::Candidates),
+        PortSpec::new("clusters", MsgKind::Cloud),
+    ];
+    const OUTPUTS: &'static [PortSpec] = &[PortSpec::new("fix", MsgKind::TowerFix)];
+
+    fn new(params: Params) -> Result<Self, StageError> {
+        params
+            .localizer
+            .validate()
+            .map_err(|reason| StageError::InvalidParam { key: "icp", reason })?;
+        if params.map.as_os_str().is_empty() {
+            return Err(StageError::InvalidParam {
+                key: "map",
+                reason: "no tower map given".into(),
+            });
+        }
+        let map = TowerMap::load(&params.map).map_err(|e| StageError::InvalidParam {
+            key: "map",
+            reason: e.to_string(),
+        })?;
+        Ok(Self {
+            localizer: TowerLocalizer::new(map, params.localizer),
+            candidates: None,
+            clusters: None,
+            points: Vec::new(),
+        })
+    }
+
+    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let seq = input.header.seq;
+        match input.payload {
+            Payload::Candidates(c) => self.candidates = Some((seq, *c)),
+            Payload::Cloud(points) => {
+                self.points.clear();
+                self.points.extend_from_slice(points);
+                self.clusters = Some(seq);
+            }
+            _ => return Err(StageError::BadInput("unexpected message kind".into())),
+        }
+        let (Some((cs, candidates)), Some(ps)) = (self.candidates, self.clusters) else {
+            return Ok(());
+        };
+        if cs != seq || ps != seq {
+            return Ok(());
+        }
+        self.candidates = None;
+        self.clusters = None;
+        let prior = input.header.pose;
+        let outcomes = self
+            .localizer
+            .update(seq, &prior, candidates.as_slice(), &self.points);
+        for o in outcomes {
+            let (Some(fix), Some(tower_id)) = (o.fix, o.tower_id) else {
+                if let (Some(why), Some(id)) = (o.rejected, o.tower_id) {
+                    tracing::debug!("seq {seq}: tower {id}: {why}");
+                }
+                continue;
+            };
+            out.send(
+                0,
+                TowerFix {
+                    tower_id,
+                    converged: o.converged.unwrap_or(false),
+                    iterations: o.iterations.unwrap_or(0),
+                    num_inliers: (o.inlier_fraction.unwrap_or(0.0) * o.densified_points as f64)
+                        as u32,
+                    x: fix.position[0],
+                    y: fix.position[1],
+                    z: fix.position[2],
+                    yaw: fix.heading,
+                    covariance: fix.covariance,
+                    fitness: o.fitness_m2.unwrap_or(f64::MAX),
+                    inlier_fraction: o.inlier_fraction.unwrap_or(0.0),
+                    heading_ambiguity: fix.heading_ambiguity,
+                },
+            )?;
+        }
+        Ok(())
+    }
+}
+
+fn main() -> ExitCode {
+    run_main::<Icp>("icp")
+}

@@ -1,0 +1,53 @@
+//! The segment stage: the filtered cloud in, tower candidates out — their shapes
+//! on `candidates`, the accepted ones' points on `clusters` (same seq).
+
+use std::process::ExitCode;
+
+use pylonloc_common::msg::{Candidates, MsgKind, PointXYZI};
+use pylonloc_common::perception::segment::{pack, segment, SegmentParams};
+use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError};
+
+struct Segment {
+    params: SegmentParams,
+    candidates: Candidates,
+    clusters: Vec<PointXYZI>,
+}
+
+impl Stage for Segment {
+    type Params = SegmentParams;
+    const INPUTS: &'static [PortSpec] = &[PortSpec::new("filtered", MsgKind::Cloud)];
+    const OUTPUTS: &'static [PortSpec] = &[
+        PortSpec::new("candidates", MsgKind::Candidates),
+        PortSpec::new("clusters", MsgKind::Cloud),
+    ];
+
+    fn new(params: SegmentParams) -> Result<Self, StageError> {
+        params
+            .validate()
+            .map_err(|reason| StageError::InvalidParam {
+                key: "segment",
+                reason,
+            })?;
+        Ok(Self {
+            params,
+            candidates: Candidates::default(),
+            clusters: Vec::new(),
+        })
+    }
+
+    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let points = input
+            .payload
+            .as_cloud()
+            .ok_or_else(|| StageError::BadInput("expected a cloud".into()))?;
+        let found = segment(points, &self.params);
+        pack(points, &found, &mut self.candidates, &mut self.clusters);
+        // The shapes first: the icp stage pairs the two by seq either way.
+        out.send(0, self.candidates)?;
+        out.send_cloud(1, &self.clusters)
+    }
+}
+
+fn main() -> ExitCode {
+    run_main::<Segment>("segment")
+}
