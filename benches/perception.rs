@@ -6,8 +6,10 @@
 use std::path::Path;
 use std::time::Instant;
 
+use pylonloc_common::io::cloud_file;
 use pylonloc_common::msg::{Candidates, PointXYZI, Pose};
 use pylonloc_common::perception::filter::{filter_scan, FilterParams, FilterScratch};
+use pylonloc_common::perception::model::to_points;
 use pylonloc_common::perception::segment::{pack, segment, SegmentParams};
 use pylonloc_common::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
 use pylonloc_common::perception::tower_map::TowerMap;
@@ -21,34 +23,55 @@ fn median_p99(mut ms: Vec<f64>) -> (f64, f64) {
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let sim = match load_with_overrides(&root.join("scenarios/emi.toml"), &[]) {
-        Ok(sim) => sim,
-        Err(e) => {
-            println!("skipped: {e}");
-            return;
+    // Scans from files (the PCL side-by-side script) or simulated in place.
+    let scans: Vec<(Vec<PointXYZI>, f64, f64, u64, Pose)> = match std::env::var_os("PYLONLOC_SCANS")
+    {
+        Some(dir) => {
+            let mut files: Vec<_> = std::fs::read_dir(&dir)
+                .expect("PYLONLOC_SCANS folder")
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
+                .collect();
+            files.sort();
+            files
+                .iter()
+                .enumerate()
+                .map(|(i, f)| {
+                    let file = cloud_file::read(f).expect("a scan file");
+                    let prior = file.viewpoint.map_or(Pose::default(), |v| v.pose());
+                    // Far apart in time: every scan is an acquisition, as for PCL.
+                    (
+                        to_points(&file.points),
+                        prior.roll,
+                        prior.pitch,
+                        i as u64 * 100,
+                        prior,
+                    )
+                })
+                .collect()
+        }
+        None => {
+            let sim = match load_with_overrides(&root.join("scenarios/emi.toml"), &[]) {
+                Ok(sim) => sim,
+                Err(e) => {
+                    println!("skipped: {e}");
+                    return;
+                }
+            };
+            let n = 30u64;
+            let step = sim.scans() / n;
+            (0..n)
+                .map(|i| {
+                    let k = i * step;
+                    let mut points = vec![PointXYZI::default(); sim.lidar.points_per_scan()];
+                    sim.scan_into(k, &mut points);
+                    let prior = Pose::from_isometry(&sim.reported_sensor_pose(sim.scan_time(k)));
+                    (points, prior.roll, prior.pitch, k, prior)
+                })
+                .collect()
         }
     };
-    let n = 30u64;
-    let step = sim.scans() / n;
-    let scans: Vec<(Vec<PointXYZI>, f64, f64, u64, Pose)> = (0..n)
-        .map(|i| {
-            let k = i * step;
-            let mut points = vec![PointXYZI::default(); sim.lidar.points_per_scan()];
-            sim.scan_into(k, &mut points);
-            let pose = sim.reported_sensor_pose(sim.scan_time(k));
-            let (roll, pitch, yaw) = pose.rotation.euler_angles();
-            let t = pose.translation.vector;
-            let prior = Pose {
-                x: t.x as f64,
-                y: t.y as f64,
-                z: t.z as f64,
-                roll: roll as f64,
-                pitch: pitch as f64,
-                yaw: yaw as f64,
-            };
-            (points, roll as f64, pitch as f64, k, prior)
-        })
-        .collect();
+    let n = scans.len();
     let returns: usize = scans
         .iter()
         .map(|s| s.0.iter().filter(|p| p.is_finite()).count())
@@ -98,9 +121,9 @@ fn main() {
     let (s50, s99) = median_p99(segment_ms);
     let (i50, i99) = median_p99(icp_ms);
     println!(
-        "perception on {n} emi scans (262,144 beams, {returns} returns on average, voxel 0.25 m):"
+        "perception on {n} scans (262,144 beams, {returns} returns on average, voxel 0.25 m):"
     );
-    println!("  filter  (crop, untilt, voxel, ground): median {f50:.2} ms, p99 {f99:.2} ms; {} points kept on average", kept / n as usize);
+    println!("  filter  (crop, untilt, voxel, ground): median {f50:.2} ms, p99 {f99:.2} ms; {} points kept on average", kept / n);
     println!("  segment (clusters 0.8 m, PCA):         median {s50:.2} ms, p99 {s99:.2} ms; {:.1} clusters per scan", clusters_found as f64 / n as f64);
     println!("  icp     (associate, align, gate):      median {i50:.2} ms, p99 {i99:.2} ms; {fixes} fixes in {n} scans");
     let (w50, _) = median_p99(widest);
@@ -109,9 +132,8 @@ fn main() {
     );
     let dir = root.join("target/bench");
     std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(
-        dir.join("perception.json"),
-        format!("{{\"filter_p50_ms\":{f50:.3},\"filter_p99_ms\":{f99:.3},\"segment_p50_ms\":{s50:.3},\"segment_p99_ms\":{s99:.3},\"icp_p50_ms\":{i50:.3},\"icp_p99_ms\":{i99:.3},\"returns\":{returns}}}\n"),
-    )
-    .unwrap();
+    let json = format!("{{\"filter_p50_ms\":{f50:.3},\"filter_p99_ms\":{f99:.3},\"segment_p50_ms\":{s50:.3},\"segment_p99_ms\":{s99:.3},\"icp_p50_ms\":{i50:.3},\"icp_p99_ms\":{i99:.3},\"fixes\":{fixes},\"scans\":{n},\"returns\":{returns}}}");
+    std::fs::write(dir.join("perception.json"), format!("{json}\n")).unwrap();
+    // Last line: for benches/pcl_side_by_side.sh.
+    println!("{json}");
 }

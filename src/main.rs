@@ -338,6 +338,13 @@ fn launch(
     report::write(&out_dir, &outcome.status, &budget)
         .map_err(|e| format!("{}: {e}", out_dir.display()))?;
     println!("{}", report::markdown(&outcome.status));
+    if let Some(table) = report::accuracy(&out_dir) {
+        println!("{table}");
+        let _ = std::fs::OpenOptions::new()
+            .append(true)
+            .open(out_dir.join("report.md"))
+            .and_then(|mut f| std::io::Write::write_all(&mut f, table.as_bytes()));
+    }
     log(&format!("results in {}", out_dir.display()));
     if outcome.failed.is_empty() {
         Ok(ExitCode::SUCCESS)

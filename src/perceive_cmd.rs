@@ -2,7 +2,6 @@
 
 use std::path::Path;
 
-use nalgebra::{Quaternion, UnitQuaternion};
 use pylonloc_common::io::cloud_file;
 use pylonloc_common::msg::Pose;
 use pylonloc_common::perception::model::to_points;
@@ -63,19 +62,7 @@ pub fn run(args: Args<'_>) -> Result<String, String> {
         _ => return Err("give either --map FILE or --model FILE [--tower X,Y,YAW_DEG]".into()),
     };
     let file = cloud_file::read(args.scan).map_err(|e| e.to_string())?;
-    let pose = file.viewpoint.map_or(Pose::default(), |vp| {
-        let [w, x, y, z] = vp.rotation_wxyz;
-        let (roll, pitch, yaw) =
-            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)).euler_angles();
-        Pose {
-            x: vp.translation[0],
-            y: vp.translation[1],
-            z: vp.translation[2],
-            roll,
-            pitch,
-            yaw,
-        }
-    });
+    let pose = file.viewpoint.map_or(Pose::default(), |vp| vp.pose());
     let points = to_points(&file.points);
     let mut localizer = TowerLocalizer::new(map, params.icp);
     let report = perceive(&points, &pose, &mut localizer, &params);

@@ -103,6 +103,73 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     (yoe + era * 400 + i64::from(m <= 2), m, d)
 }
 
+/// The accuracy table of a run, from the eval stage's `summary.json` (if it ran).
+pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
+    let text = std::fs::read_to_string(out_dir.join("summary.json")).ok()?;
+    let s: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let f = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "## Accuracy (ground truth, {:.0} s of flight)\n",
+        f("duration_s")
+    );
+    let _ = writeln!(md, "| | fused | GPS-only | ratio |\n|---|---|---|---|");
+    let _ = writeln!(
+        md,
+        "| horizontal ATE RMSE | {:.3} m | {:.3} m | {:.3} |",
+        f("ate_fused_m"),
+        f("ate_gps_m"),
+        f("ate_fused_m") / f("ate_gps_m")
+    );
+    let _ = writeln!(
+        md,
+        "| heading RMSE | {:.2} deg | {:.2} deg (compass) | {:.3} |",
+        f("heading_rmse_fused_deg"),
+        f("heading_rmse_compass_deg"),
+        f("heading_rmse_fused_deg") / f("heading_rmse_compass_deg")
+    );
+    let _ = writeln!(
+        md,
+        "\nTower fixes: {:.2} Hz used, {} rejected by the gate; GPS fixes rejected: {}.",
+        f("fix_rate_hz"),
+        s["fixes_rejected"],
+        s["gps_rejected"]
+    );
+    let _ = writeln!(md, "\n| latency | p50 ms | p99 ms |\n|---|---|---|");
+    let _ = writeln!(
+        md,
+        "| scan published -> estimate published | {:.2} | {:.2} |",
+        f("latency_e2e_p50_ms"),
+        f("latency_e2e_p99_ms")
+    );
+    if let Some(obj) = s.as_object() {
+        for (k, v) in obj {
+            if let Some(stage) = k
+                .strip_prefix("latency_")
+                .and_then(|r| r.strip_suffix("_p50_ms"))
+                .filter(|st| *st != "e2e")
+            {
+                let p99 = obj
+                    .get(&format!("latency_{stage}_p99_ms"))
+                    .and_then(|v| v.as_f64())
+                    .unwrap_or(f64::NAN);
+                let _ = writeln!(
+                    md,
+                    "| {stage} (in stage) | {:.2} | {p99:.2} |",
+                    v.as_f64().unwrap_or(f64::NAN)
+                );
+            }
+        }
+    }
+    let _ = writeln!(
+        md,
+        "\nFiles: summary.json, stamped_groundtruth.txt, stamped_traj_estimate.txt, stamped_gps_only.txt (TUM) in {}",
+        out_dir.display()
+    );
+    Some(md)
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

@@ -354,6 +354,14 @@ impl Supervisor {
                 .collect::<String>()
         };
         let params = toml::to_string(&spec.params).map_err(std::io::Error::other)?;
+        // Stage names by id, so trace entries can be named downstream.
+        let mut ids: Vec<(u32, &str)> = self
+            .stages
+            .iter()
+            .map(|s| (s.spec.id, s.spec.name.as_str()))
+            .collect();
+        ids.sort();
+        let names: Vec<&str> = ids.into_iter().map(|(_, n)| n).collect();
         let mut command = Command::new(&spec.executable);
         command
             .args(&spec.args)
@@ -367,6 +375,8 @@ impl Supervisor {
             .env(rt::ENV_EPOCH_NS, self.epoch_ns.to_string())
             .env(rt::ENV_DEADLINE_MS, spec.deadline_ms.to_string())
             .env(rt::ENV_STATS_TOPIC, stats_topic(&self.file, spec))
+            .env(rt::ENV_RESULTS, &self.out_dir)
+            .env(rt::ENV_STAGE_NAMES, names.join(","))
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());

@@ -30,16 +30,7 @@ fn have_data() -> bool {
 }
 
 fn pose_of(iso: &nalgebra::Isometry3<f32>) -> Pose {
-    let (roll, pitch, yaw) = iso.rotation.euler_angles();
-    let t = iso.translation.vector;
-    Pose {
-        x: t.x as f64,
-        y: t.y as f64,
-        z: t.z as f64,
-        roll: roll as f64,
-        pitch: pitch as f64,
-        yaw: yaw as f64,
-    }
+    Pose::from_isometry(iso)
 }
 
 fn pylonloc(args: &[&str]) -> std::process::Output {
@@ -370,7 +361,7 @@ fn the_perception_stages_as_processes_publish_tower_fixes_on_the_truth() {
     let scenario = repo("scenarios/emi.toml");
     let toml = PERCEPTION_PIPELINE.replace("SCENARIO", &scenario.display().to_string());
     let mut p = support::Pipeline::start("tower-fix-stages", &toml, &[]);
-    let out = p.cli(&["echo", "fix", "--json", "-n", "15", "--timeout", "20"]);
+    let out = p.cli(&["echo", "fix", "--json", "-n", "40", "--timeout", "20"]);
     assert!(
         out.status.success(),
         "{}",
@@ -379,8 +370,9 @@ fn the_perception_stages_as_processes_publish_tower_fixes_on_the_truth() {
     let sim = Simulation::load(&scenario).unwrap();
     let mut errors: Vec<f64> = String::from_utf8_lossy(&out.stdout)
         .lines()
-        .map(|l| {
-            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v["payload"]["status"] == "valid")
+        .map(|v| {
             let seq = v["seq"].as_u64().unwrap();
             let truth = pose_of(&sim.sensor_pose(sim.scan_time(seq)));
             let fix = &v["payload"];
@@ -389,12 +381,14 @@ fn the_perception_stages_as_processes_publish_tower_fixes_on_the_truth() {
             (fix["x"].as_f64().unwrap() - truth.x).hypot(fix["y"].as_f64().unwrap() - truth.y)
         })
         .collect();
-    assert_eq!(errors.len(), 15);
-    errors.sort_by(f64::total_cmp);
+    // One message per scan at least; most scans of the 8 m orbit give a fix.
     assert!(
-        errors[7] < 0.5,
-        "median fix error {:.2} m: {errors:?}",
-        errors[7]
+        errors.len() >= 20,
+        "{} valid fixes in 40 messages",
+        errors.len()
     );
+    errors.sort_by(f64::total_cmp);
+    let median = errors[errors.len() / 2];
+    assert!(median < 0.5, "median fix error {median:.2} m: {errors:?}");
     assert!(p.wait_exit(std::time::Duration::from_secs(120)).success());
 }

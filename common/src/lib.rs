@@ -3,6 +3,8 @@
 
 pub mod clock;
 pub mod domain;
+pub mod eval;
+pub mod fusion;
 pub mod io;
 pub mod msg;
 pub mod noise;

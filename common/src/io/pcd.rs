@@ -77,6 +77,24 @@ pub struct Viewpoint {
     pub rotation_wxyz: [f64; 4],
 }
 
+impl Viewpoint {
+    /// The sensor pose this viewpoint stores.
+    pub fn pose(&self) -> crate::msg::Pose {
+        let [w, x, y, z] = self.rotation_wxyz;
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        let (roll, pitch, yaw) = q.euler_angles();
+        let [tx, ty, tz] = self.translation;
+        crate::msg::Pose {
+            x: tx,
+            y: ty,
+            z: tz,
+            roll,
+            pitch,
+            yaw,
+        }
+    }
+}
+
 /// Writes a binary PCD: x y z intensity, `width` x `height` (organised when height > 1).
 pub fn write_xyzi(
     path: &Path,

@@ -61,6 +61,22 @@ pub struct Pose {
     pub yaw: f64,
 }
 
+impl Pose {
+    /// Position and intrinsic roll-pitch-yaw of a rigid transform.
+    pub fn from_isometry(iso: &nalgebra::Isometry3<f32>) -> Self {
+        let (roll, pitch, yaw) = iso.rotation.euler_angles();
+        let t = iso.translation.vector;
+        Self {
+            x: t.x as f64,
+            y: t.y as f64,
+            z: t.z as f64,
+            roll: roll as f64,
+            pitch: pitch as f64,
+            yaw: yaw as f64,
+        }
+    }
+}
+
 /// One stage's passage, on CLOCK_MONOTONIC (shared by all processes of the machine).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[type_name("pylonloc::TraceEntry")]

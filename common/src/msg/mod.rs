@@ -21,4 +21,4 @@ pub use kind::MsgKind;
 pub use odometry::{Odometry, OdometrySource};
 pub use point::{PointXYZI, CLOUD_CAPACITY};
 pub use stage_stats::StageStats;
-pub use tower_fix::TowerFix;
+pub use tower_fix::{FixStatus, TowerFix};

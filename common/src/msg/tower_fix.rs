@@ -1,11 +1,30 @@
 use iceoryx2::prelude::ZeroCopySend;
 
+/// Whether a tower fix message carries a fix.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize)]
+#[type_name("pylonloc::FixStatus")]
+#[repr(C)]
+#[serde(rename_all = "snake_case")]
+pub enum FixStatus {
+    /// A fix that passed every gate.
+    Valid,
+    /// No candidate of this scan was a map tower.
+    #[default]
+    NoTower,
+    /// Candidates were aligned, and every fit was rejected.
+    Rejected,
+}
+
 /// An absolute UAV position and heading from aligning a tower model to a scan.
 /// The header carries the capture stamp of the scan the fix was computed from.
+/// The icp stage sends at least one per scan: scans without a valid fix send one
+/// whose `status` says why, so that downstream stages know the scan is done; only
+/// `status == Valid` messages carry a position.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("pylonloc::TowerFix")]
 #[repr(C)]
 pub struct TowerFix {
+    pub status: FixStatus,
     pub tower_id: u32,
     pub converged: bool,
     pub iterations: u32,

@@ -48,18 +48,17 @@ pub fn euclidean_clusters(points: &[PointXYZI], params: &ClusterParams) -> Vec<V
         while head < queue.len() {
             let q = coords[queue[head] as usize];
             head += 1;
-            for nb in tree
-                .query(&q)
+            // Visiting, not collecting: no result Vec per query.
+            tree.query(&q)
                 .within::<SquaredEuclidean<f32>>(r2)
                 .unsorted()
-                .execute()
-            {
-                let i = nb.item as usize;
-                if !visited[i] {
-                    visited[i] = true;
-                    queue.push(i as u32);
-                }
-            }
+                .visit(|nb| {
+                    let i = nb.item as usize;
+                    if !visited[i] {
+                        visited[i] = true;
+                        queue.push(i as u32);
+                    }
+                });
         }
         if (params.min_points..=params.max_points).contains(&queue.len()) {
             clusters.push(queue.clone());

@@ -22,6 +22,10 @@ pub const ENV_STATS_TOPIC: &str = "PYLONLOC_STATS_TOPIC";
 /// When set, the stage only validates its environment and parameters, then exits:
 /// the launcher's preflight check, run before any process of the pipeline starts.
 pub const ENV_CHECK: &str = "PYLONLOC_CHECK";
+/// The run's results folder (where evaluation stages write their files).
+pub const ENV_RESULTS: &str = "PYLONLOC_RESULTS";
+/// Every stage's name, comma separated, in the order of their ids.
+pub const ENV_STAGE_NAMES: &str = "PYLONLOC_STAGE_NAMES";
 /// Exit code of a stage whose configuration is wrong (sysexits EX_CONFIG): restarting will not help.
 pub const EXIT_CONFIG: u8 = 78;
 

@@ -15,7 +15,7 @@ mod stats;
 
 pub use env::{
     StageEnv, ENV_CHECK, ENV_DEADLINE_MS, ENV_EPOCH_NS, ENV_INPUTS, ENV_OUTPUTS, ENV_PARAMS,
-    ENV_STAGE, ENV_STAGE_ID, ENV_STATS_TOPIC, EXIT_CONFIG,
+    ENV_RESULTS, ENV_STAGE, ENV_STAGE_ID, ENV_STAGE_NAMES, ENV_STATS_TOPIC, EXIT_CONFIG,
 };
 pub use error::{RuntimeError, StageError};
 pub use outputs::Outputs;

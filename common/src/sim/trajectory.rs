@@ -181,43 +181,20 @@ impl Trajectory {
         yaw: f64,
         max_duration_s: f64,
     ) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut rows = Vec::new();
-        for (i, line) in text.lines().enumerate() {
-            let line = line.trim();
-            if line.is_empty() || line.starts_with('#') {
-                continue;
-            }
-            let v: Vec<f64> = line
-                .split_whitespace()
-                .map(str::parse)
-                .collect::<Result<_, _>>()
-                .map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))?;
-            if v.len() != 8 {
-                return Err(format!(
-                    "{}:{}: expected 8 values (t x y z qx qy qz qw), got {}",
-                    path.display(),
-                    i + 1,
-                    v.len()
-                ));
-            }
-            rows.push(v);
-        }
+        let rows = crate::eval::tum::read(path)?;
         if rows.len() < 2 {
             return Err(format!("{}: fewer than two poses", path.display()));
         }
-        let (t0, p0) = (rows[0][0], V3d::new(rows[0][1], rows[0][2], rows[0][3]));
+        let (t0, p0) = (rows[0].t, V3d::from(rows[0].p));
         let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
-        let place = |r: &[f64]| {
-            let q =
-                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r[7], r[4], r[5], r[6]));
+        let place = |r: &crate::eval::tum::Stamped| {
             (
-                r[0] - t0,
-                start + rot * (V3d::new(r[1], r[2], r[3]) - p0),
-                q.euler_angles().2 + yaw,
+                r.t - t0,
+                start + rot * (V3d::from(r.p) - p0),
+                r.rpy[2] + yaw,
             )
         };
-        let placed: Vec<(f64, V3d, f64)> = rows.iter().map(|r| place(r)).collect();
+        let placed: Vec<(f64, V3d, f64)> = rows.iter().map(place).collect();
         let mut end = placed.last().map_or(0.0, |p| p.0);
         if max_duration_s > 0.0 {
             end = end.min(max_duration_s);

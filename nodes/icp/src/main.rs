@@ -1,10 +1,10 @@
 //! The icp stage: tower candidates (shapes and points, paired by seq) in, tower
-//! fixes out, one per map tower that was found and passed the gates.
+//! fixes out: one message per scan, the best valid fix or why there is none.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use pylonloc_common::msg::{Candidates, MsgKind, PointXYZI, TowerFix};
+use pylonloc_common::msg::{Candidates, FixStatus, MsgKind, PointXYZI, TowerFix};
 use pylonloc_common::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
 use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
@@ -79,32 +79,49 @@ impl Stage for Icp {
         let outcomes = self
             .localizer
             .update(seq, &prior, candidates.as_slice(), &self.points);
-        for o in outcomes {
-            let (Some(fix), Some(tower_id)) = (o.fix, o.tower_id) else {
-                if let (Some(why), Some(id)) = (o.rejected, o.tower_id) {
-                    tracing::debug!("seq {seq}: tower {id}: {why}");
-                }
-                continue;
-            };
-            out.send(
-                0,
-                TowerFix {
-                    tower_id,
-                    converged: o.converged.unwrap_or(false),
-                    iterations: o.iterations.unwrap_or(0),
-                    num_inliers: (o.inlier_fraction.unwrap_or(0.0) * o.densified_points as f64)
-                        as u32,
-                    x: fix.position[0],
-                    y: fix.position[1],
-                    z: fix.position[2],
-                    yaw: fix.heading,
-                    covariance: fix.covariance,
-                    fitness: o.fitness_m2.unwrap_or(f64::MAX),
-                    inlier_fraction: o.inlier_fraction.unwrap_or(0.0),
-                    heading_ambiguity: fix.heading_ambiguity,
-                },
-            )?;
+        // One message per scan (downstream stages de-duplicate by seq): the best
+        // constrained fix if any tower gave one, else why there is none.
+        let best = outcomes
+            .iter()
+            .filter_map(|o| Some((o, o.fix?, o.tower_id?)))
+            .min_by(|a, b| {
+                let trace = |f: &pylonloc_common::perception::localize::Fix| {
+                    f.covariance[0] + f.covariance[4]
+                };
+                trace(&a.1).total_cmp(&trace(&b.1))
+            });
+        for (o, _, _) in outcomes
+            .iter()
+            .filter_map(|o| Some((o, o.rejected?, o.tower_id?)))
+        {
+            tracing::debug!("seq {seq}: tower {:?}: {:?}", o.tower_id, o.rejected);
         }
+        let message = match best {
+            Some((o, fix, tower_id)) => TowerFix {
+                status: FixStatus::Valid,
+                tower_id,
+                converged: o.converged.unwrap_or(false),
+                iterations: o.iterations.unwrap_or(0),
+                num_inliers: (o.inlier_fraction.unwrap_or(0.0) * o.densified_points as f64) as u32,
+                x: fix.position[0],
+                y: fix.position[1],
+                z: fix.position[2],
+                yaw: fix.heading,
+                covariance: fix.covariance,
+                fitness: o.fitness_m2.unwrap_or(f64::MAX),
+                inlier_fraction: o.inlier_fraction.unwrap_or(0.0),
+                heading_ambiguity: fix.heading_ambiguity,
+            },
+            None => TowerFix {
+                status: if outcomes.iter().any(|o| o.fitness_m2.is_some()) {
+                    FixStatus::Rejected
+                } else {
+                    FixStatus::NoTower
+                },
+                ..Default::default()
+            },
+        };
+        out.send(0, message)?;
         Ok(())
     }
 }

@@ -298,6 +298,8 @@ fn set_header(out: &mut Outputs<'_>, seq: u64, stamp_ns: u64, frame_id: FrameId,
     h.frame_id = frame_id;
     h.pose = pose;
     h.layout = CloudLayout::default();
+    // A new message: not the trace of the estimate that released it (lockstep).
+    h.trace = pylonloc_common::msg::Trace::default();
 }
 
 fn main() -> ExitCode {

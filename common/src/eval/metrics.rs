@@ -1,0 +1,66 @@
+//! Error statistics of an estimate against ground truth, paired sample by sample.
+
+use super::tum::Stamped;
+use crate::fusion::models::wrap_angle;
+
+/// RMSE, mean, median and max of a set of errors.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Stats {
+    pub rmse: f64,
+    pub mean: f64,
+    pub median: f64,
+    pub max: f64,
+    pub count: usize,
+}
+
+impl Stats {
+    pub fn of(errors: &[f64]) -> Self {
+        if errors.is_empty() {
+            return Self::default();
+        }
+        let n = errors.len() as f64;
+        let mut sorted = errors.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let mid = sorted.len() / 2;
+        let median = if sorted.len().is_multiple_of(2) {
+            0.5 * (sorted[mid - 1] + sorted[mid])
+        } else {
+            sorted[mid]
+        };
+        Self {
+            rmse: (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
+            mean: errors.iter().sum::<f64>() / n,
+            median,
+            max: sorted[sorted.len() - 1],
+            count: errors.len(),
+        }
+    }
+}
+
+/// Horizontal position errors (m) and heading errors (rad, wrapped) of `estimate`
+/// against `truth`, for pairs the caller already matched.
+pub fn horizontal_and_heading_errors(pairs: &[(Stamped, Stamped)]) -> (Vec<f64>, Vec<f64>) {
+    pairs
+        .iter()
+        .map(|(e, t)| {
+            (
+                (e.p[0] - t.p[0]).hypot(e.p[1] - t.p[1]),
+                wrap_angle(e.rpy[2] - t.rpy[2]),
+            )
+        })
+        .unzip()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_of_known_errors() {
+        let s = Stats::of(&[3.0, 4.0, 0.0, 5.0]);
+        assert_eq!(s.max, 5.0);
+        assert_eq!(s.median, 3.5);
+        assert!((s.rmse - (50.0f64 / 4.0).sqrt()).abs() < 1e-12);
+        assert_eq!(Stats::of(&[]).count, 0);
+    }
+}

@@ -1,0 +1,62 @@
+//! TUM trajectory files (`timestamp tx ty tz qx qy qz qw`, seconds, quaternion w
+//! last), as evo and rpg_trajectory_evaluation read them.
+
+use std::io::Write;
+use std::path::Path;
+
+/// One pose: time (s), position (m), roll, pitch, yaw (rad).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stamped {
+    pub t: f64,
+    pub p: [f64; 3],
+    pub rpy: [f64; 3],
+}
+
+pub fn write(path: &Path, poses: &[Stamped]) -> std::io::Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(f, "# timestamp tx ty tz qx qy qz qw")?;
+    for s in poses {
+        let q = nalgebra::UnitQuaternion::from_euler_angles(s.rpy[0], s.rpy[1], s.rpy[2]);
+        writeln!(
+            f,
+            "{:.9} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}",
+            s.t, s.p[0], s.p[1], s.p[2], q.i, q.j, q.k, q.w
+        )?;
+    }
+    f.flush()
+}
+
+/// Reads a TUM file; errors name the line.
+pub fn read(path: &Path) -> Result<Vec<Stamped>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("{}:{}: {e}", path.display(), n + 1))?;
+        if v.len() != 8 {
+            return Err(format!(
+                "{}:{}: expected 8 numbers, found {}",
+                path.display(),
+                n + 1,
+                v.len()
+            ));
+        }
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            v[7], v[4], v[5], v[6],
+        ));
+        let (r, p, y) = q.euler_angles();
+        out.push(Stamped {
+            t: v[0],
+            p: [v[1], v[2], v[3]],
+            rpy: [r, p, y],
+        });
+    }
+    Ok(out)
+}

@@ -1,0 +1,339 @@
+//! The two filters behind one time-ordered history: a measurement that arrives
+//! late (a tower fix is up to a scan period behind the flight controller) is
+//! applied at its own capture time and everything after it is re-applied.
+
+use std::collections::VecDeque;
+
+use super::kalman::Update;
+use super::models::{wrap_angle, FusionParams, HeadingFilter, PositionFilter};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Measurement {
+    /// GPS position with the receiver's reported horizontal sigma.
+    Gps { x: f64, y: f64, sigma: f64 },
+    /// Flight-controller velocity (world frame).
+    Velocity { vx: f64, vy: f64 },
+    /// Compass (flight-controller) heading.
+    Compass { heading: f64, sigma: f64 },
+    /// A tower fix: position (2x2 row-major covariance) and heading (variance,
+    /// symmetric ambiguity).
+    Fix {
+        x: f64,
+        y: f64,
+        cov: [f64; 4],
+        heading: f64,
+        heading_var: f64,
+        ambiguity: f64,
+    },
+}
+
+/// Counts over everything applied so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Counts {
+    pub fixes_used: u32,
+    pub fixes_rejected: u32,
+    pub gps_used: u32,
+    pub gps_rejected: u32,
+    /// Fixes that arrived after older measurements and were applied in the past.
+    pub fixes_late: u32,
+    /// Measurements older than the history (dropped).
+    pub too_old: u32,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Filters {
+    t: f64,
+    pos: Option<PositionFilter>,
+    hdg: Option<HeadingFilter>,
+}
+
+#[derive(Debug, Clone)]
+struct Entry {
+    t: f64,
+    m: Measurement,
+    before: Filters,
+    /// Whether it was applied (true) or gated (false); `None` if not counted.
+    accepted: Option<bool>,
+}
+
+/// The fused state at one time.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct State {
+    pub t: f64,
+    pub x: f64,
+    pub y: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub heading: f64,
+    /// Row-major covariance of (x, y).
+    pub pos_cov: [f64; 4],
+    pub vel_cov: [f64; 4],
+    pub heading_var: f64,
+    pub bias: [f64; 2],
+}
+
+pub struct Fuser {
+    params: FusionParams,
+    now: Filters,
+    history: VecDeque<Entry>,
+    history_s: f64,
+    pub counts: Counts,
+}
+
+impl Fuser {
+    pub fn new(params: FusionParams, history_s: f64) -> Self {
+        Self {
+            params,
+            now: Filters {
+                t: f64::NEG_INFINITY,
+                pos: None,
+                hdg: None,
+            },
+            history: VecDeque::new(),
+            history_s,
+            counts: Counts::default(),
+        }
+    }
+
+    pub fn is_initialised(&self) -> bool {
+        self.now.pos.is_some() && self.now.hdg.is_some()
+    }
+
+    /// Adds a measurement captured at `t` (s).
+    pub fn add(&mut self, t: f64, m: Measurement) {
+        let oldest = self.history.front().map_or(f64::NEG_INFINITY, |e| e.t);
+        if t < oldest {
+            self.counts.too_old += 1;
+            return;
+        }
+        let at = self.history.partition_point(|e| e.t <= t);
+        if at == self.history.len() {
+            let before = self.now.clone();
+            let accepted = apply(&mut self.now, t, &m, &self.params);
+            self.tally(&m, accepted, 1);
+            self.history.push_back(Entry {
+                t,
+                m,
+                before,
+                accepted,
+            });
+        } else {
+            if matches!(m, Measurement::Fix { .. }) {
+                self.counts.fixes_late += 1;
+            }
+            // Back to just before the first later entry, then forward again.
+            let mut filters = self.history[at].before.clone();
+            let before = filters.clone();
+            let accepted = apply(&mut filters, t, &m, &self.params);
+            self.tally(&m, accepted, 1);
+            self.history.insert(
+                at,
+                Entry {
+                    t,
+                    m,
+                    before,
+                    accepted,
+                },
+            );
+            for i in at + 1..self.history.len() {
+                let (em, et, old) = {
+                    let e = &self.history[i];
+                    (e.m, e.t, e.accepted)
+                };
+                self.history[i].before = filters.clone();
+                let now = apply(&mut filters, et, &em, &self.params);
+                self.tally(&em, old, -1);
+                self.tally(&em, now, 1);
+                self.history[i].accepted = now;
+            }
+            self.now = filters;
+        }
+        let horizon = self.now.t - self.history_s;
+        while self.history.front().is_some_and(|e| e.t < horizon) {
+            self.history.pop_front();
+        }
+    }
+
+    fn tally(&mut self, m: &Measurement, accepted: Option<bool>, sign: i32) {
+        let Some(ok) = accepted else { return };
+        let c = &mut self.counts;
+        let bump = |v: &mut u32| *v = (*v as i64 + sign as i64).max(0) as u32;
+        match (m, ok) {
+            (Measurement::Fix { .. }, true) => bump(&mut c.fixes_used),
+            (Measurement::Fix { .. }, false) => bump(&mut c.fixes_rejected),
+            (Measurement::Gps { .. }, true) => bump(&mut c.gps_used),
+            (Measurement::Gps { .. }, false) => bump(&mut c.gps_rejected),
+            _ => {}
+        }
+    }
+
+    /// The state predicted to `t` (not stored); `None` before initialisation.
+    pub fn state_at(&self, t: f64) -> Option<State> {
+        let mut f = self.now.clone();
+        predict(&mut f, t, &self.params);
+        let (pos, hdg) = (f.pos.as_ref()?, f.hdg.as_ref()?);
+        let k = &pos.kf;
+        Some(State {
+            t,
+            x: k.state(0),
+            y: k.state(1),
+            vx: k.state(2),
+            vy: k.state(3),
+            heading: wrap_angle(hdg.kf.state(0)),
+            pos_cov: [k.cov(0, 0), k.cov(0, 1), k.cov(1, 0), k.cov(1, 1)],
+            vel_cov: [k.cov(2, 2), k.cov(2, 3), k.cov(3, 2), k.cov(3, 3)],
+            heading_var: hdg.kf.cov(0, 0),
+            bias: [k.state(4), k.state(5)],
+        })
+    }
+}
+
+fn predict(f: &mut Filters, t: f64, p: &FusionParams) {
+    if f.t.is_finite() && t > f.t {
+        let dt = t - f.t;
+        if let Some(pos) = f.pos.as_mut() {
+            pos.predict(dt, p);
+        }
+        if let Some(hdg) = f.hdg.as_mut() {
+            hdg.predict(dt, p);
+        }
+    }
+    f.t = f.t.max(t);
+}
+
+/// Predicts to `t` and applies `m`; Some(applied) for gated kinds, None otherwise.
+fn apply(f: &mut Filters, t: f64, m: &Measurement, p: &FusionParams) -> Option<bool> {
+    predict(f, t, p);
+    let ok = |u: Update| matches!(u, Update::Applied { .. });
+    match *m {
+        Measurement::Gps { x, y, sigma } => match f.pos.as_mut() {
+            Some(pos) => Some(ok(pos.gps(x, y, sigma, p))),
+            None => {
+                f.pos = Some(PositionFilter::new(x, y, p));
+                Some(true)
+            }
+        },
+        Measurement::Velocity { vx, vy } => {
+            if let Some(pos) = f.pos.as_mut() {
+                pos.velocity(vx, vy, p);
+            }
+            None
+        }
+        Measurement::Compass { heading, sigma } => {
+            match f.hdg.as_mut() {
+                Some(h) => {
+                    h.compass(heading, sigma, p);
+                }
+                None => f.hdg = Some(HeadingFilter::new(heading, p)),
+            }
+            None
+        }
+        Measurement::Fix {
+            x,
+            y,
+            cov,
+            heading,
+            heading_var,
+            ambiguity,
+        } => {
+            let (pos, hdg) = (f.pos.as_mut()?, f.hdg.as_mut()?);
+            // A fix is one measurement: gated as a whole on its position.
+            let backup = (pos.clone(), hdg.clone());
+            if !ok(pos.fix(x, y, cov, p)) {
+                return Some(false);
+            }
+            if !ok(hdg.fix(heading, heading_var, ambiguity, p)) {
+                *pos = backup.0;
+                *hdg = backup.1;
+                return Some(false);
+            }
+            Some(true)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fix(x: f64, y: f64, heading: f64) -> Measurement {
+        Measurement::Fix {
+            x,
+            y,
+            cov: [0.01, 0.0, 0.0, 0.01],
+            heading,
+            heading_var: 1e-4,
+            ambiguity: std::f64::consts::PI,
+        }
+    }
+
+    #[test]
+    fn fixes_remove_a_gps_bias_that_then_persists() {
+        let mut f = Fuser::new(FusionParams::default(), 1.0);
+        // Standing still at the origin; GPS reads 3 m east, the compass 20 deg off.
+        for i in 0..600 {
+            let t = i as f64 * 0.1;
+            f.add(
+                t,
+                Measurement::Gps {
+                    x: 3.0,
+                    y: 0.0,
+                    sigma: 0.3,
+                },
+            );
+            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
+            f.add(
+                t,
+                Measurement::Compass {
+                    heading: 0.35,
+                    sigma: 0.02,
+                },
+            );
+            if (100..300).contains(&i) {
+                f.add(t - 0.05, fix(0.0, 0.0, 0.0));
+            }
+        }
+        let s = f.state_at(60.0).unwrap();
+        // 30 s after the last fix the learned bias still holds most of the way.
+        assert!(s.x.abs() < 1.0, "x = {}", s.x);
+        assert!(s.bias[0] > 2.0, "bias {:?}", s.bias);
+        assert!(
+            f.counts.fixes_used > 150 && f.counts.fixes_late > 150,
+            "{:?}",
+            f.counts
+        );
+    }
+
+    #[test]
+    fn a_wrong_fix_and_a_gps_jump_are_gated_and_counted() {
+        let mut f = Fuser::new(FusionParams::default(), 1.0);
+        for i in 0..300 {
+            let t = i as f64 * 0.1;
+            let jump = if i == 250 { 20.0 } else { 0.0 };
+            f.add(
+                t,
+                Measurement::Gps {
+                    x: jump,
+                    y: 0.0,
+                    sigma: 0.3,
+                },
+            );
+            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
+            f.add(
+                t,
+                Measurement::Compass {
+                    heading: 3.1,
+                    sigma: 0.02,
+                },
+            );
+            f.add(t, fix(if i == 200 { 15.0 } else { 0.0 }, 0.0, -3.1));
+        }
+        assert_eq!(f.counts.fixes_rejected, 1, "{:?}", f.counts);
+        assert_eq!(f.counts.gps_rejected, 1, "{:?}", f.counts);
+        let s = f.state_at(30.0).unwrap();
+        assert!(s.x.abs() < 0.2);
+        // Across the +-pi seam the compass (3.1) and the fixes (-3.1) are 0.08 rad
+        // apart, not 6.2: the fixes win and the compass bias takes the rest.
+        assert!(wrap_angle(s.heading + 3.1).abs() < 0.01, "{}", s.heading);
+    }
+}

@@ -1,0 +1,6 @@
+//! Fusion of GPS, the flight controller and tower fixes: linear Kalman filters on
+//! faer, plain code without IPC. The fuse stage wires them to topics.
+
+pub mod fuser;
+pub mod kalman;
+pub mod models;

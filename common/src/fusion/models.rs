@@ -1,0 +1,239 @@
+//! The two filters of the method, as models for [`Kalman`]: horizontal position
+//! with velocity and a GPS bias (so that the correction learned near a tower
+//! outlives the tower), and heading with its rate and a compass bias.
+
+use std::f64::consts::PI;
+
+use faer::Mat;
+
+use super::kalman::{chi2_gate, Kalman, Update};
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FusionParams {
+    /// White acceleration driving the velocity, m/s².
+    pub accel_sigma: f64,
+    /// GPS bias as a Gauss-Markov process: stationary sigma (m) and time constant (s).
+    pub gps_bias_sigma_m: f64,
+    pub gps_bias_tau_s: f64,
+    /// Receivers claim too much: their reported sigma times this, and at least the floor.
+    pub gps_sigma_scale: f64,
+    pub gps_sigma_floor_m: f64,
+    /// Flight-controller velocity noise, m/s.
+    pub velocity_sigma_mps: f64,
+    /// Tower-fix covariance times this.
+    pub fix_cov_scale: f64,
+    /// White angular acceleration driving the heading rate, rad/s².
+    pub yaw_accel_sigma: f64,
+    /// Compass bias (EMI, lag) as a Gauss-Markov process, rad and s.
+    pub compass_bias_sigma: f64,
+    pub compass_bias_tau_s: f64,
+    /// Compass white noise floor, rad.
+    pub compass_sigma_floor: f64,
+    /// Chi-square gate on every update (a quantile; 0 disables gating).
+    pub gate_sigma: f64,
+}
+
+impl Default for FusionParams {
+    fn default() -> Self {
+        Self {
+            accel_sigma: 1.5,
+            gps_bias_sigma_m: 2.5,
+            gps_bias_tau_s: 120.0,
+            gps_sigma_scale: 1.5,
+            gps_sigma_floor_m: 0.3,
+            velocity_sigma_mps: 0.1,
+            fix_cov_scale: 1.0,
+            yaw_accel_sigma: 2.0,
+            compass_bias_sigma: 25f64.to_radians(),
+            compass_bias_tau_s: 20.0,
+            compass_sigma_floor: 2f64.to_radians(),
+            gate_sigma: 1.0,
+        }
+    }
+}
+
+fn mat(rows: usize, cols: usize, v: &[f64]) -> Mat<f64> {
+    Mat::from_fn(rows, cols, |r, c| v[r * cols + c])
+}
+
+pub fn wrap_angle(a: f64) -> f64 {
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if w == -PI {
+        PI
+    } else {
+        w
+    }
+}
+
+/// State (x, y, vx, vy, bx, by): GPS reads position plus bias.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PositionFilter {
+    pub kf: Kalman,
+}
+
+impl PositionFilter {
+    pub fn new(x: f64, y: f64, p: &FusionParams) -> Self {
+        let b2 = p.gps_bias_sigma_m.powi(2);
+        Self {
+            kf: Kalman::new(
+                &[x, y, 0.0, 0.0, 0.0, 0.0],
+                &[b2 + 1.0, b2 + 1.0, 4.0, 4.0, b2, b2],
+            ),
+        }
+    }
+
+    pub fn predict(&mut self, dt: f64, p: &FusionParams) {
+        if dt <= 0.0 {
+            return;
+        }
+        let a = (-dt / p.gps_bias_tau_s).exp();
+        let f = mat(
+            6,
+            6,
+            &[
+                1.0, 0.0, dt, 0.0, 0.0, 0.0, //
+                0.0, 1.0, 0.0, dt, 0.0, 0.0, //
+                0.0, 0.0, 1.0, 0.0, 0.0, 0.0, //
+                0.0, 0.0, 0.0, 1.0, 0.0, 0.0, //
+                0.0, 0.0, 0.0, 0.0, a, 0.0, //
+                0.0, 0.0, 0.0, 0.0, 0.0, a,
+            ],
+        );
+        let qa = p.accel_sigma.powi(2);
+        let (q11, q12, q22) = (qa * dt.powi(3) / 3.0, qa * dt.powi(2) / 2.0, qa * dt);
+        let qb = p.gps_bias_sigma_m.powi(2) * (1.0 - a * a);
+        let q = mat(
+            6,
+            6,
+            &[
+                q11, 0.0, q12, 0.0, 0.0, 0.0, //
+                0.0, q11, 0.0, q12, 0.0, 0.0, //
+                q12, 0.0, q22, 0.0, 0.0, 0.0, //
+                0.0, q12, 0.0, q22, 0.0, 0.0, //
+                0.0, 0.0, 0.0, 0.0, qb, 0.0, //
+                0.0, 0.0, 0.0, 0.0, 0.0, qb,
+            ],
+        );
+        self.kf.predict(&f, &q);
+    }
+
+    fn gate(p: &FusionParams, dof: usize) -> f64 {
+        if p.gate_sigma <= 0.0 {
+            f64::INFINITY
+        } else {
+            chi2_gate(dof)
+        }
+    }
+
+    pub fn gps(&mut self, x: f64, y: f64, sigma: f64, p: &FusionParams) -> Update {
+        let s = (sigma * p.gps_sigma_scale).max(p.gps_sigma_floor_m);
+        let h = mat(
+            2,
+            6,
+            &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        );
+        let r = mat(2, 2, &[s * s, 0.0, 0.0, s * s]);
+        self.kf.update(&h, &[x, y], &r, Self::gate(p, 2), |_, v| v)
+    }
+
+    pub fn velocity(&mut self, vx: f64, vy: f64, p: &FusionParams) -> Update {
+        let s2 = p.velocity_sigma_mps.powi(2);
+        let h = mat(
+            2,
+            6,
+            &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+        );
+        let r = mat(2, 2, &[s2, 0.0, 0.0, s2]);
+        // Velocity is never gated: the flight controller's own estimate is smooth.
+        self.kf.update(&h, &[vx, vy], &r, f64::INFINITY, |_, v| v)
+    }
+
+    /// A tower fix: the position itself, with its 2x2 covariance (row-major).
+    pub fn fix(&mut self, x: f64, y: f64, cov: [f64; 4], p: &FusionParams) -> Update {
+        let h = mat(
+            2,
+            6,
+            &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let c = p.fix_cov_scale;
+        let r = mat(2, 2, &[cov[0] * c, cov[1] * c, cov[2] * c, cov[3] * c]);
+        self.kf.update(&h, &[x, y], &r, Self::gate(p, 2), |_, v| v)
+    }
+}
+
+/// State (heading, rate, compass bias).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeadingFilter {
+    pub kf: Kalman,
+}
+
+impl HeadingFilter {
+    pub fn new(heading: f64, p: &FusionParams) -> Self {
+        let b2 = p.compass_bias_sigma.powi(2);
+        Self {
+            kf: Kalman::new(&[heading, 0.0, 0.0], &[b2 + 0.01, 1.0, b2]),
+        }
+    }
+
+    pub fn predict(&mut self, dt: f64, p: &FusionParams) {
+        if dt <= 0.0 {
+            return;
+        }
+        let a = (-dt / p.compass_bias_tau_s).exp();
+        let f = mat(3, 3, &[1.0, dt, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, a]);
+        let qa = p.yaw_accel_sigma.powi(2);
+        let qb = p.compass_bias_sigma.powi(2) * (1.0 - a * a);
+        let q = mat(
+            3,
+            3,
+            &[
+                qa * dt.powi(3) / 3.0,
+                qa * dt.powi(2) / 2.0,
+                0.0,
+                qa * dt.powi(2) / 2.0,
+                qa * dt,
+                0.0,
+                0.0,
+                0.0,
+                qb,
+            ],
+        );
+        self.kf.predict(&f, &q);
+        self.kf.x[(0, 0)] = wrap_angle(self.kf.x[(0, 0)]);
+    }
+
+    pub fn compass(&mut self, heading: f64, sigma: f64, p: &FusionParams) -> Update {
+        let s = sigma.max(p.compass_sigma_floor);
+        let h = mat(1, 3, &[1.0, 0.0, 1.0]);
+        let r = mat(1, 1, &[s * s]);
+        // The compass is the heading's only continuous source: its jumps go into
+        // the bias, never gated.
+        let u = self
+            .kf
+            .update(&h, &[heading], &r, f64::INFINITY, |_, v| wrap_angle(v));
+        self.kf.x[(0, 0)] = wrap_angle(self.kf.x[(0, 0)]);
+        u
+    }
+
+    /// An ICP heading, ambiguous by multiples of `ambiguity` (resolved towards the
+    /// filter's own heading, which knows the compass bias).
+    pub fn fix(&mut self, heading: f64, var: f64, ambiguity: f64, p: &FusionParams) -> Update {
+        let current = self.kf.state(0);
+        let mut z = heading;
+        if ambiguity > 0.0 && ambiguity < 2.0 * PI - 1e-9 {
+            let k = (wrap_angle(current - heading) / ambiguity).round();
+            z = wrap_angle(heading + k * ambiguity);
+        }
+        let h = mat(1, 3, &[1.0, 0.0, 0.0]);
+        let r = mat(1, 1, &[var * p.fix_cov_scale]);
+        let gate = if p.gate_sigma <= 0.0 {
+            f64::INFINITY
+        } else {
+            chi2_gate(1)
+        };
+        let u = self.kf.update(&h, &[z], &r, gate, |_, v| wrap_angle(v));
+        self.kf.x[(0, 0)] = wrap_angle(self.kf.x[(0, 0)]);
+        u
+    }
+}

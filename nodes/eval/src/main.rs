@@ -1,0 +1,198 @@
+//! The eval stage (the only one that reads ground truth): the estimate, the
+//! GPS-only baseline and the truth to TUM files, and the accuracy and latency
+//! figures of the run into `summary.json` in the results folder.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use pylonloc_common::eval::metrics::{horizontal_and_heading_errors, Stats};
+use pylonloc_common::eval::tum::{self, Stamped};
+use pylonloc_common::msg::{Header, MsgKind};
+use pylonloc_common::runtime::{
+    run_main, Input, Outputs, Payload, PortSpec, Stage, StageError, ENV_RESULTS, ENV_STAGE_NAMES,
+};
+
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct Params {
+    /// Where the files go; empty: the run's results folder.
+    out: PathBuf,
+}
+
+#[derive(Default)]
+struct Eval {
+    out: PathBuf,
+    estimate: BTreeMap<u64, Stamped>,
+    gps_only: BTreeMap<u64, Stamped>,
+    truth: BTreeMap<u64, Stamped>,
+    fixes_used: u32,
+    fixes_rejected: u32,
+    gps_rejected: u32,
+    e2e_ms: Vec<f64>,
+    stage_ms: BTreeMap<u32, Vec<f64>>,
+}
+
+fn at(h: &Header, p: [f64; 3], rpy: [f64; 3]) -> Stamped {
+    Stamped {
+        t: h.stamp_ns as f64 * 1e-9,
+        p,
+        rpy,
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+fn p99(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() as f64 * 0.99).ceil() as usize).clamp(1, v.len().max(1)) - 1;
+    v.get(i).copied().unwrap_or(f64::NAN)
+}
+
+impl Stage for Eval {
+    type Params = Params;
+    const INPUTS: &'static [PortSpec] = &[
+        PortSpec::new("estimate", MsgKind::Estimate),
+        PortSpec::new("gps_only", MsgKind::Estimate),
+        PortSpec::new("truth", MsgKind::GroundTruth),
+        PortSpec::new("scan_done", MsgKind::Estimate),
+    ];
+    const OUTPUTS: &'static [PortSpec] = &[];
+
+    fn new(params: Params) -> Result<Self, StageError> {
+        let out = if params.out.as_os_str().is_empty() {
+            std::env::var_os(ENV_RESULTS)
+                .map(PathBuf::from)
+                .unwrap_or_else(|| PathBuf::from("."))
+        } else {
+            params.out
+        };
+        Ok(Self {
+            out,
+            ..Default::default()
+        })
+    }
+
+    fn warn_when_silent(&self, port: usize) -> bool {
+        port != 3
+    }
+
+    fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let h = input.header;
+        match (input.port, input.payload) {
+            (0 | 1, Payload::Estimate(e)) => {
+                let s = at(h, [e.x, e.y, e.z], [0.0, 0.0, e.heading]);
+                if input.port == 0 {
+                    self.estimate.insert(h.seq, s);
+                    self.fixes_used = e.fixes_used;
+                    self.fixes_rejected = e.fixes_rejected;
+                    self.gps_rejected = e.gps_rejected;
+                } else {
+                    self.gps_only.insert(h.seq, s);
+                }
+            }
+            (2, Payload::GroundTruth(g)) => {
+                self.truth
+                    .insert(h.seq, at(h, [g.x, g.y, g.z], [g.roll, g.pitch, g.yaw]));
+            }
+            (3, Payload::Estimate(_)) => {
+                let entries = h.trace.entries();
+                if let (Some(first), Some(last)) = (entries.first(), entries.last()) {
+                    self.e2e_ms
+                        .push(last.done_ns.saturating_sub(first.done_ns) as f64 / 1e6);
+                }
+                for e in entries {
+                    self.stage_ms
+                        .entry(e.stage_id)
+                        .or_default()
+                        .push(e.done_ns.saturating_sub(e.received_ns) as f64 / 1e6);
+                }
+            }
+            _ => return Err(StageError::BadInput("unexpected message kind".into())),
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) {
+        if let Err(e) = self.write() {
+            eprintln!(
+                "eval: cannot write results into {}: {e}",
+                self.out.display()
+            );
+        }
+    }
+}
+
+impl Eval {
+    fn pairs(&self, est: &BTreeMap<u64, Stamped>) -> Vec<(Stamped, Stamped)> {
+        est.iter()
+            .filter_map(|(seq, e)| self.truth.get(seq).map(|t| (*e, *t)))
+            .collect()
+    }
+
+    fn write(&mut self) -> std::io::Result<()> {
+        std::fs::create_dir_all(&self.out)?;
+        let values = |m: &BTreeMap<u64, Stamped>| m.values().copied().collect::<Vec<_>>();
+        tum::write(
+            &self.out.join("stamped_groundtruth.txt"),
+            &values(&self.truth),
+        )?;
+        tum::write(
+            &self.out.join("stamped_traj_estimate.txt"),
+            &values(&self.estimate),
+        )?;
+        tum::write(
+            &self.out.join("stamped_gps_only.txt"),
+            &values(&self.gps_only),
+        )?;
+        let (fused_pos, fused_hdg) = horizontal_and_heading_errors(&self.pairs(&self.estimate));
+        let (gps_pos, gps_hdg) = horizontal_and_heading_errors(&self.pairs(&self.gps_only));
+        let deg = |v: &[f64]| v.iter().map(|a| a.to_degrees()).collect::<Vec<_>>();
+        let (fused, gps) = (Stats::of(&fused_pos), Stats::of(&gps_pos));
+        let (fh, ch) = (Stats::of(&deg(&fused_hdg)), Stats::of(&deg(&gps_hdg)));
+        let duration = match (self.truth.values().next(), self.truth.values().last()) {
+            (Some(a), Some(b)) if b.t > a.t => b.t - a.t,
+            _ => f64::NAN,
+        };
+        let mut summary = serde_json::json!({
+            "samples": fused.count,
+            "duration_s": duration,
+            "ate_fused_m": fused.rmse,
+            "ate_gps_m": gps.rmse,
+            "ate_fused": fused,
+            "ate_gps": gps,
+            "heading_rmse_fused_deg": fh.rmse,
+            "heading_rmse_compass_deg": ch.rmse,
+            "fix_rate_hz": self.fixes_used as f64 / duration,
+            "fixes_used": self.fixes_used,
+            "fixes_rejected": self.fixes_rejected,
+            "gps_rejected": self.gps_rejected,
+            "latency_e2e_p50_ms": median(&mut self.e2e_ms),
+            "latency_e2e_p99_ms": p99(&mut self.e2e_ms),
+        });
+        let names: Vec<String> = std::env::var(ENV_STAGE_NAMES)
+            .unwrap_or_default()
+            .split(',')
+            .map(str::to_owned)
+            .collect();
+        for (id, v) in &mut self.stage_ms {
+            let name = names
+                .get(*id as usize)
+                .cloned()
+                .unwrap_or_else(|| format!("stage{id}"));
+            summary[format!("latency_{name}_p50_ms")] = median(v).into();
+            summary[format!("latency_{name}_p99_ms")] = p99(v).into();
+        }
+        std::fs::write(
+            self.out.join("summary.json"),
+            serde_json::to_string_pretty(&summary)? + "\n",
+        )
+    }
+}
+
+fn main() -> ExitCode {
+    run_main::<Eval>("eval")
+}

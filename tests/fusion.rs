@@ -1,0 +1,69 @@
+//! The whole pipeline on a short simulated flight, as processes: sim -> filter ->
+//! segment -> icp -> fuse, and eval against ground truth. Skips with a message
+//! when the data folder (the CTU tower model) is absent.
+
+mod support;
+
+use std::path::Path;
+
+use pylonloc_common::eval::tum;
+use pylonloc_common::sim::scenario::data_dir;
+
+#[test]
+fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
+    if !data_dir().join("ctu_aerialcore").is_dir() {
+        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
+        return;
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    // The main job's own launch file, run from the repository, shortened to 12 s.
+    let toml = std::fs::read_to_string(root.join("launch.toml"))
+        .unwrap()
+        .replace(
+            "\"scenarios/emi.toml\"",
+            &format!("{:?}", root.join("scenarios/emi.toml")),
+        )
+        .replace("set = []", "set = [\"duration_s=12\"]");
+    let mut p = support::Pipeline::spawn("fusion-flight", &toml, &[]);
+    assert!(p.wait_exit(std::time::Duration::from_secs(300)).success());
+    let out = p.path("out");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let f = |k: &str| summary[k].as_f64().unwrap();
+    eprintln!("{summary:#}");
+    assert!(
+        summary["samples"].as_u64().unwrap() > 1000,
+        "100 Hz over 12 s"
+    );
+    assert!(f("fix_rate_hz") > 3.0, "tower fixes flow");
+    assert!(
+        f("ate_fused_m") < 0.5 * f("ate_gps_m"),
+        "fused {} m vs GPS-only {} m",
+        f("ate_fused_m"),
+        f("ate_gps_m")
+    );
+    assert!(f("heading_rmse_fused_deg") < f("heading_rmse_compass_deg"));
+    for k in [
+        "latency_e2e_p50_ms",
+        "latency_filter_p50_ms",
+        "latency_icp_p50_ms",
+        "latency_fuse_p50_ms",
+    ] {
+        assert!(f(k) > 0.0, "{k}");
+    }
+    // The TUM files evo reads, one pose per flight-controller sample.
+    for name in [
+        "stamped_groundtruth.txt",
+        "stamped_traj_estimate.txt",
+        "stamped_gps_only.txt",
+    ] {
+        let poses = tum::read(&out.join(name)).unwrap();
+        assert!(poses.len() > 1000, "{name}: {}", poses.len());
+        assert!(
+            poses.windows(2).all(|w| w[1].t > w[0].t),
+            "{name}: time-ordered"
+        );
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("horizontal ATE RMSE"), "{report}");
+}
