@@ -1,6 +1,7 @@
 //! `pylonloc`: launches the pipeline and inspects it while it runs.
 
 mod control;
+mod eval_cmd;
 mod gen_tower_cmd;
 mod launch_file;
 mod model_cmd;
@@ -137,6 +138,22 @@ enum Cmd {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Absolute (aligned) and relative errors of a TUM trajectory against a
+    /// reference, as JSON (evo's SE(3) alignment or rpg's position-and-yaw).
+    Eval {
+        /// Reference (ground truth) TUM file.
+        reference: PathBuf,
+        /// Estimate TUM file.
+        estimate: PathBuf,
+        #[arg(long, default_value = "se3")]
+        align: String,
+        /// Largest stamp difference of an associated pair, s.
+        #[arg(long, default_value_t = 0.02)]
+        max_diff: f64,
+        /// Path lengths of the relative errors, m.
+        #[arg(long, value_delimiter = ',', default_value = "10")]
+        delta: Vec<f64>,
+    },
     /// Make tower models and describe them.
     Model {
         #[command(subcommand)]
@@ -216,6 +233,16 @@ fn main() -> ExitCode {
             set: &set,
         })
         .map(|m| {
+            println!("{m}");
+            ExitCode::SUCCESS
+        }),
+        Cmd::Eval {
+            reference,
+            estimate,
+            align,
+            max_diff,
+            delta,
+        } => eval_cmd::run(&reference, &estimate, &align, max_diff, &delta).map(|m| {
             println!("{m}");
             ExitCode::SUCCESS
         }),

@@ -1,4 +1,7 @@
-//! Trajectory evaluation as plain functions: TUM files and error statistics.
+//! Trajectory evaluation as plain functions: TUM/KITTI files, association,
+//! alignment, absolute and relative errors, in evo's and rpg's conventions.
 
+pub mod align;
 pub mod metrics;
+pub mod rpe;
 pub mod tum;

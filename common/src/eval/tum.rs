@@ -60,3 +60,69 @@ pub fn read(path: &Path) -> Result<Vec<Stamped>, String> {
     }
     Ok(out)
 }
+
+/// A KITTI odometry pose file: 12 numbers per line, the row-major 3x4 [R|t].
+pub fn read_kitti(path: &Path) -> Result<Vec<nalgebra::Isometry3<f64>>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(n, line)| {
+            let v: Vec<f64> = line
+                .split_whitespace()
+                .map(str::parse)
+                .collect::<Result<_, _>>()
+                .map_err(|e| format!("{}:{}: {e}", path.display(), n + 1))?;
+            if v.len() != 12 {
+                return Err(format!(
+                    "{}:{}: expected 12 numbers, found {}",
+                    path.display(),
+                    n + 1,
+                    v.len()
+                ));
+            }
+            let r = nalgebra::Matrix3::new(v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10]);
+            let rot = nalgebra::UnitQuaternion::from_rotation_matrix(
+                &nalgebra::Rotation3::from_matrix_unchecked(r),
+            );
+            Ok(nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::new(v[3], v[7], v[11]),
+                rot,
+            ))
+        })
+        .collect()
+}
+
+/// Pairs of indices (estimate, reference) whose stamps differ by less than
+/// `max_diff` s, each pose used once, closest first (TUM's and rpg's associate).
+pub fn associate(
+    estimate: &[Stamped],
+    reference: &[Stamped],
+    max_diff: f64,
+) -> Vec<(usize, usize)> {
+    let mut candidates = Vec::new();
+    for (i, e) in estimate.iter().enumerate() {
+        let lo = reference.partition_point(|r| r.t < e.t - max_diff);
+        for (j, r) in reference.iter().enumerate().skip(lo) {
+            if r.t > e.t + max_diff {
+                break;
+            }
+            let d = (r.t - e.t).abs();
+            if d < max_diff {
+                candidates.push((d, i, j));
+            }
+        }
+    }
+    candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut used_e, mut used_r) = (vec![false; estimate.len()], vec![false; reference.len()]);
+    let mut pairs = Vec::new();
+    for (_, i, j) in candidates {
+        if !used_e[i] && !used_r[j] {
+            used_e[i] = true;
+            used_r[j] = true;
+            pairs.push((i, j));
+        }
+    }
+    pairs.sort();
+    pairs
+}
