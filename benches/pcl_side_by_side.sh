@@ -10,13 +10,16 @@ n="${1:-20}"
 export PYLONLOC_DATA="${PYLONLOC_DATA:-$(realpath ../shared/data)}"
 sudo=""; [ "$(id -u)" = 0 ] || sudo=sudo
 
-if ! pkg-config --exists pcl_registration-1.13 2>/dev/null; then
+if ! pkg-config --exists pcl_registration 2>/dev/null; then
   $sudo apt-get update -qq
-  $sudo apt-get install -y -qq --no-install-recommends libpcl-dev g++ pkg-config >/dev/null
+  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends libpcl-dev >/dev/null
+fi
+if ! command -v g++ >/dev/null || ! command -v pkg-config >/dev/null; then
+  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends g++ pkg-config >/dev/null
 fi
 out=target/bench/pcl
 mkdir -p "$out/scans"
-mods="pcl_common-1.13 pcl_filters-1.13 pcl_io-1.13 pcl_kdtree-1.13 pcl_search-1.13 pcl_segmentation-1.13 pcl_sample_consensus-1.13 pcl_registration-1.13"
+mods="pcl_common pcl_filters pcl_io pcl_kdtree pcl_search pcl_segmentation pcl_sample_consensus pcl_registration"
 g++ -O2 -DNDEBUG -std=c++17 benches/pcl/pcl_perception.cpp -o "$out/pcl_perception" \
   $(pkg-config --cflags --libs $mods) 2>&1 | grep -v "warning" || true
 
