@@ -67,3 +67,40 @@ fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("horizontal ATE RMSE"), "{report}");
 }
+
+#[test]
+fn without_the_icp_stage_the_estimate_keeps_coming_from_gps_alone() {
+    if !data_dir().join("ctu_aerialcore").is_dir() {
+        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
+        return;
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut toml = std::fs::read_to_string(root.join("launch.toml"))
+        .unwrap()
+        .replace(
+            "\"scenarios/emi.toml\"",
+            &format!("{:?}", root.join("scenarios/emi.toml")),
+        )
+        .replace("set = []", "set = [\"duration_s=4\"]")
+        .replace("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 40");
+    // No icp stage at all: nobody publishes on `fix`.
+    let start = toml.find("[stages.icp]").unwrap();
+    let end = toml.find("[stages.fuse]").unwrap();
+    toml.replace_range(start..end, "");
+    let mut p = support::Pipeline::spawn("fusion-no-icp", &toml, &[]);
+    assert!(p.wait_exit(std::time::Duration::from_secs(300)).success());
+    let out = p.path("out");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    // 100 Hz for the whole 4 s flight, from GPS and the compass alone.
+    assert!(summary["samples"].as_u64().unwrap() >= 390, "{summary:#}");
+    assert_eq!(summary["fixes_used"], 0);
+    let (fused, gps) = (
+        summary["ate_fused_m"].as_f64().unwrap(),
+        summary["ate_gps_m"].as_f64().unwrap(),
+    );
+    assert!(
+        (fused - gps).abs() < 1e-9,
+        "without fixes both filters are the same: {fused} vs {gps}"
+    );
+}
