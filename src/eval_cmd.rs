@@ -3,8 +3,8 @@
 
 use std::path::Path;
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use pylonloc_common::eval::align::{position_yaw, umeyama_se3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use pylonloc_common::eval::align::{position_yaw, residuals, umeyama_se3};
 use pylonloc_common::eval::metrics::Stats;
 use pylonloc_common::eval::rpe::{pairs_by_path, translation_errors};
 use pylonloc_common::eval::tum::{associate, read, Stamped};
@@ -43,19 +43,6 @@ pub fn run(
         "none" => Isometry3::identity(),
         other => return Err(format!("--align {other}: expected se3, posyaw or none")),
     };
-    let err = |h: bool| -> Vec<f64> {
-        p.iter()
-            .zip(&q)
-            .map(|(e, g)| {
-                let d = t * Point3::from(*e) - Point3::from(*g);
-                if h {
-                    d.x.hypot(d.y)
-                } else {
-                    d.norm()
-                }
-            })
-            .collect()
-    };
     let est_poses: Vec<Isometry3<f64>> = matches.iter().map(|&(i, _)| iso(&es[i])).collect();
     let ref_poses: Vec<Isometry3<f64>> = matches.iter().map(|&(_, j)| iso(&gt[j])).collect();
     let rpe: Vec<serde_json::Value> = deltas
@@ -74,8 +61,8 @@ pub fn run(
         "estimate": estimate.display().to_string(),
         "matched": matches.len(),
         "align": align,
-        "ate_trans_m": Stats::of(&err(false)),
-        "ate_horizontal_m": Stats::of(&err(true)),
+        "ate_trans_m": Stats::of(&residuals(&t, &p, &q, false)),
+        "ate_horizontal_m": Stats::of(&residuals(&t, &p, &q, true)),
         "rpe": rpe,
     });
     serde_json::to_string_pretty(&json).map_err(|e| e.to_string())

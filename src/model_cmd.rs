@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 use pylonloc_common::io::cloud_file;
 use pylonloc_common::io::mesh::read_triangles;
 use pylonloc_common::io::pcd::{write_xyzi, Viewpoint};
@@ -62,13 +62,9 @@ pub fn from_scan(
     let mut merged = Vec::new();
     for scan in scans {
         let file = cloud_file::read(scan).map_err(|e| e.to_string())?;
-        let pose = file.viewpoint.map_or(Isometry3::identity(), |vp| {
-            let [w, x, y, z] = vp.rotation_wxyz;
-            Isometry3::from_parts(
-                Translation3::from(vp.translation),
-                UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-            )
-        });
+        let pose = file
+            .viewpoint
+            .map_or(Isometry3::identity(), |vp| vp.isometry());
         let finite: Vec<PointXYZI> = to_points(&file.points)
             .into_iter()
             .filter(|p| p.is_finite())

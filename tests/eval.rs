@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use nalgebra::Vector3;
-use pylonloc_common::eval::align::{position_yaw, umeyama_se3};
+use pylonloc_common::eval::align::{position_yaw, residuals, umeyama_se3};
 use pylonloc_common::eval::metrics::Stats;
 use pylonloc_common::eval::rpe::{pairs_by_path, translation_errors};
 use pylonloc_common::eval::tum::{associate, read, read_kitti};
@@ -30,11 +30,7 @@ fn ape_se3(est: &str) -> Option<Stats> {
         .map(|(e, g)| (e.translation.vector, g.translation.vector))
         .unzip();
     let t = umeyama_se3(&p, &q);
-    let errors: Vec<f64> = p
-        .iter()
-        .zip(&q)
-        .map(|(e, g)| (t * nalgebra::Point3::from(*e) - nalgebra::Point3::from(*g)).norm())
-        .collect();
+    let errors = residuals(&t, &p, &q, false);
     Some(Stats::of(&errors))
 }
 
@@ -86,11 +82,7 @@ fn rpg_posyaw(dataset: &str, est: &str) -> Option<(usize, Stats)> {
         .map(|&(i, j)| (Vector3::from(es[i].p), Vector3::from(gt[j].p)))
         .unzip();
     let t = position_yaw(&p, &q);
-    let errors: Vec<f64> = p
-        .iter()
-        .zip(&q)
-        .map(|(e, g)| (t * nalgebra::Point3::from(*e) - nalgebra::Point3::from(*g)).norm())
-        .collect();
+    let errors = residuals(&t, &p, &q, false);
     Some((matches.len(), Stats::of(&errors)))
 }
 

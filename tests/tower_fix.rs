@@ -8,8 +8,8 @@ mod support;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use pylonloc_common::angle::wrap;
 use pylonloc_common::msg::{PointXYZI, Pose};
-use pylonloc_common::perception::model::wrap;
 use pylonloc_common::perception::perceive::{perceive, PerceiveParams};
 use pylonloc_common::perception::tower_localizer::TowerLocalizer;
 use pylonloc_common::perception::tower_map::TowerMap;
@@ -27,10 +27,6 @@ fn have_data() -> bool {
         eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
     }
     ok
-}
-
-fn pose_of(iso: &nalgebra::Isometry3<f32>) -> Pose {
-    Pose::from_isometry(iso)
 }
 
 fn pylonloc(args: &[&str]) -> std::process::Output {
@@ -69,7 +65,7 @@ fn the_real_tower_model_is_found_from_every_side_and_range_despite_a_bad_prior()
     // Every 2.5 s: all five orbit legs (8 to 35 m, and 5 m over the top), all sides.
     for k in (0..sim.scans()).step_by(25) {
         sim.scan_into(k, &mut points);
-        let truth = pose_of(&sim.sensor_pose(sim.scan_time(k)));
+        let truth = Pose::from_isometry(&sim.sensor_pose(sim.scan_time(k)));
         // A prior as EMI leaves it: metres off, the compass tens of degrees off.
         let prior = Pose {
             x: truth.x + 2.5,
@@ -374,7 +370,7 @@ fn the_perception_stages_as_processes_publish_tower_fixes_on_the_truth() {
         .filter(|v| v["payload"]["status"] == "valid")
         .map(|v| {
             let seq = v["seq"].as_u64().unwrap();
-            let truth = pose_of(&sim.sensor_pose(sim.scan_time(seq)));
+            let truth = Pose::from_isometry(&sim.sensor_pose(sim.scan_time(seq)));
             let fix = &v["payload"];
             assert!(fix["fitness"].as_f64().unwrap() <= 0.08);
             assert!(fix["covariance"][0].as_f64().unwrap() > 0.0);

@@ -42,3 +42,24 @@ pub fn position_yaw(est: &[Vector3<f64>], reference: &[Vector3<f64>]) -> Isometr
     let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
     Isometry3::from_parts(Translation3::from(my - rot * mx), rot)
 }
+
+/// Distances between the aligned estimate and the reference, pose by pose;
+/// `horizontal` drops the vertical component.
+pub fn residuals(
+    align: &Isometry3<f64>,
+    est: &[Vector3<f64>],
+    reference: &[Vector3<f64>],
+    horizontal: bool,
+) -> Vec<f64> {
+    est.iter()
+        .zip(reference)
+        .map(|(e, g)| {
+            let d = align * nalgebra::Point3::from(*e) - nalgebra::Point3::from(*g);
+            if horizontal {
+                d.x.hypot(d.y)
+            } else {
+                d.norm()
+            }
+        })
+        .collect()
+}

@@ -1,7 +1,7 @@
 //! Error statistics of an estimate against ground truth, paired sample by sample.
 
 use super::tum::Stamped;
-use crate::fusion::models::wrap_angle;
+use crate::angle::wrap;
 
 /// RMSE, mean, median and max of a set of errors.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -45,7 +45,7 @@ pub fn horizontal_and_heading_errors(pairs: &[(Stamped, Stamped)]) -> (Vec<f64>,
         .map(|(e, t)| {
             (
                 (e.p[0] - t.p[0]).hypot(e.p[1] - t.p[1]),
-                wrap_angle(e.rpy[2] - t.rpy[2]),
+                wrap(e.rpy[2] - t.rpy[2]),
             )
         })
         .unzip()

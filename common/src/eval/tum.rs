@@ -26,8 +26,9 @@ pub fn write(path: &Path, poses: &[Stamped]) -> std::io::Result<()> {
     f.flush()
 }
 
-/// Reads a TUM file; errors name the line.
-pub fn read(path: &Path) -> Result<Vec<Stamped>, String> {
+/// The rows of `width` numbers of a text trajectory (blank and `#` lines skipped);
+/// errors name the line.
+fn rows(path: &Path, width: usize) -> Result<Vec<Vec<f64>>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
@@ -40,57 +41,49 @@ pub fn read(path: &Path) -> Result<Vec<Stamped>, String> {
             .map(str::parse)
             .collect::<Result<_, _>>()
             .map_err(|e| format!("{}:{}: {e}", path.display(), n + 1))?;
-        if v.len() != 8 {
+        if v.len() != width {
             return Err(format!(
-                "{}:{}: expected 8 numbers, found {}",
+                "{}:{}: expected {width} numbers, found {}",
                 path.display(),
                 n + 1,
                 v.len()
             ));
         }
-        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            v[7], v[4], v[5], v[6],
-        ));
-        let (r, p, y) = q.euler_angles();
-        out.push(Stamped {
-            t: v[0],
-            p: [v[1], v[2], v[3]],
-            rpy: [r, p, y],
-        });
+        out.push(v);
     }
     Ok(out)
 }
 
+/// Reads a TUM file; errors name the line.
+pub fn read(path: &Path) -> Result<Vec<Stamped>, String> {
+    Ok(rows(path, 8)?
+        .into_iter()
+        .map(|v| {
+            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                v[7], v[4], v[5], v[6],
+            ));
+            let (r, p, y) = q.euler_angles();
+            Stamped {
+                t: v[0],
+                p: [v[1], v[2], v[3]],
+                rpy: [r, p, y],
+            }
+        })
+        .collect())
+}
+
 /// A KITTI odometry pose file: 12 numbers per line, the row-major 3x4 [R|t].
 pub fn read_kitti(path: &Path) -> Result<Vec<nalgebra::Isometry3<f64>>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(n, line)| {
-            let v: Vec<f64> = line
-                .split_whitespace()
-                .map(str::parse)
-                .collect::<Result<_, _>>()
-                .map_err(|e| format!("{}:{}: {e}", path.display(), n + 1))?;
-            if v.len() != 12 {
-                return Err(format!(
-                    "{}:{}: expected 12 numbers, found {}",
-                    path.display(),
-                    n + 1,
-                    v.len()
-                ));
-            }
+    Ok(rows(path, 12)?
+        .into_iter()
+        .map(|v| {
             let r = nalgebra::Matrix3::new(v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10]);
             let rot = nalgebra::UnitQuaternion::from_rotation_matrix(
                 &nalgebra::Rotation3::from_matrix_unchecked(r),
             );
-            Ok(nalgebra::Isometry3::from_parts(
-                nalgebra::Translation3::new(v[3], v[7], v[11]),
-                rot,
-            ))
+            nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(v[3], v[7], v[11]), rot)
         })
-        .collect()
+        .collect())
 }
 
 /// Pairs of indices (estimate, reference) whose stamps differ by less than

@@ -5,7 +5,8 @@
 use std::collections::VecDeque;
 
 use super::kalman::Update;
-use super::models::{wrap_angle, FusionParams, HeadingFilter, PositionFilter};
+use super::models::{FusionParams, HeadingFilter, PositionFilter};
+use crate::angle::wrap;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Measurement {
@@ -107,47 +108,38 @@ impl Fuser {
             return;
         }
         let at = self.history.partition_point(|e| e.t <= t);
-        if at == self.history.len() {
-            let before = self.now.clone();
-            let accepted = apply(&mut self.now, t, &m, &self.params);
-            self.tally(&m, accepted, 1);
-            self.history.push_back(Entry {
+        if at < self.history.len() && matches!(m, Measurement::Fix { .. }) {
+            self.counts.fixes_late += 1;
+        }
+        // From just before the first later entry (or from now), forward again.
+        let mut filters = match self.history.get(at) {
+            Some(later) => later.before.clone(),
+            None => self.now.clone(),
+        };
+        let before = filters.clone();
+        let accepted = apply(&mut filters, t, &m, &self.params);
+        self.tally(&m, accepted, 1);
+        self.history.insert(
+            at,
+            Entry {
                 t,
                 m,
                 before,
                 accepted,
-            });
-        } else {
-            if matches!(m, Measurement::Fix { .. }) {
-                self.counts.fixes_late += 1;
-            }
-            // Back to just before the first later entry, then forward again.
-            let mut filters = self.history[at].before.clone();
-            let before = filters.clone();
-            let accepted = apply(&mut filters, t, &m, &self.params);
-            self.tally(&m, accepted, 1);
-            self.history.insert(
-                at,
-                Entry {
-                    t,
-                    m,
-                    before,
-                    accepted,
-                },
-            );
-            for i in at + 1..self.history.len() {
-                let (em, et, old) = {
-                    let e = &self.history[i];
-                    (e.m, e.t, e.accepted)
-                };
-                self.history[i].before = filters.clone();
-                let now = apply(&mut filters, et, &em, &self.params);
-                self.tally(&em, old, -1);
-                self.tally(&em, now, 1);
-                self.history[i].accepted = now;
-            }
-            self.now = filters;
+            },
+        );
+        for i in at + 1..self.history.len() {
+            let (em, et, old) = {
+                let e = &self.history[i];
+                (e.m, e.t, e.accepted)
+            };
+            self.history[i].before = filters.clone();
+            let now = apply(&mut filters, et, &em, &self.params);
+            self.tally(&em, old, -1);
+            self.tally(&em, now, 1);
+            self.history[i].accepted = now;
         }
+        self.now = filters;
         let horizon = self.now.t - self.history_s;
         while self.history.front().is_some_and(|e| e.t < horizon) {
             self.history.pop_front();
@@ -167,6 +159,11 @@ impl Fuser {
         }
     }
 
+    /// Capture time of the newest measurement applied, s.
+    pub fn time(&self) -> f64 {
+        self.now.t
+    }
+
     /// The state predicted to `t` (not stored); `None` before initialisation.
     pub fn state_at(&self, t: f64) -> Option<State> {
         let mut f = self.now.clone();
@@ -179,7 +176,7 @@ impl Fuser {
             y: k.state(1),
             vx: k.state(2),
             vy: k.state(3),
-            heading: wrap_angle(hdg.kf.state(0)),
+            heading: wrap(hdg.kf.state(0)),
             pos_cov: [k.cov(0, 0), k.cov(0, 1), k.cov(1, 0), k.cov(1, 1)],
             vel_cov: [k.cov(2, 2), k.cov(2, 3), k.cov(3, 2), k.cov(3, 3)],
             heading_var: hdg.kf.cov(0, 0),
@@ -334,6 +331,6 @@ mod tests {
         assert!(s.x.abs() < 0.2);
         // Across the +-pi seam the compass (3.1) and the fixes (-3.1) are 0.08 rad
         // apart, not 6.2: the fixes win and the compass bias takes the rest.
-        assert!(wrap_angle(s.heading + 3.1).abs() < 0.01, "{}", s.heading);
+        assert!(wrap(s.heading + 3.1).abs() < 0.01, "{}", s.heading);
     }
 }

@@ -4,6 +4,8 @@
 
 use std::f64::consts::PI;
 
+use crate::angle::wrap;
+
 use faer::Mat;
 
 use super::kalman::{chi2_gate, Kalman, Update};
@@ -55,15 +57,6 @@ impl Default for FusionParams {
 
 fn mat(rows: usize, cols: usize, v: &[f64]) -> Mat<f64> {
     Mat::from_fn(rows, cols, |r, c| v[r * cols + c])
-}
-
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if w == -PI {
-        PI
-    } else {
-        w
-    }
 }
 
 /// State (x, y, vx, vy, bx, by): GPS reads position plus bias.
@@ -200,7 +193,7 @@ impl HeadingFilter {
             ],
         );
         self.kf.predict(&f, &q);
-        self.kf.x[(0, 0)] = wrap_angle(self.kf.x[(0, 0)]);
+        self.kf.x[(0, 0)] = wrap(self.kf.x[(0, 0)]);
     }
 
     pub fn compass(&mut self, heading: f64, sigma: f64, p: &FusionParams) -> Update {
@@ -211,8 +204,8 @@ impl HeadingFilter {
         // the bias, never gated.
         let u = self
             .kf
-            .update(&h, &[heading], &r, f64::INFINITY, |_, v| wrap_angle(v));
-        self.kf.x[(0, 0)] = wrap_angle(self.kf.x[(0, 0)]);
+            .update(&h, &[heading], &r, f64::INFINITY, |_, v| wrap(v));
+        self.kf.x[(0, 0)] = wrap(self.kf.x[(0, 0)]);
         u
     }
 
@@ -222,8 +215,8 @@ impl HeadingFilter {
         let current = self.kf.state(0);
         let mut z = heading;
         if ambiguity > 0.0 && ambiguity < 2.0 * PI - 1e-9 {
-            let k = (wrap_angle(current - heading) / ambiguity).round();
-            z = wrap_angle(heading + k * ambiguity);
+            let k = (wrap(current - heading) / ambiguity).round();
+            z = wrap(heading + k * ambiguity);
         }
         let h = mat(1, 3, &[1.0, 0.0, 0.0]);
         let r = mat(1, 1, &[var * p.fix_cov_scale]);
@@ -232,8 +225,8 @@ impl HeadingFilter {
         } else {
             chi2_gate(1)
         };
-        let u = self.kf.update(&h, &[z], &r, gate, |_, v| wrap_angle(v));
-        self.kf.x[(0, 0)] = wrap_angle(self.kf.x[(0, 0)]);
+        let u = self.kf.update(&h, &[z], &r, gate, |_, v| wrap(v));
+        self.kf.x[(0, 0)] = wrap(self.kf.x[(0, 0)]);
         u
     }
 }

@@ -78,20 +78,18 @@ pub struct Viewpoint {
 }
 
 impl Viewpoint {
+    /// The sensor pose this viewpoint stores, as a transform (sensor -> world).
+    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
+        let [w, x, y, z] = self.rotation_wxyz;
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::from(self.translation),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+        )
+    }
+
     /// The sensor pose this viewpoint stores.
     pub fn pose(&self) -> crate::msg::Pose {
-        let [w, x, y, z] = self.rotation_wxyz;
-        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
-        let (roll, pitch, yaw) = q.euler_angles();
-        let [tx, ty, tz] = self.translation;
-        crate::msg::Pose {
-            x: tx,
-            y: ty,
-            z: tz,
-            roll,
-            pitch,
-            yaw,
-        }
+        crate::msg::Pose::from_isometry(&self.isometry())
     }
 }
 

@@ -63,16 +63,19 @@ pub struct Pose {
 
 impl Pose {
     /// Position and intrinsic roll-pitch-yaw of a rigid transform.
-    pub fn from_isometry(iso: &nalgebra::Isometry3<f32>) -> Self {
+    pub fn from_isometry<T>(iso: &nalgebra::Isometry3<T>) -> Self
+    where
+        T: nalgebra::RealField + Copy + Into<f64>,
+    {
         let (roll, pitch, yaw) = iso.rotation.euler_angles();
         let t = iso.translation.vector;
         Self {
-            x: t.x as f64,
-            y: t.y as f64,
-            z: t.z as f64,
-            roll: roll as f64,
-            pitch: pitch as f64,
-            yaw: yaw as f64,
+            x: t.x.into(),
+            y: t.y.into(),
+            z: t.z.into(),
+            roll: roll.into(),
+            pitch: pitch.into(),
+            yaw: yaw.into(),
         }
     }
 }

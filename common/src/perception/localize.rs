@@ -11,8 +11,8 @@ use std::f64::consts::TAU;
 use nalgebra::{Isometry3, Matrix3, Vector3};
 
 use super::icp::{align, xy_yaw, yaw_of, IcpParams, IcpResult};
-use super::model::wrap;
 use super::tower_map::{MapTower, TowerModel};
+use crate::angle::wrap;
 use crate::msg::{PointXYZI, Pose};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]

@@ -8,6 +8,7 @@ use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
 use super::icp::{align, xy_yaw, yaw_of, IcpParams, IcpTarget};
 use super::pca::pca;
 use super::voxel::{voxel_downsample, VoxelParams};
+use crate::angle::wrap;
 use crate::io::mesh::Triangle;
 use crate::msg::PointXYZI;
 use crate::noise::Rng;
@@ -189,17 +190,6 @@ fn mean_spacing(model: &[PointXYZI]) -> f64 {
         })
         .sum();
     (sum / pts.len().max(1) as f64).max(1e-3)
-}
-
-/// An angle wrapped into (-pi, pi].
-pub fn wrap(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let w = a.rem_euclid(t);
-    if w > std::f64::consts::PI {
-        w - t
-    } else {
-        w
-    }
 }
 
 /// Applies a rigid transform to points.

@@ -52,8 +52,9 @@ impl SegmentParams {
         if c.min_points > c.max_points {
             return Err("cluster.min_points must be <= cluster.max_points".into());
         }
-        if self.min_height_m.partial_cmp(&self.max_height_m) != Some(core::cmp::Ordering::Less)
-            && self.min_height_m != self.max_height_m
+        if self.min_height_m.is_nan()
+            || self.max_height_m.is_nan()
+            || self.min_height_m > self.max_height_m
         {
             return Err("min_height_m must be <= max_height_m".into());
         }

@@ -1,6 +1,7 @@
 //! Where the UAV is: the flight paths of the evaluation, sampled at 100 Hz and
 //! interpolated. Attitude follows from the motion (coordinated flight).
 
+pub use crate::angle::wrap;
 use std::path::Path;
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -279,17 +280,6 @@ fn leg_at(legs: &[OrbitLeg], t: f64, transition: f64) -> (f64, f64) {
         start = end;
     }
     (10.0, 10.0)
-}
-
-/// Angle to (-pi, pi].
-pub fn wrap(a: f64) -> f64 {
-    let mut a = a % core::f64::consts::TAU;
-    if a > core::f64::consts::PI {
-        a -= core::f64::consts::TAU;
-    } else if a <= -core::f64::consts::PI {
-        a += core::f64::consts::TAU;
-    }
-    a
 }
 
 fn unwrap_angles(a: &[f64]) -> Vec<f64> {

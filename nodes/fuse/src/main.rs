@@ -167,8 +167,7 @@ impl Stage for Fuse {
                     );
                 }
                 // This scan is done: the estimate at its capture, for lockstep pacing.
-                let now = self.fused.state_at(f64::NEG_INFINITY).map_or(t, |s| s.t);
-                self.publish(now, out, [SCAN_DONE, SCAN_DONE])?;
+                self.publish(self.fused.time(), out, [SCAN_DONE, SCAN_DONE])?;
             }
             _ => return Err(StageError::BadInput("unexpected message kind".into())),
         }
