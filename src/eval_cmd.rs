@@ -1,20 +1,16 @@
 //! `pylonloc eval`: absolute and relative errors of a TUM trajectory against a
-//! reference, in evo's and rpg's conventions, as JSON.
+//! reference, in evo's and rpg's conventions, as JSON: `rpe` is evo's
+//! (`--delta`), `relative` rpg's per sub-trajectory length.
 
 use std::path::Path;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use pylonloc_common::eval::align::{position_yaw, residuals, umeyama_se3};
 use pylonloc_common::eval::metrics::Stats;
-use pylonloc_common::eval::rpe::{pairs_by_path, translation_errors};
-use pylonloc_common::eval::tum::{associate, read, Stamped};
-
-fn iso(s: &Stamped) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::from(Vector3::from(s.p)),
-        UnitQuaternion::from_euler_angles(s.rpy[0], s.rpy[1], s.rpy[2]),
-    )
-}
+use pylonloc_common::eval::rpe::{
+    pairs_by_path, path_lengths, relative_errors_at, subtrajectory_lengths, translation_errors,
+};
+use pylonloc_common::eval::tum::{associate, read};
 
 pub fn run(
     reference: &Path,
@@ -43,8 +39,8 @@ pub fn run(
         "none" => Isometry3::identity(),
         other => return Err(format!("--align {other}: expected se3, posyaw or none")),
     };
-    let est_poses: Vec<Isometry3<f64>> = matches.iter().map(|&(i, _)| iso(&es[i])).collect();
-    let ref_poses: Vec<Isometry3<f64>> = matches.iter().map(|&(_, j)| iso(&gt[j])).collect();
+    let est_poses: Vec<Isometry3<f64>> = matches.iter().map(|&(i, _)| es[i].isometry()).collect();
+    let ref_poses: Vec<Isometry3<f64>> = matches.iter().map(|&(_, j)| gt[j].isometry()).collect();
     let rpe: Vec<serde_json::Value> = deltas
         .iter()
         .map(|&d| {
@@ -56,6 +52,21 @@ pub fn run(
             })
         })
         .collect();
+    let gt_positions: Vec<Vector3<f64>> = gt.iter().map(|s| Vector3::from(s.p)).collect();
+    let length = path_lengths(&gt_positions).last().copied().unwrap_or(0.0);
+    let relative: Vec<serde_json::Value> =
+        relative_errors_at(&ref_poses, &est_poses, &subtrajectory_lengths(length))
+            .into_iter()
+            .map(|(d, e)| {
+                serde_json::json!({
+                    "length_m": d,
+                    "trans_m": Stats::of(&e.trans_m),
+                    "trans_perc": Stats::of(&e.trans_perc),
+                    "yaw_deg": Stats::of(&e.yaw_deg),
+                    "rot_deg": Stats::of(&e.rot_deg),
+                })
+            })
+            .collect();
     let json = serde_json::json!({
         "reference": reference.display().to_string(),
         "estimate": estimate.display().to_string(),
@@ -63,7 +74,9 @@ pub fn run(
         "align": align,
         "ate_trans_m": Stats::of(&residuals(&t, &p, &q, false)),
         "ate_horizontal_m": Stats::of(&residuals(&t, &p, &q, true)),
+        "reference_length_m": length,
         "rpe": rpe,
+        "relative": relative,
     });
     serde_json::to_string_pretty(&json).map_err(|e| e.to_string())
 }

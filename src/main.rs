@@ -150,7 +150,9 @@ enum Cmd {
         /// Largest stamp difference of an associated pair, s.
         #[arg(long, default_value_t = 0.02)]
         max_diff: f64,
-        /// Path lengths of the relative errors, m.
+        /// Path lengths of evo's relative pose error (consecutive pairs along
+        /// the estimate's path), m. rpg's relative errors at 10-50 % of the
+        /// reference's length are always computed.
         #[arg(long, value_delimiter = ',', default_value = "10")]
         delta: Vec<f64>,
     },

@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use nalgebra::Vector3;
 use pylonloc_common::eval::align::{position_yaw, residuals, umeyama_se3};
 use pylonloc_common::eval::metrics::Stats;
-use pylonloc_common::eval::rpe::{pairs_by_path, translation_errors};
+use pylonloc_common::eval::rpe::{
+    pairs_by_path, path_lengths, relative_errors_at, subtrajectory_lengths, translation_errors,
+};
 use pylonloc_common::eval::tum::{associate, read, read_kitti};
 use pylonloc_common::sim::scenario::data_dir;
 
@@ -123,6 +125,11 @@ fn the_eval_command_gives_rpg_s_figure_from_the_files() {
     assert_eq!(v["matched"], 1355);
     assert!((v["ate_trans_m"]["rmse"].as_f64().unwrap() - 0.065450).abs() < 1e-6);
     assert_eq!(v["rpe"].as_array().unwrap().len(), 2);
+    let rel = v["relative"].as_array().unwrap();
+    assert_eq!(rel.len(), 5);
+    assert_eq!(rel[0]["length_m"], 7.58);
+    assert_eq!(rel[0]["trans_m"]["count"], 1150);
+    assert!((rel[0]["trans_m"]["mean"].as_f64().unwrap() - 0.15209177229938428).abs() < 1e-6);
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_pylonloc"))
         .args([
             "eval",
@@ -135,4 +142,73 @@ fn the_eval_command_gives_rpg_s_figure_from_the_files() {
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--align sim3"));
+}
+
+/// rpg's relative errors at 10-50 % of the ground truth's length, every trial
+/// of rpg_reference_outputs.json: the lengths, the number of pairs and the
+/// statistics of translation (m, %), yaw and rotation.
+#[test]
+fn relative_errors_match_rpg_per_subtrajectory_length() {
+    let Some(expected) = data("rpg/expected/rpg_reference_outputs.json") else {
+        return;
+    };
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(expected).unwrap()).unwrap();
+    let mut checked = 0;
+    for (key, want) in expected.as_object().unwrap() {
+        let (run, est) = key.split_once('/').unwrap();
+        let dir = format!("rpg/results/euroc_vislam_mono/laptop/vislam_rp/{run}");
+        let gt = read(&data(&format!("{dir}/stamped_groundtruth.txt")).unwrap()).unwrap();
+        let file = format!("stamped_traj_estimate{}.txt", est.trim_start_matches("est"));
+        let es = read(&data(&format!("{dir}/{file}")).unwrap()).unwrap();
+        let matches = associate(&es, &gt, 0.02);
+        assert_eq!(matches.len() as u64, want["n_matched"].as_u64().unwrap());
+        // rpg's trajectory length is that of the whole ground truth file.
+        let gt_positions: Vec<Vector3<f64>> = gt.iter().map(|s| Vector3::from(s.p)).collect();
+        let length = *path_lengths(&gt_positions).last().unwrap();
+        assert!((length - want["traj_length_m"].as_f64().unwrap()).abs() < 1e-9);
+        let lengths = subtrajectory_lengths(length);
+        let want_lengths: Vec<f64> = want["rel_distances"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(lengths, want_lengths, "{key}");
+        let reference: Vec<_> = matches.iter().map(|&(_, j)| gt[j].isometry()).collect();
+        let estimate: Vec<_> = matches.iter().map(|&(i, _)| es[i].isometry()).collect();
+        for (d, errors) in relative_errors_at(&reference, &estimate, &lengths) {
+            let w = &want["RE"][format!("{d}")];
+            for (name, values) in [
+                ("trans_m", &errors.trans_m),
+                ("trans_perc", &errors.trans_perc),
+                ("yaw_deg", &errors.yaw_deg),
+                ("rot_deg", &errors.rot_deg),
+            ] {
+                let s = Stats::of(values);
+                let w = &w[name];
+                assert_eq!(
+                    s.count as u64,
+                    w["num_samples"].as_u64().unwrap(),
+                    "{key} {d} {name}"
+                );
+                for (field, got) in [
+                    ("rmse", s.rmse),
+                    ("mean", s.mean),
+                    ("median", s.median),
+                    ("std", s.std),
+                    ("min", s.min),
+                    ("max", s.max),
+                ] {
+                    let exp = w[field].as_f64().unwrap();
+                    assert!(
+                        (got - exp).abs() <= 1e-6 * exp.abs().max(1.0),
+                        "{key} at {d} m, {name} {field}: {got} vs rpg {exp}"
+                    );
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 11 * 5 * 4);
 }

@@ -3,12 +3,15 @@
 use super::tum::Stamped;
 use crate::angle::wrap;
 
-/// RMSE, mean, median and max of a set of errors.
+/// RMSE, mean, median, standard deviation (population, as numpy's), min and max
+/// of a set of errors.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Stats {
     pub rmse: f64,
     pub mean: f64,
     pub median: f64,
+    pub std: f64,
+    pub min: f64,
     pub max: f64,
     pub count: usize,
 }
@@ -27,10 +30,13 @@ impl Stats {
         } else {
             sorted[mid]
         };
+        let mean = errors.iter().sum::<f64>() / n;
         Self {
             rmse: (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
-            mean: errors.iter().sum::<f64>() / n,
+            mean,
             median,
+            std: (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt(),
+            min: sorted[0],
             max: sorted[sorted.len() - 1],
             count: errors.len(),
         }
@@ -60,6 +66,9 @@ mod tests {
         let s = Stats::of(&[3.0, 4.0, 0.0, 5.0]);
         assert_eq!(s.max, 5.0);
         assert_eq!(s.median, 3.5);
+        assert_eq!(s.min, 0.0);
+        // mean 3, squared deviations 0, 1, 9, 4
+        assert!((s.std - 3.5f64.sqrt()).abs() < 1e-12);
         assert!((s.rmse - (50.0f64 / 4.0).sqrt()).abs() < 1e-12);
         assert_eq!(Stats::of(&[]).count, 0);
     }

@@ -12,6 +12,15 @@ pub struct Stamped {
     pub rpy: [f64; 3],
 }
 
+impl Stamped {
+    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(self.p[0], self.p[1], self.p[2]),
+            nalgebra::UnitQuaternion::from_euler_angles(self.rpy[0], self.rpy[1], self.rpy[2]),
+        )
+    }
+}
+
 pub fn write(path: &Path, poses: &[Stamped]) -> std::io::Result<()> {
     let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(f, "# timestamp tx ty tz qx qy qz qw")?;
