@@ -129,12 +129,39 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
         f("heading_rmse_compass_deg"),
         f("heading_rmse_fused_deg") / f("heading_rmse_compass_deg")
     );
+    let errors = &s["errors"];
+    for (k, length) in errors["relative_lengths_m"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .enumerate()
+    {
+        let rel = |e: &str| {
+            errors[e]["relative"][k]["trans_m"]["rmse"]
+                .as_f64()
+                .unwrap_or(f64::NAN)
+        };
+        let (fused, gps) = (rel("fused"), rel("gps_only"));
+        let _ = writeln!(
+            md,
+            "| relative error over {length} m (rpg) | {fused:.3} m | {gps:.3} m | {:.3} |",
+            fused / gps
+        );
+    }
     let _ = writeln!(
         md,
-        "\nTower fixes: {:.2} Hz used, {} rejected by the gate; GPS fixes rejected: {}.",
+        "\nrpg's relative error compares motion in the body frame at each sub-trajectory's \
+         start, so it grows with the heading error times the length."
+    );
+    let _ = writeln!(
+        md,
+        "\nTower fixes: {:.2} Hz used, {} rejected by the gate; GPS fixes rejected: {}. \
+         Valid fixes against ground truth: {:.3} m horizontal, {:.2} deg heading (RMSE).",
         f("fix_rate_hz"),
         s["fixes_rejected"],
-        s["gps_rejected"]
+        s["gps_rejected"],
+        f("fix_error_m"),
+        f("fix_heading_error_deg"),
     );
     let _ = writeln!(md, "\n| latency | p50 ms | p99 ms |\n|---|---|---|");
     let _ = writeln!(
@@ -167,6 +194,17 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
         "\nFiles: summary.json, stamped_groundtruth.txt, stamped_traj_estimate.txt, stamped_gps_only.txt (TUM) in {}",
         out_dir.display()
     );
+    let plots: Vec<&str> = s["plots"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|p| p.as_str())
+        .collect();
+    let _ = if plots.is_empty() {
+        writeln!(md, "Plots: none (see the eval stage's log)")
+    } else {
+        writeln!(md, "Plots: {}", plots.join(", "))
+    };
     Some(md)
 }
 

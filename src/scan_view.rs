@@ -71,15 +71,7 @@ pub fn write_png(
     );
     plot(sensor.x, sensor.z + 5.0, 1, [255, 255, 255], 4);
 
-    let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), W as u32, H as u32);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder
-        .write_header()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
     let data: Vec<u8> = img.iter().flatten().copied().collect();
-    writer
-        .write_image_data(&data)
-        .map_err(|e| format!("{}: {e}", path.display()))
+    pylonloc_common::io::image::write_rgb_png(path, W as u32, H as u32, &data)
+        .map_err(|e| e.to_string())
 }

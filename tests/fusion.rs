@@ -66,6 +66,38 @@ fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
     }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("horizontal ATE RMSE"), "{report}");
+    assert!(report.contains("relative error over"), "{report}");
+
+    // The valid fixes themselves against ground truth at their capture stamps.
+    assert!(f("fix_error_m") < 1.0, "fix error {} m", f("fix_error_m"));
+    let errors = &summary["errors"];
+    for e in ["fused", "gps_only"] {
+        for axis in ["x_m", "y_m", "z_m", "heading_deg"] {
+            assert_eq!(errors[e][axis]["count"], summary["samples"], "{e} {axis}");
+        }
+        let rel = errors[e]["relative"].as_array().unwrap();
+        assert_eq!(rel.len(), 5, "rpg's 10-50 % lengths");
+        assert!(rel
+            .iter()
+            .all(|r| r["trans_m"]["count"].as_u64().unwrap() > 0));
+    }
+    // Each plot is a real PNG with the fused estimate's colour drawn in it.
+    let plots = summary["plots"].as_array().expect("plots written");
+    assert_eq!(plots.len(), 4, "{plots:?}");
+    for plot in plots {
+        let path = Path::new(plot.as_str().unwrap());
+        let decoder =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut rgb = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut rgb).unwrap();
+        assert!(info.width >= 1000 && info.height >= 300, "{path:?}");
+        let fused_pixels = rgb
+            .chunks(3)
+            .filter(|p| p[0] < 60 && (70..110).contains(&p[1]) && p[2] > 180)
+            .count();
+        assert!(fused_pixels > 200, "{path:?}: {fused_pixels} fused pixels");
+    }
 }
 
 #[test]

@@ -1,8 +1,5 @@
 //! Error statistics of an estimate against ground truth, paired sample by sample.
 
-use super::tum::Stamped;
-use crate::angle::wrap;
-
 /// RMSE, mean, median, standard deviation (population, as numpy's), min and max
 /// of a set of errors.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -41,20 +38,6 @@ impl Stats {
             count: errors.len(),
         }
     }
-}
-
-/// Horizontal position errors (m) and heading errors (rad, wrapped) of `estimate`
-/// against `truth`, for pairs the caller already matched.
-pub fn horizontal_and_heading_errors(pairs: &[(Stamped, Stamped)]) -> (Vec<f64>, Vec<f64>) {
-    pairs
-        .iter()
-        .map(|(e, t)| {
-            (
-                (e.p[0] - t.p[0]).hypot(e.p[1] - t.p[1]),
-                wrap(e.rpy[2] - t.rpy[2]),
-            )
-        })
-        .unzip()
 }
 
 #[cfg(test)]

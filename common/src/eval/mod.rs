@@ -2,6 +2,8 @@
 //! alignment, absolute and relative errors, in evo's and rpg's conventions.
 
 pub mod align;
+pub mod flight;
 pub mod metrics;
+pub mod plot;
 pub mod rpe;
 pub mod tum;

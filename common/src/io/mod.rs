@@ -1,6 +1,7 @@
 //! Point-cloud and mesh files. Every error names the file.
 
 pub mod cloud_file;
+pub mod image;
 pub mod mesh;
 pub mod pcd;
 pub mod ply;

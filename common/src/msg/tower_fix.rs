@@ -26,6 +26,8 @@ pub enum FixStatus {
 pub struct TowerFix {
     pub status: FixStatus,
     pub tower_id: u32,
+    /// The surveyed position of that tower (the map's), world frame, m.
+    pub tower_position: [f64; 3],
     pub converged: bool,
     pub iterations: u32,
     pub num_inliers: u32,

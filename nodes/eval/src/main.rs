@@ -6,9 +6,9 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use pylonloc_common::eval::metrics::{horizontal_and_heading_errors, Stats};
+use pylonloc_common::eval::flight::{FixSample, Flight};
 use pylonloc_common::eval::tum::{self, Stamped};
-use pylonloc_common::msg::{Header, MsgKind};
+use pylonloc_common::msg::{FixStatus, Header, MsgKind};
 use pylonloc_common::runtime::{
     run_main, Input, Outputs, Payload, PortSpec, Stage, StageError, ENV_RESULTS, ENV_STAGE_NAMES,
 };
@@ -26,6 +26,8 @@ struct Eval {
     estimate: BTreeMap<u64, Stamped>,
     gps_only: BTreeMap<u64, Stamped>,
     truth: BTreeMap<u64, Stamped>,
+    fixes: Vec<FixSample>,
+    fix_status: BTreeMap<&'static str, u32>,
     fixes_used: u32,
     fixes_rejected: u32,
     gps_rejected: u32,
@@ -59,6 +61,7 @@ impl Stage for Eval {
         PortSpec::new("gps_only", MsgKind::Estimate),
         PortSpec::new("truth", MsgKind::GroundTruth),
         PortSpec::new("scan_done", MsgKind::Estimate),
+        PortSpec::new("fix", MsgKind::TowerFix),
     ];
     const OUTPUTS: &'static [PortSpec] = &[];
 
@@ -77,7 +80,8 @@ impl Stage for Eval {
     }
 
     fn warn_when_silent(&self, port: usize) -> bool {
-        port != 3
+        // Lockstep markers and tower fixes may rightly be absent (no icp stage).
+        port < 3
     }
 
     fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
@@ -109,6 +113,21 @@ impl Stage for Eval {
                         .entry(e.stage_id)
                         .or_default()
                         .push(e.done_ns.saturating_sub(e.received_ns) as f64 / 1e6);
+                }
+            }
+            (4, Payload::TowerFix(f)) => {
+                let status = match f.status {
+                    FixStatus::Valid => "valid",
+                    FixStatus::NoTower => "no_tower",
+                    FixStatus::Rejected => "rejected",
+                };
+                *self.fix_status.entry(status).or_default() += 1;
+                if f.status == FixStatus::Valid {
+                    self.fixes.push(FixSample {
+                        pose: at(h, [f.x, f.y, f.z], [0.0, 0.0, f.yaw]),
+                        tower_id: f.tower_id,
+                        tower: f.tower_position,
+                    });
                 }
             }
             _ => return Err(StageError::BadInput("unexpected message kind".into())),
@@ -148,25 +167,32 @@ impl Eval {
             &self.out.join("stamped_gps_only.txt"),
             &values(&self.gps_only),
         )?;
-        let (fused_pos, fused_hdg) = horizontal_and_heading_errors(&self.pairs(&self.estimate));
-        let (gps_pos, gps_hdg) = horizontal_and_heading_errors(&self.pairs(&self.gps_only));
-        let deg = |v: &[f64]| v.iter().map(|a| a.to_degrees()).collect::<Vec<_>>();
-        let (fused, gps) = (Stats::of(&fused_pos), Stats::of(&gps_pos));
-        let (fh, ch) = (Stats::of(&deg(&fused_hdg)), Stats::of(&deg(&gps_hdg)));
+        let flight = Flight {
+            truth: values(&self.truth),
+            fused: self.pairs(&self.estimate),
+            gps_only: self.pairs(&self.gps_only),
+            fixes: std::mem::take(&mut self.fixes),
+        };
+        let errors = flight.errors();
+        let (fused, gps) = (&errors.fused, &errors.gps_only);
         let duration = match (self.truth.values().next(), self.truth.values().last()) {
             (Some(a), Some(b)) if b.t > a.t => b.t - a.t,
             _ => f64::NAN,
         };
         let mut summary = serde_json::json!({
-            "samples": fused.count,
+            "samples": fused.horizontal_m.count,
             "duration_s": duration,
-            "ate_fused_m": fused.rmse,
-            "ate_gps_m": gps.rmse,
-            "ate_fused": fused,
-            "ate_gps": gps,
-            "heading_rmse_fused_deg": fh.rmse,
-            "heading_rmse_compass_deg": ch.rmse,
+            "ate_fused_m": fused.horizontal_m.rmse,
+            "ate_gps_m": gps.horizontal_m.rmse,
+            "ate_fused": fused.horizontal_m,
+            "ate_gps": gps.horizontal_m,
+            "heading_rmse_fused_deg": fused.heading_deg.rmse,
+            "heading_rmse_compass_deg": gps.heading_deg.rmse,
             "fix_rate_hz": self.fixes_used as f64 / duration,
+            "fix_error_m": errors.fixes.horizontal_m.rmse,
+            "fix_heading_error_deg": errors.fixes.heading_deg.rmse,
+            "fix_status": self.fix_status,
+            "errors": errors,
             "fixes_used": self.fixes_used,
             "fixes_rejected": self.fixes_rejected,
             "gps_rejected": self.gps_rejected,
@@ -185,6 +211,16 @@ impl Eval {
                 .unwrap_or_else(|| format!("stage{id}"));
             summary[format!("latency_{name}_p50_ms")] = median(v).into();
             summary[format!("latency_{name}_p99_ms")] = p99(v).into();
+        }
+        match flight.plot(&self.out, &errors) {
+            Ok(files) => {
+                summary["plots"] = files
+                    .iter()
+                    .map(|f| f.display().to_string())
+                    .collect::<Vec<_>>()
+                    .into()
+            }
+            Err(e) => eprintln!("eval: no plots: {e}"),
         }
         std::fs::write(
             self.out.join("summary.json"),

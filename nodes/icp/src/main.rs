@@ -100,6 +100,13 @@ impl Stage for Icp {
             Some((o, fix, tower_id)) => TowerFix {
                 status: FixStatus::Valid,
                 tower_id,
+                tower_position: self
+                    .localizer
+                    .map
+                    .towers
+                    .iter()
+                    .find(|t| t.id == tower_id)
+                    .map_or([f64::NAN; 3], |t| t.position),
                 converged: o.converged.unwrap_or(false),
                 iterations: o.iterations.unwrap_or(0),
                 num_inliers: (o.inlier_fraction.unwrap_or(0.0) * o.densified_points as f64) as u32,
