@@ -32,15 +32,24 @@ impl BodyBox {
     }
 }
 
-/// Keeps the finite points outside the box; returns how many non-finite points were dropped.
-pub fn remove_body_into(points: &[PointXYZI], body: &BodyBox, out: &mut Vec<PointXYZI>) -> usize {
+/// Keeps the finite points outside the box, each passed through `then` on the
+/// way (the filter untilts them there, saving a second pass over the cloud);
+/// returns how many non-finite points were dropped.
+pub fn remove_body_into(
+    points: &[PointXYZI],
+    body: &BodyBox,
+    then: impl Fn(&PointXYZI) -> PointXYZI,
+    out: &mut Vec<PointXYZI>,
+) -> usize {
     out.clear();
+    out.reserve(points.len());
     let mut non_finite = 0;
     for p in points {
-        if !p.is_finite() {
-            non_finite += 1;
-        } else if !body.contains(p) {
-            out.push(*p);
+        // Most misses of an organised scan are NaN: test that first and cheaply.
+        let finite = p.is_finite();
+        non_finite += usize::from(!finite);
+        if finite && !body.contains(p) {
+            out.push(then(p));
         }
     }
     non_finite
@@ -59,7 +68,10 @@ mod tests {
             PointXYZI::new(0.0, 0.0, f32::INFINITY, 0.0),
         ];
         let mut out = Vec::new();
-        assert_eq!(remove_body_into(&pts, &BodyBox::default(), &mut out), 2);
+        assert_eq!(
+            remove_body_into(&pts, &BodyBox::default(), |p| *p, &mut out),
+            2
+        );
         assert_eq!(out, vec![pts[1]]);
     }
 }

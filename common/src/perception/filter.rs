@@ -3,8 +3,8 @@
 
 use super::crop::{remove_body_into, BodyBox};
 use super::ground::{remove_ground_into, GroundParams};
-use super::level::untilt_in_place;
-use super::voxel::{voxel_downsample_into, VoxelParams};
+use super::level::Untilt;
+use super::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
 use crate::msg::PointXYZI;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -33,6 +33,7 @@ pub struct FilterReport {
 pub struct FilterScratch {
     cropped: Vec<PointXYZI>,
     voxels: Vec<PointXYZI>,
+    grid: VoxelScratch,
 }
 
 /// Filters one scan (sensor frame, tilted by `roll`/`pitch`) into `out`, in the
@@ -50,10 +51,20 @@ pub fn filter_scan(
         ..Default::default()
     };
     // The body box is fixed to the sensor, so crop before levelling.
-    report.non_finite = remove_body_into(points, &params.body, &mut scratch.cropped);
+    let untilt = Untilt::new(roll, pitch);
+    report.non_finite = remove_body_into(
+        points,
+        &params.body,
+        |p| untilt.apply(p),
+        &mut scratch.cropped,
+    );
     report.after_body = scratch.cropped.len();
-    untilt_in_place(&mut scratch.cropped, roll, pitch);
-    voxel_downsample_into(&scratch.cropped, &params.voxel, &mut scratch.voxels);
+    voxel_downsample_into(
+        &scratch.cropped,
+        &params.voxel,
+        &mut scratch.grid,
+        &mut scratch.voxels,
+    );
     report.after_voxel = scratch.voxels.len();
     if params.keep_ground {
         out.clear();

@@ -117,13 +117,19 @@ pub fn fit_plane(
         return None;
     }
     // Hypotheses are scored on a subsample; the winner is re-scored on everything.
-    let sample: Vec<u32> = if n > 4096 {
+    // The subsample is laid out as three coordinate arrays so that scoring one
+    // hypothesis is a straight loop the compiler vectorises.
+    let picks: Vec<u32> = if n > 4096 {
         (0..4096)
             .map(|_| (rng.next_u64() % n as u64) as u32)
             .collect()
     } else {
         (0..n as u32).collect()
     };
+    let column = |f: fn(&PointXYZI) -> f32| -> Vec<f32> {
+        picks.iter().map(|&i| f(&points[i as usize])).collect()
+    };
+    let (xs, ys, zs) = (column(|p| p.x), column(|p| p.y), column(|p| p.z));
     let cos_max = max_tilt.map(|t| t.cos());
     let mut best: Option<(Plane, usize)> = None;
     let (mut valid, mut tries) = (0, 0);
@@ -142,10 +148,13 @@ pub fn fit_plane(
             continue;
         }
         valid += 1;
-        let score = sample
+        let (a, b, c, d) = (plane.normal.x, plane.normal.y, plane.normal.z, plane.d);
+        let score = xs
             .iter()
-            .filter(|&&i| plane.distance(&points[i as usize]) <= inlier_m)
-            .count();
+            .zip(&ys)
+            .zip(&zs)
+            .map(|((x, y), z)| u32::from((a * x + b * y + c * z + d).abs() <= inlier_m))
+            .sum::<u32>() as usize;
         if best.is_none_or(|(_, s)| score > s) {
             best = Some((plane, score));
         }

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use super::densify::Densifier;
 use super::localize::{localize, Fix, LocalizeParams, Rejection, Track};
 use super::tower_map::TowerMap;
-use super::voxel::{voxel_downsample_into, VoxelParams};
+use super::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
 use crate::msg::{Candidate, PointXYZI, Pose, Verdict};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -84,6 +84,7 @@ pub struct TowerLocalizer {
     voxel: VoxelParams,
     unmerged: Vec<PointXYZI>,
     merged: Vec<PointXYZI>,
+    grid: VoxelScratch,
 }
 
 impl TowerLocalizer {
@@ -99,6 +100,7 @@ impl TowerLocalizer {
             },
             unmerged: Vec::new(),
             merged: Vec::new(),
+            grid: VoxelScratch::default(),
         }
     }
 
@@ -165,10 +167,22 @@ impl TowerLocalizer {
             // raw prior's compass and GPS errors change from scan to scan and would
             // smear the merged tower.
             let placed = track.map_or(*prior, |t| t.corrected(prior));
-            self.densifier.add(seq, tower.id, &placed, points);
-            self.densifier
-                .merged_into(tower.id, &placed, &mut self.unmerged);
-            voxel_downsample_into(&self.unmerged, &self.voxel, &mut self.merged);
+            self.merged.clear();
+            if self.params.densify_scans <= 1 {
+                // The current scan alone, already voxelised by the filter: no round
+                // trip through the world frame, no second voxel grid.
+                self.merged.extend_from_slice(points);
+            } else {
+                self.densifier.add(seq, tower.id, &placed, points);
+                self.densifier
+                    .merged_into(tower.id, &placed, &mut self.unmerged);
+                voxel_downsample_into(
+                    &self.unmerged,
+                    &self.voxel,
+                    &mut self.grid,
+                    &mut self.merged,
+                );
+            }
             outcome.densified_points = self.merged.len();
             let model = &self.map.models[tower.model];
             let mut r = localize(

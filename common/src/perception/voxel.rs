@@ -59,6 +59,21 @@ fn fast_floor(x: f64) -> i64 {
     t - ((t as f64) > x) as i64
 }
 
+/// Buffers of the voxel grid, kept from scan to scan: the open-addressing table
+/// is only reset where it was used, so a scan costs its points, not the table.
+#[derive(Debug, Default)]
+pub struct VoxelScratch {
+    keys: Vec<u64>,
+    slot_of: Vec<u32>,
+    accs: Vec<Acc>,
+    used: Vec<u32>,
+}
+
+const EMPTY: u64 = u64::MAX;
+/// Voxel indices within +-2^20 of the origin pack into 21 bits per axis (at a
+/// 0.25 m leaf, 262 km around the sensor); anything farther takes the exact path.
+const BIAS: i64 = 1 << 20;
+
 /// Centroids of the occupied voxels, in order of first occupation. Non-finite
 /// points are skipped; an empty input or a non-positive leaf gives an empty output.
 ///
@@ -72,66 +87,31 @@ fn fast_floor(x: f64) -> i64 {
 /// ```
 pub fn voxel_downsample(points: &[PointXYZI], params: &VoxelParams) -> Vec<PointXYZI> {
     let mut out = Vec::new();
-    voxel_downsample_into(points, params, &mut out);
+    voxel_downsample_into(points, params, &mut VoxelScratch::default(), &mut out);
     out
 }
 
-/// As [`voxel_downsample`], reusing `out`'s allocation.
-pub fn voxel_downsample_into(points: &[PointXYZI], params: &VoxelParams, out: &mut Vec<PointXYZI>) {
+/// As [`voxel_downsample`], reusing `scratch` and `out`'s allocations.
+pub fn voxel_downsample_into(
+    points: &[PointXYZI],
+    params: &VoxelParams,
+    scratch: &mut VoxelScratch,
+    out: &mut Vec<PointXYZI>,
+) {
     out.clear();
     if params.leaf_m.is_nan() || params.leaf_m <= 0.0 || points.is_empty() {
         return;
     }
     let inv = 1.0 / params.leaf_m as f64;
     let index = |v: f32| fast_floor(v as f64 * inv);
-    let finite = || points.iter().filter(|p| p.is_finite());
-    let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
-    for p in finite() {
-        for (a, v) in [p.x, p.y, p.z].into_iter().enumerate() {
-            let k = index(v);
-            lo[a] = lo[a].min(k);
-            hi[a] = hi[a].max(k);
-        }
-    }
-    if lo[0] > hi[0] {
-        return;
-    }
-    let fits = (0..3).all(|a| (hi[a] as i128 - lo[a] as i128) < (1 << 21));
-    let mut accs: Vec<Acc> = Vec::new();
-    if fits {
-        // 21 bits per axis in one u64, into an open-addressing table: no sort, no SipHash.
-        let key = |p: &PointXYZI| {
-            let k = |v: f32, a: usize| (index(v) - lo[a]) as u64;
-            k(p.x, 0) | k(p.y, 1) << 21 | k(p.z, 2) << 42
-        };
-        let capacity = (points.len() * 2).next_power_of_two().max(16);
-        let mask = capacity - 1;
-        let mut keys = vec![u64::MAX; capacity];
-        let mut slot_of = vec![u32::MAX; capacity];
-        for p in finite() {
-            let k = key(p);
-            let mut h = (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
-            loop {
-                if keys[h] == k {
-                    accs[slot_of[h] as usize].add(p);
-                    break;
-                }
-                if keys[h] == u64::MAX {
-                    keys[h] = k;
-                    slot_of[h] = accs.len() as u32;
-                    let mut acc = Acc::default();
-                    acc.add(p);
-                    accs.push(acc);
-                    break;
-                }
-                h = (h + 1) & mask;
-            }
-        }
-    } else {
+    scratch.accs.clear();
+    if !packed(points, index, scratch) {
         // Kilometres at millimetre leaves: exact 64-bit indices per axis.
+        scratch.accs.clear();
         let mut map: HashMap<[i64; 3], u32> = HashMap::new();
-        for p in finite() {
+        for p in points.iter().filter(|p| p.is_finite()) {
             let k = [index(p.x), index(p.y), index(p.z)];
+            let accs = &mut scratch.accs;
             let slot = *map.entry(k).or_insert_with(|| {
                 accs.push(Acc::default());
                 (accs.len() - 1) as u32
@@ -140,10 +120,62 @@ pub fn voxel_downsample_into(points: &[PointXYZI], params: &VoxelParams, out: &m
         }
     }
     out.extend(
-        accs.iter()
+        scratch
+            .accs
+            .iter()
             .filter(|a| a.n >= params.min_points)
             .map(Acc::centroid),
     );
+}
+
+/// One pass over the points into the packed-key table; `false` (and nothing
+/// kept) when a voxel index does not fit in 21 bits.
+fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch) -> bool {
+    // Always more slots than points, so probing ends; no larger, since every probe
+    // is a likely cache miss and a smaller table misses less.
+    let capacity = (points.len() + 1).next_power_of_two().max(16);
+    if s.keys.len() != capacity {
+        s.keys = vec![EMPTY; capacity];
+        s.slot_of = vec![0; capacity];
+    }
+    let mask = s.keys.len() - 1;
+    let mut fits = true;
+    // Consecutive returns of a scan line often share a voxel: try the last one first.
+    let (mut last_key, mut last_slot) = (EMPTY, 0usize);
+    for p in points.iter().filter(|p| p.is_finite()) {
+        let (ix, iy, iz) = (index(p.x) + BIAS, index(p.y) + BIAS, index(p.z) + BIAS);
+        if (ix | iy | iz) as u64 >= 1 << 21 {
+            fits = false;
+            break;
+        }
+        let k = ix as u64 | (iy as u64) << 21 | (iz as u64) << 42;
+        if k == last_key {
+            s.accs[last_slot].add(p);
+            continue;
+        }
+        let mut h = (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
+        loop {
+            if s.keys[h] == k {
+                break;
+            }
+            if s.keys[h] == EMPTY {
+                s.keys[h] = k;
+                s.slot_of[h] = s.accs.len() as u32;
+                s.used.push(h as u32);
+                s.accs.push(Acc::default());
+                break;
+            }
+            h = (h + 1) & mask;
+        }
+        last_key = k;
+        last_slot = s.slot_of[h] as usize;
+        s.accs[last_slot].add(p);
+    }
+    for &h in &s.used {
+        s.keys[h as usize] = EMPTY;
+    }
+    s.used.clear();
+    fits
 }
 
 #[cfg(test)]
