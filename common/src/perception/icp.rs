@@ -86,6 +86,9 @@ pub struct IcpTarget {
     points: Vec<[f32; 3]>,
     tree: ImmutableKdTree<f32, 3>,
     weights: Vec<Matrix3<f64>>,
+    /// Squared half distance from each point to its nearest other point: any
+    /// location that close to the point has it as its nearest target point.
+    clearance2: Vec<f64>,
 }
 
 /// Share of the cross-directions kept in a weight matrix, so that no direction is
@@ -101,20 +104,31 @@ impl IcpTarget {
         let points: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&points).ok()?;
         let k = std::num::NonZero::new(neighbours.clamp(3, points.len().max(3)))?;
-        let weights = points
+        let (weights, clearance2) = points
             .iter()
-            .map(|q| {
+            .enumerate()
+            .map(|(i, q)| {
                 let nb = tree
                     .query(q)
                     .nearest_n::<SquaredEuclidean<f32>>(k)
                     .execute();
-                local_weight(nb.iter().map(|n| points[n.item as usize]))
+                let other = nb
+                    .iter()
+                    .filter(|n| n.item as usize != i)
+                    .map(|n| n.distance as f64)
+                    .fold(f64::INFINITY, f64::min);
+                (
+                    local_weight(nb.iter().map(|n| points[n.item as usize])),
+                    // f32 distances: a hair less, so a tie is never taken as a win.
+                    other / 4.0 * (1.0 - 1e-5),
+                )
             })
-            .collect();
+            .unzip();
         Some(Self {
             points,
             tree,
             weights,
+            clearance2,
         })
     }
 
@@ -126,14 +140,14 @@ impl IcpTarget {
         self.points.is_empty()
     }
 
-    /// Nearest target point of `p` within `r2` (squared), as (index, squared distance).
-    fn nearest(&self, p: &[f32; 3], r2: f32) -> Option<(usize, f32)> {
+    /// The nearest target point of `p`, as (index, squared distance).
+    fn nearest(&self, p: &[f32; 3]) -> (usize, f32) {
         let nn = self
             .tree
             .query(p)
             .nearest_one::<SquaredEuclidean<f32>>()
             .execute();
-        (nn.distance <= r2).then_some((nn.item as usize, nn.distance))
+        (nn.item as usize, nn.distance)
     }
 }
 
@@ -199,11 +213,12 @@ pub fn align(
         .collect();
     let mut transform = *init;
     let mut pairs: Vec<(Vector3<f64>, usize)> = Vec::with_capacity(src.len());
+    let mut last = vec![None; src.len()];
     let mut iterations = 0;
     let mut converged = false;
     while iterations < params.max_iterations {
         iterations += 1;
-        correspondences(&src, target, &transform, r2, &mut pairs);
+        correspondences(&src, target, &transform, r2, &mut last, &mut pairs);
         let step = match (params.metric, params.dof) {
             (Metric::PointToPoint, Dof::Full) => umeyama_step(&pairs, target),
             (Metric::PointToPoint, dof) => kabsch_2d_step(&pairs, target, dof == Dof::XyzYaw),
@@ -218,7 +233,7 @@ pub fn align(
             break;
         }
     }
-    correspondences(&src, target, &transform, r2, &mut pairs);
+    correspondences(&src, target, &transform, r2, &mut last, &mut pairs);
     let sq: f64 = pairs
         .iter()
         .map(|(p, j)| (p - target_point(target, *j)).norm_squared())
@@ -251,19 +266,37 @@ fn target_point(target: &IcpTarget, j: usize) -> Vector3<f64> {
     Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64)
 }
 
-/// Transformed source points paired with their nearest target point within the radius.
+/// Transformed source points paired with their nearest target point within the
+/// radius. `last` holds each source point's previous nearest target point: while
+/// the point stays within that target point's clearance (half the distance to
+/// its own nearest neighbour in the target), no other target point can be
+/// nearer, so it is kept without a search. Late iterations, which move little,
+/// search much less; the pairs are the same as searching every time.
 fn correspondences(
     src: &[Vector3<f64>],
     target: &IcpTarget,
     transform: &Isometry3<f64>,
     r2: f32,
+    last: &mut [Option<usize>],
     pairs: &mut Vec<(Vector3<f64>, usize)>,
 ) {
     pairs.clear();
-    for s in src {
-        let p = transform * Point3::from(*s);
-        if let Some((j, _)) = target.nearest(&[p.x as f32, p.y as f32, p.z as f32], r2) {
-            pairs.push((p.coords, j));
+    for (s, last) in src.iter().zip(last.iter_mut()) {
+        let p = (transform * Point3::from(*s)).coords;
+        let kept = last.and_then(|j| {
+            let d2 = (p - target_point(target, j)).norm_squared();
+            (d2 < target.clearance2[j]).then_some((j, d2))
+        });
+        let (j, d2) = match kept {
+            Some(found) => found,
+            None => {
+                let (j, _) = target.nearest(&[p.x as f32, p.y as f32, p.z as f32]);
+                *last = Some(j);
+                (j, (p - target_point(target, j)).norm_squared())
+            }
+        };
+        if d2 <= r2 as f64 {
+            pairs.push((p, j));
         }
     }
 }
