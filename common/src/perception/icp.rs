@@ -456,6 +456,60 @@ mod tests {
         pts
     }
 
+    /// The kept nearest points are the ones a fresh search finds, along a path of
+    /// shrinking steps as an ICP run takes them.
+    #[test]
+    fn kept_correspondences_equal_a_fresh_search() {
+        let scene = scene();
+        // A sparse model of a dense scan, as a tower model is.
+        let model: Vec<PointXYZI> = scene.iter().step_by(6).copied().collect();
+        let target = IcpTarget::new(&model, 10).unwrap();
+        let mut rng = crate::noise::Rng::new(9);
+        let src: Vec<Vector3<f64>> = (0..600)
+            .map(|_| {
+                let p = scene[(rng.next_u64() % scene.len() as u64) as usize];
+                Vector3::new(p.x as f64, p.y as f64, p.z as f64)
+                    + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.01
+            })
+            .collect();
+        let mut last = vec![None; src.len()];
+        let (mut kept, mut fresh) = (Vec::new(), Vec::new());
+        let mut skipped = 0;
+        for k in 0..30 {
+            let step = 0.5f64.powi(k / 3);
+            let t = xy_yaw(0.4 * step, -0.3 * step, 0.0, 0.2 * step);
+            // Searches the clearance will save in this call.
+            skipped += src
+                .iter()
+                .zip(&last)
+                .filter(|(s, j)| {
+                    j.is_some_and(|j| {
+                        let p = (t * Point3::from(**s)).coords;
+                        (p - target_point(&target, j)).norm_squared() < target.clearance2[j]
+                    })
+                })
+                .count();
+            correspondences(&src, &target, &t, 0.25, &mut last, &mut kept);
+            correspondences(
+                &src,
+                &target,
+                &t,
+                0.25,
+                &mut vec![None; src.len()],
+                &mut fresh,
+            );
+            assert_eq!(kept, fresh, "iteration {k}");
+        }
+        // Some searches are skipped here (about 12 %: scattered points sit about
+        // half a model spacing from the model); on real towers the icp stage halves
+        // its time (benches/perception.rs).
+        assert!(
+            skipped > 600 * 30 / 20,
+            "{skipped} of {} searches skipped",
+            600 * 30
+        );
+    }
+
     fn moved(points: &[PointXYZI], t: &Isometry3<f64>) -> Vec<PointXYZI> {
         points
             .iter()
