@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Vector3};
 use pylonloc_common::eval::align::{position_yaw, residuals, umeyama_se3};
 use pylonloc_common::eval::metrics::Stats;
 use pylonloc_common::eval::rpe::{
-    pairs_by_path, path_lengths, relative_errors_at, subtrajectory_lengths, translation_errors,
+    pairs_by_path, path_length, relative_errors_at, subtrajectory_lengths, translation_errors,
 };
 use pylonloc_common::eval::tum::{associate, read};
 
@@ -53,7 +53,7 @@ pub fn run(
         })
         .collect();
     let gt_positions: Vec<Vector3<f64>> = gt.iter().map(|s| Vector3::from(s.p)).collect();
-    let length = path_lengths(&gt_positions).last().copied().unwrap_or(0.0);
+    let length = path_length(&gt_positions);
     let relative: Vec<serde_json::Value> =
         relative_errors_at(&ref_poses, &est_poses, &subtrajectory_lengths(length))
             .into_iter()

@@ -115,19 +115,27 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
         f("duration_s")
     );
     let _ = writeln!(md, "| | fused | GPS-only | ratio |\n|---|---|---|---|");
-    let _ = writeln!(
-        md,
-        "| horizontal ATE RMSE | {:.3} m | {:.3} m | {:.3} |",
+    // One fused-vs-GPS-only row: values with `digits` decimals and `unit`.
+    let mut row = |label: &str, fused: f64, gps: f64, digits: usize, unit: &str| {
+        let _ = writeln!(
+            md,
+            "| {label} | {fused:.digits$} {unit} | {gps:.digits$} {unit} | {:.3} |",
+            fused / gps
+        );
+    };
+    row(
+        "horizontal ATE RMSE",
         f("ate_fused_m"),
         f("ate_gps_m"),
-        f("ate_fused_m") / f("ate_gps_m")
+        3,
+        "m",
     );
-    let _ = writeln!(
-        md,
-        "| heading RMSE | {:.2} deg | {:.2} deg (compass) | {:.3} |",
+    row(
+        "heading RMSE (GPS-only: the compass)",
         f("heading_rmse_fused_deg"),
         f("heading_rmse_compass_deg"),
-        f("heading_rmse_fused_deg") / f("heading_rmse_compass_deg")
+        2,
+        "deg",
     );
     let errors = &s["errors"];
     for (k, length) in errors["relative_lengths_m"]
@@ -141,11 +149,12 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
                 .as_f64()
                 .unwrap_or(f64::NAN)
         };
-        let (fused, gps) = (rel("fused"), rel("gps_only"));
-        let _ = writeln!(
-            md,
-            "| relative error over {length} m (rpg) | {fused:.3} m | {gps:.3} m | {:.3} |",
-            fused / gps
+        row(
+            &format!("relative error over {length} m (rpg)"),
+            rel("fused"),
+            rel("gps_only"),
+            3,
+            "m",
         );
     }
     let _ = writeln!(

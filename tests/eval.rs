@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use pylonloc_common::eval::align::{position_yaw, residuals, umeyama_se3};
 use pylonloc_common::eval::metrics::Stats;
 use pylonloc_common::eval::rpe::{
-    pairs_by_path, path_lengths, relative_errors_at, subtrajectory_lengths, translation_errors,
+    pairs_by_path, path_length, relative_errors_at, subtrajectory_lengths, translation_errors,
 };
 use pylonloc_common::eval::tum::{associate, read, read_kitti};
 use pylonloc_common::sim::scenario::data_dir;
@@ -165,7 +165,7 @@ fn relative_errors_match_rpg_per_subtrajectory_length() {
         assert_eq!(matches.len() as u64, want["n_matched"].as_u64().unwrap());
         // rpg's trajectory length is that of the whole ground truth file.
         let gt_positions: Vec<Vector3<f64>> = gt.iter().map(|s| Vector3::from(s.p)).collect();
-        let length = *path_lengths(&gt_positions).last().unwrap();
+        let length = path_length(&gt_positions);
         assert!((length - want["traj_length_m"].as_f64().unwrap()).abs() < 1e-9);
         let lengths = subtrajectory_lengths(length);
         let want_lengths: Vec<f64> = want["rel_distances"]

@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 
 use super::metrics::Stats;
 use super::plot::{self, Boxes, Panel, PlotError, Series};
-use super::rpe::{path_lengths, relative_errors_at, subtrajectory_lengths};
+use super::rpe::{path_length, relative_errors_at, subtrajectory_lengths};
 use super::tum::{associate, Stamped};
 use crate::angle::wrap;
 
@@ -91,6 +91,10 @@ impl Errors {
     }
 }
 
+fn xy<'a>(poses: impl Iterator<Item = &'a Stamped>) -> Vec<(f64, f64)> {
+    poses.map(|s| (s.p[0], s.p[1])).collect()
+}
+
 /// Everything the eval stage recorded of a flight.
 #[derive(Debug, Clone, Default)]
 pub struct Flight {
@@ -124,7 +128,7 @@ impl Flight {
 
     pub fn errors(&self) -> FlightErrors {
         let positions: Vec<Vector3<f64>> = self.truth.iter().map(|s| Vector3::from(s.p)).collect();
-        let length = path_lengths(&positions).last().copied().unwrap_or(0.0);
+        let length = path_length(&positions);
         let lengths = subtrajectory_lengths(length);
         FlightErrors {
             fused: Errors::of(&self.fused, &lengths),
@@ -150,13 +154,10 @@ impl Flight {
 
     /// Writes the flight's plots into `dir`; returns their paths.
     pub fn plot(&self, dir: &Path, errors: &FlightErrors) -> Result<Vec<PathBuf>, PlotError> {
-        let xy = |v: &mut dyn Iterator<Item = &Stamped>| -> Vec<(f64, f64)> {
-            v.map(|s| (s.p[0], s.p[1])).collect()
-        };
-        let truth = xy(&mut self.truth.iter());
-        let gps = xy(&mut self.gps_only.iter().map(|p| &p.0));
-        let fused = xy(&mut self.fused.iter().map(|p| &p.0));
-        let fixes = xy(&mut self.fixes.iter().map(|f| &f.pose));
+        let truth = xy(self.truth.iter());
+        let gps = xy(self.gps_only.iter().map(|p| &p.0));
+        let fused = xy(self.fused.iter().map(|p| &p.0));
+        let fixes = xy(self.fixes.iter().map(|f| &f.pose));
         let mut written = Vec::new();
 
         let path = dir.join("top_view.png");
@@ -255,7 +256,9 @@ impl Flight {
         written.push(path);
 
         let path = dir.join("relative_errors.png");
-        let samples = |e: &Errors| e.relative.iter().map(|r| r.trans_samples.clone()).collect();
+        fn samples(e: &Errors) -> Vec<&[f64]> {
+            e.relative.iter().map(|r| &r.trans_samples[..]).collect()
+        }
         plot::box_plots(
             &path,
             "Relative translation error per sub-trajectory length (rpg)",

@@ -246,7 +246,7 @@ pub fn time_series(path: &Path, title: &str, panels: &[Panel<'_>]) -> Result<(),
 pub struct Boxes<'a> {
     pub label: &'a str,
     pub color: RGBColor,
-    pub samples: Vec<Vec<f64>>,
+    pub samples: Vec<&'a [f64]>,
 }
 
 /// Box plots (quartiles, whiskers at 1.5 IQR) side by side for each of
@@ -262,7 +262,7 @@ pub fn box_plots(
     let (_, hi) = span(
         groups
             .iter()
-            .flat_map(|g| g.samples.iter().flatten().copied()),
+            .flat_map(|g| g.samples.iter().flat_map(|s| s.iter().copied())),
     );
     canvas(path, (1200, 700), |area| {
         let e = |e: DrawingAreaErrorKind<_>| e.to_string();

@@ -48,6 +48,11 @@ pub fn path_lengths(positions: &[Vector3<f64>]) -> Vec<f64> {
     d
 }
 
+/// The length of the path through `positions` (0 for fewer than two).
+pub fn path_length(positions: &[Vector3<f64>]) -> f64 {
+    positions.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+}
+
 /// rpg's default sub-trajectory lengths: 10 to 50 % of `length`, truncated to
 /// the centimetre as rpg does.
 pub fn subtrajectory_lengths(length: f64) -> Vec<f64> {

@@ -10,7 +10,8 @@ use pylonloc_common::eval::flight::{FixSample, Flight};
 use pylonloc_common::eval::tum::{self, Stamped};
 use pylonloc_common::msg::{FixStatus, Header, MsgKind};
 use pylonloc_common::runtime::{
-    run_main, Input, Outputs, Payload, PortSpec, Stage, StageError, ENV_RESULTS, ENV_STAGE_NAMES,
+    run_main, Input, Outputs, Payload, Percentiles, PortSpec, Stage, StageError, ENV_RESULTS,
+    ENV_STAGE_NAMES,
 };
 
 #[derive(Debug, Default, serde::Deserialize)]
@@ -31,8 +32,8 @@ struct Eval {
     fixes_used: u32,
     fixes_rejected: u32,
     gps_rejected: u32,
-    e2e_ms: Vec<f64>,
-    stage_ms: BTreeMap<u32, Vec<f64>>,
+    e2e: Percentiles,
+    stage: BTreeMap<u32, Percentiles>,
 }
 
 fn at(h: &Header, p: [f64; 3], rpy: [f64; 3]) -> Stamped {
@@ -43,15 +44,12 @@ fn at(h: &Header, p: [f64; 3], rpy: [f64; 3]) -> Stamped {
     }
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-}
-
-fn p99(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let i = ((v.len() as f64 * 0.99).ceil() as usize).clamp(1, v.len().max(1)) - 1;
-    v.get(i).copied().unwrap_or(f64::NAN)
+/// p50 and p99 in ms, from one sort; NaN without samples.
+fn p50_p99_ms(p: &Percentiles) -> [f64; 2] {
+    if p.is_empty() {
+        return [f64::NAN; 2];
+    }
+    p.quantiles_us([0.5, 0.99]).map(|us| us / 1e3)
 }
 
 impl Stage for Eval {
@@ -105,14 +103,14 @@ impl Stage for Eval {
             (3, Payload::Estimate(_)) => {
                 let entries = h.trace.entries();
                 if let (Some(first), Some(last)) = (entries.first(), entries.last()) {
-                    self.e2e_ms
-                        .push(last.done_ns.saturating_sub(first.done_ns) as f64 / 1e6);
+                    self.e2e
+                        .record_ns(last.done_ns.saturating_sub(first.done_ns));
                 }
                 for e in entries {
-                    self.stage_ms
+                    self.stage
                         .entry(e.stage_id)
                         .or_default()
-                        .push(e.done_ns.saturating_sub(e.received_ns) as f64 / 1e6);
+                        .record_ns(e.done_ns.saturating_sub(e.received_ns));
                 }
             }
             (4, Payload::TowerFix(f)) => {
@@ -196,21 +194,23 @@ impl Eval {
             "fixes_used": self.fixes_used,
             "fixes_rejected": self.fixes_rejected,
             "gps_rejected": self.gps_rejected,
-            "latency_e2e_p50_ms": median(&mut self.e2e_ms),
-            "latency_e2e_p99_ms": p99(&mut self.e2e_ms),
         });
+        let [p50, p99] = p50_p99_ms(&self.e2e);
+        summary["latency_e2e_p50_ms"] = p50.into();
+        summary["latency_e2e_p99_ms"] = p99.into();
         let names: Vec<String> = std::env::var(ENV_STAGE_NAMES)
             .unwrap_or_default()
             .split(',')
             .map(str::to_owned)
             .collect();
-        for (id, v) in &mut self.stage_ms {
+        for (id, v) in &self.stage {
             let name = names
                 .get(*id as usize)
                 .cloned()
                 .unwrap_or_else(|| format!("stage{id}"));
-            summary[format!("latency_{name}_p50_ms")] = median(v).into();
-            summary[format!("latency_{name}_p99_ms")] = p99(v).into();
+            let [p50, p99] = p50_p99_ms(v);
+            summary[format!("latency_{name}_p50_ms")] = p50.into();
+            summary[format!("latency_{name}_p99_ms")] = p99.into();
         }
         match flight.plot(&self.out, &errors) {
             Ok(files) => {
