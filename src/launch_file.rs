@@ -5,10 +5,14 @@
 use std::path::{Path, PathBuf};
 
 use indexmap::IndexMap;
-use pylonloc_common::msg::MsgKind;
+use pylonloc_common::msg::{MsgKind, CLOUD_CAPACITY};
 use pylonloc_common::text_position::line_column;
 use serde::Deserialize;
 use toml::Spanned;
+
+/// 16 Mi points (256 MiB per sample): far beyond any LiDAR, small enough that the
+/// shared-memory preflight still means something.
+pub const MAX_CLOUD_CAPACITY: usize = 1 << 24;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchFileError {
@@ -36,7 +40,7 @@ struct RawFile {
     #[serde(default)]
     pipeline: Pipeline,
     #[serde(default)]
-    topics: IndexMap<String, Spanned<String>>,
+    topics: IndexMap<String, Spanned<RawTopic>>,
     #[serde(default)]
     stages: IndexMap<String, Spanned<RawStage>>,
 }
@@ -66,6 +70,15 @@ impl Default for Pipeline {
     }
 }
 
+/// `name = "kind"`, or `name = { kind = "cloud", capacity = POINTS }` for clouds
+/// larger than the default capacity.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+enum RawTopic {
+    Kind(String),
+    Table { kind: String, capacity: Option<i64> },
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawStage {
@@ -92,6 +105,10 @@ struct RawStage {
     /// Only evaluation stages may read ground truth.
     #[serde(default)]
     evaluation: bool,
+    /// Low-latency waiting: busy-poll the inputs this long after each message before
+    /// sleeping (trades a core for the wake-up latency). 0: always sleep.
+    #[serde(default)]
+    spin_us: u64,
 }
 
 fn default_deadline_ms() -> u64 {
@@ -127,12 +144,15 @@ impl Default for Restart {
     }
 }
 
-/// A topic: its service name (namespace applied) and message kind.
+/// A topic: its service name (namespace applied), message kind and, for clouds, the
+/// largest cloud it carries.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct Topic {
     pub name: String,
     pub service: String,
     pub kind: MsgKind,
+    /// Points (clouds only; 1 for the fixed-size kinds).
+    pub capacity: usize,
 }
 
 /// One stage, validated and resolved.
@@ -150,6 +170,7 @@ pub struct StageSpec {
     pub restart: Restart,
     pub deadline_ms: u64,
     pub ends_run: bool,
+    pub spin_us: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -208,17 +229,42 @@ impl LaunchFile {
         })?;
 
         let mut topics = IndexMap::new();
-        for (name, kind) in &raw.topics {
+        for (name, topic) in &raw.topics {
+            let span = topic.span();
+            let (kind, capacity) = match topic.get_ref() {
+                RawTopic::Kind(kind) => (kind, None),
+                RawTopic::Table { kind, capacity } => (kind, *capacity),
+            };
             let parsed: MsgKind = kind
-                .get_ref()
                 .parse()
-                .map_err(|e: String| at(kind.span(), format!("topics.{name}: {e}")))?;
+                .map_err(|e: String| at(span.clone(), format!("topics.{name}: {e}")))?;
             if name.is_empty() || name.contains(['=', '\n']) {
                 return Err(at(
-                    kind.span(),
+                    span,
                     format!("topics.{name}: a topic name must be non-empty, without `=`"),
                 ));
             }
+            let capacity = match (parsed, capacity) {
+                (MsgKind::Cloud, None) => CLOUD_CAPACITY,
+                (MsgKind::Cloud, Some(points)) if (1..=MAX_CLOUD_CAPACITY as i64).contains(&points) => {
+                    points as usize
+                }
+                (MsgKind::Cloud, Some(points)) => {
+                    return Err(at(
+                        span,
+                        format!(
+                            "topics.{name}.capacity: {points} points is not in 1..={MAX_CLOUD_CAPACITY}"
+                        ),
+                    ))
+                }
+                (_, None) => 1,
+                (kind, Some(_)) => {
+                    return Err(at(
+                        span,
+                        format!("topics.{name}.capacity: only cloud topics have a capacity, this one carries {kind}"),
+                    ))
+                }
+            };
             let service = match raw.pipeline.namespace.as_str() {
                 "" => name.clone(),
                 ns => format!("{ns}/{name}"),
@@ -229,6 +275,7 @@ impl LaunchFile {
                     name: name.clone(),
                     service,
                     kind: parsed,
+                    capacity,
                 },
             );
         }
@@ -303,6 +350,7 @@ impl LaunchFile {
                     restart: stage.restart.clone(),
                     deadline_ms: stage.deadline_ms,
                     ends_run: stage.ends_run,
+                    spin_us: stage.spin_us,
                 },
             ));
         }
@@ -466,5 +514,34 @@ inputs = { in = "scan" }
             .unwrap_err()
             .to_string()
             .contains("unknown stage"));
+    }
+
+    #[test]
+    fn a_cloud_topic_may_have_its_own_capacity_and_nothing_else_may() {
+        let big = GOOD.replace(
+            "scan = \"cloud\"",
+            "scan = { kind = \"cloud\", capacity = 1048576 }",
+        );
+        let f = LaunchFile::parse(&big, Path::new("t.toml")).unwrap();
+        assert_eq!(f.topics["scan"].capacity, 1 << 20);
+        let default = LaunchFile::parse(GOOD, Path::new("t.toml")).unwrap();
+        assert_eq!(default.topics["scan"].capacity, CLOUD_CAPACITY);
+        for (bad, expected) in [
+            (
+                "scan = { kind = \"cloud\", capacity = 0 }",
+                "topics.scan.capacity: 0 points",
+            ),
+            (
+                "scan = { kind = \"odometry\", capacity = 10 }",
+                "only cloud topics have a capacity",
+            ),
+        ] {
+            let text = GOOD.replace("scan = \"cloud\"", bad);
+            let msg = LaunchFile::parse(&text, Path::new("t.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(msg.starts_with("t.toml:6:"), "{msg}");
+            assert!(msg.contains(expected), "{msg}");
+        }
     }
 }

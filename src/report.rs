@@ -15,11 +15,22 @@ pub fn markdown(status: &StatusReport) -> String {
     );
     let _ = writeln!(
         md,
-        "| stage | state | restarts | swaps | received | published | gaps | duplicates | errors | in/out Hz | process p50/p99 ms | latency p50/p99/max ms |"
+        "| stage | state | restarts | swaps | received | published | gaps | duplicates | errors | in/out Hz | process p50/p99 ms | latency p50/p99/max ms | cpu s | rss / peak MiB |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        md,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for s in &status.stages {
         let t = &s.totals;
+        let usage = s.stats.as_ref().map_or(" - | - ".to_owned(), |st| {
+            format!(
+                "{:.1} | {:.0} / {:.0}",
+                st.cpu_s,
+                st.rss_kb as f64 / 1024.0,
+                st.peak_rss_kb as f64 / 1024.0
+            )
+        });
         let (rate, process, latency) = match &s.stats {
             Some(st) => (
                 format!("{:.1} / {:.1}", st.input_hz, st.output_hz),
@@ -43,7 +54,7 @@ pub fn markdown(status: &StatusReport) -> String {
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {rate} | {process} | {latency} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {rate} | {process} | {latency} | {usage} |",
             s.name,
             s.state,
             s.restarts,

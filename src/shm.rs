@@ -30,7 +30,7 @@ pub fn budget(file: &LaunchFile, stats_topics: &[String]) -> Vec<TopicBudget> {
                 service: t.service.clone(),
                 kind: t.kind,
                 qos,
-                bytes: qos.footprint_bytes(t.kind),
+                bytes: qos.footprint_bytes(t.kind, t.capacity),
             }
         })
         .collect();
@@ -40,7 +40,7 @@ pub fn budget(file: &LaunchFile, stats_topics: &[String]) -> Vec<TopicBudget> {
             service: service.clone(),
             kind: MsgKind::StageStats,
             qos,
-            bytes: qos.footprint_bytes(MsgKind::StageStats),
+            bytes: qos.footprint_bytes(MsgKind::StageStats, 1),
         });
     }
     topics

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use pylonloc_common::clock::realtime_ns;
 use pylonloc_common::domain::{Domain, DOMAIN_ENV};
-use pylonloc_common::msg::{MsgKind, StageStats};
+use pylonloc_common::msg::{MsgKind, StageStats, CLOUD_CAPACITY};
 use pylonloc_common::runtime::{
     self as rt, create_topic, stats_topic_name, tool_node, TopicReader, FINISHED_MARKER,
     READY_MARKER,
@@ -83,6 +83,8 @@ struct StageProc {
     swaps: u32,
     /// Latest report of each process this stage has had.
     stats: BTreeMap<u32, StageStats>,
+    /// The most recent process, kept after it exits so its final report stays shown.
+    last_pid: Option<u32>,
     stats_reader: TopicReader,
 }
 
@@ -120,7 +122,9 @@ impl StageProc {
             state: self.state().to_owned(),
             restarts: self.restarts,
             swaps: self.swaps,
-            stats: pid.and_then(|pid| self.stats.get(&pid).copied()),
+            stats: pid
+                .or(self.last_pid)
+                .and_then(|pid| self.stats.get(&pid).copied()),
             totals: self.totals(),
         }
     }
@@ -190,6 +194,7 @@ impl Supervisor {
                 exited_cleanly: false,
                 swaps: 0,
                 stats: BTreeMap::new(),
+                last_pid: None,
                 stats_reader,
             });
         }
@@ -330,6 +335,7 @@ impl Supervisor {
         match self.spawn(index, &spec) {
             Ok(proc) => {
                 let s = &mut self.stages[index];
+                s.last_pid = Some(proc.pid);
                 s.current = Some(proc);
                 s.ready = false;
                 s.exited_cleanly = false;
@@ -353,6 +359,13 @@ impl Supervisor {
                 .map(|(port, topic)| format!("{port}={}\n", self.file.topics[topic].service))
                 .collect::<String>()
         };
+        let capacities: String = spec
+            .outputs
+            .iter()
+            .map(|(port, topic)| (port, &self.file.topics[topic]))
+            .filter(|(_, t)| t.kind == MsgKind::Cloud && t.capacity != CLOUD_CAPACITY)
+            .map(|(port, t)| format!("{port}={}\n", t.capacity))
+            .collect();
         let params = toml::to_string(&spec.params).map_err(std::io::Error::other)?;
         // Stage names by id, so trace entries can be named downstream.
         let mut ids: Vec<(u32, &str)> = self
@@ -372,6 +385,8 @@ impl Supervisor {
             .env(rt::ENV_PARAMS, params)
             .env(rt::ENV_INPUTS, ports(&spec.inputs))
             .env(rt::ENV_OUTPUTS, ports(&spec.outputs))
+            .env(rt::ENV_CAPACITIES, capacities)
+            .env(rt::ENV_SPIN_US, spec.spin_us.to_string())
             .env(rt::ENV_EPOCH_NS, self.epoch_ns.to_string())
             .env(rt::ENV_DEADLINE_MS, spec.deadline_ms.to_string())
             .env(rt::ENV_STATS_TOPIC, stats_topic(&self.file, spec))
@@ -457,6 +472,7 @@ impl Supervisor {
         // both ways; only now is the old process asked to stop.
         let pending = s.pending.take().expect("checked above");
         let now = Instant::now();
+        s.last_pid = Some(pending.proc.pid);
         if let Some(old) = s.current.replace(pending.proc) {
             log(&format!(
                 "`{}`: pid {} is ready, stopping pid {}",
@@ -716,7 +732,7 @@ impl Supervisor {
         }
         // Final reports arrive as each stage exits; take them into the summary.
         for (status, s) in last_status.stages.iter_mut().zip(&self.stages) {
-            if let Some(pid) = status.pid {
+            if let Some(pid) = status.pid.or(s.last_pid) {
                 status.stats = s.stats.get(&pid).copied().or(status.stats);
             }
             status.totals = s.totals();

@@ -299,3 +299,67 @@ fn echo_prints_the_headers_of_a_topic_live() {
     assert!(seqs.windows(2).all(|w| w[1] > w[0]), "{seqs:?}");
     p.stop();
 }
+
+#[test]
+fn a_cloud_topic_with_its_own_capacity_carries_larger_clouds_and_refuses_beyond_it() {
+    let launch = r#"
+[topics]
+big = { kind = "cloud", capacity = 400000 }
+
+[stages.source]
+executable = "synth-source"
+outputs = { out = "big" }
+params = { points = 300000, rate_hz = 20.0, oversize_every = 3 }
+
+[stages.sink]
+executable = "sink"
+inputs = { in = "big" }
+params = { seq_log = "{dir}/seq.log" }
+"#;
+    let mut p = Pipeline::start("capacity", launch, &[]);
+    p.wait_for("clouds past oversized ones", Duration::from_secs(30), |s| {
+        Pipeline::stage(s, "source")["totals"]["errors"].as_u64() >= Some(2)
+            && Pipeline::stage(s, "sink")["totals"]["received"].as_u64() >= Some(6)
+    });
+    let stopped = p.stop();
+    assert!(
+        stopped.stderr.contains(
+            "cloud of 400001 points on output `out` exceeds the capacity of 400000 points"
+        ),
+        "{}",
+        stopped.stderr
+    );
+    let lines = p.sink_clouds();
+    assert!(lines.len() >= 6, "{lines:?}");
+    // Larger than the default capacity (262,144), whole, and never an oversized one.
+    assert!(lines.iter().all(|&(_, n)| n == 300_000), "{lines:?}");
+    assert!(lines.iter().all(|&(seq, _)| seq % 3 != 0), "{lines:?}");
+}
+
+#[test]
+fn a_spinning_stage_receives_every_scan_in_order() {
+    let launch = chain(20.0, "").replace(
+        "[stages.sink.params]",
+        "spin_us = 200000\n[stages.sink.params]",
+    );
+    let mut p = Pipeline::start("spin", &launch, &[]);
+    p.wait_for(
+        "scans through the spinning sink",
+        Duration::from_secs(30),
+        |s| Pipeline::stage(s, "sink")["totals"]["received"].as_u64() >= Some(20),
+    );
+    let status = p.status().unwrap();
+    let sink = Pipeline::stage(&status, "sink");
+    assert_eq!(sink["restarts"].as_u64(), Some(0));
+    // Polling instead of sleeping shows as CPU time of the sink process.
+    let cpu = sink["stats"]["cpu_s"].as_f64().unwrap();
+    let source_cpu = Pipeline::stage(&status, "source")["stats"]["cpu_s"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        cpu > source_cpu,
+        "spinning sink {cpu} s, source {source_cpu} s"
+    );
+    p.stop();
+    assert_contiguous(&p.seq_log());
+}

@@ -358,10 +358,8 @@ fn the_sim_stage_publishes_every_scan_of_a_flight_and_ends_the_run() {
     assert_eq!(seqs.first(), Some(&0));
     support::assert_contiguous(&seqs);
     assert_eq!(seqs.len(), 50, "every scan of a 5 s flight");
-    let log = std::fs::read_to_string(p.path("seq.log")).unwrap();
     assert!(
-        log.lines()
-            .all(|l| l.split_whitespace().nth(1) == Some("131072")),
+        p.sink_clouds().iter().all(|&(_, n)| n == 131_072),
         "organised 1024x128 clouds"
     );
 }
@@ -411,17 +409,7 @@ fn the_filter_stage_turns_simulated_scans_into_levelled_groundless_clouds() {
     }
     let mut p = support::Pipeline::spawn("filter-stage", &toml, &[]);
     assert!(p.wait_exit(std::time::Duration::from_secs(120)).success());
-    let log = std::fs::read_to_string(p.path("seq.log")).unwrap();
-    let rows: Vec<(u64, usize)> = log
-        .lines()
-        .map(|l| {
-            let mut f = l.split_whitespace();
-            (
-                f.next().unwrap().parse().unwrap(),
-                f.next().unwrap().parse().unwrap(),
-            )
-        })
-        .collect();
+    let rows = p.sink_clouds();
     let seqs: Vec<u64> = rows.iter().map(|r| r.0).collect();
     support::assert_contiguous(&seqs);
     assert_eq!(seqs.len(), 30, "every scan of a 3 s flight");

@@ -70,8 +70,8 @@ impl Qos {
 
     /// Worst-case shared memory of one topic: every publisher slot in use, each
     /// holding its full sample pool of the largest payload.
-    pub fn footprint_bytes(&self, kind: MsgKind) -> u64 {
-        let sample = kind.max_payload_bytes() + core::mem::size_of::<Header>() + 64;
+    pub fn footprint_bytes(&self, kind: MsgKind, cloud_capacity: usize) -> u64 {
+        let sample = kind.max_payload_bytes(cloud_capacity) + core::mem::size_of::<Header>() + 64;
         (self.max_publishers * self.samples_per_publisher() * sample) as u64
     }
 }
@@ -84,7 +84,7 @@ mod tests {
     fn cloud_topic_footprint_follows_the_iceoryx2_formula() {
         let qos = Qos::for_kind(MsgKind::Cloud);
         assert_eq!(qos.samples_per_publisher(), 4 * (2 + 1) + 1 + 1);
-        let bytes = qos.footprint_bytes(MsgKind::Cloud);
+        let bytes = qos.footprint_bytes(MsgKind::Cloud, crate::msg::CLOUD_CAPACITY);
         // 2 publishers x 14 samples x (4 MiB + header)
         assert!(bytes > 2 * 14 * 4 * 1024 * 1024 && bytes < 2 * 14 * 4_300_000);
         assert_eq!(qos.with_consumers(5).max_subscribers, 7);

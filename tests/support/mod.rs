@@ -202,6 +202,18 @@ impl Pipeline {
     pub fn seq_log(&self) -> Vec<u64> {
         read_seq_log(&self.path("seq.log"))
     }
+
+    /// `(seq, points)` of every cloud the sink logged.
+    pub fn sink_clouds(&self) -> Vec<(u64, usize)> {
+        std::fs::read_to_string(self.path("seq.log"))
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| {
+                let mut f = l.split_whitespace();
+                Some((f.next()?.parse().ok()?, f.next()?.parse().ok()?))
+            })
+            .collect()
+    }
 }
 
 impl Drop for Pipeline {

@@ -38,11 +38,12 @@ impl MsgKind {
         }
     }
 
-    /// Bytes of the largest payload of this kind.
-    pub fn max_payload_bytes(self) -> usize {
+    /// Bytes of the largest payload of this kind on a topic whose clouds hold at most
+    /// `cloud_capacity` points.
+    pub fn max_payload_bytes(self, cloud_capacity: usize) -> usize {
         use core::mem::size_of;
         match self {
-            MsgKind::Cloud => super::CLOUD_CAPACITY * size_of::<super::PointXYZI>(),
+            MsgKind::Cloud => cloud_capacity * size_of::<super::PointXYZI>(),
             MsgKind::Odometry => size_of::<super::Odometry>(),
             MsgKind::Candidates => size_of::<super::Candidates>(),
             MsgKind::TowerFix => size_of::<super::TowerFix>(),

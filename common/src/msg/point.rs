@@ -1,7 +1,8 @@
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Largest cloud a cloud topic carries: an Ouster OS0-128 in 2048x10 mode.
-/// Publishers allocate statically for this many points; a larger cloud is refused.
+/// Largest cloud a cloud topic carries unless launch.toml gives the topic its own
+/// `capacity`: an Ouster OS0-128 in 2048x10 mode. Publishers allocate statically for
+/// this many points; a larger cloud is refused.
 pub const CLOUD_CAPACITY: usize = 2048 * 128;
 
 /// One LiDAR return, in the frame named by the cloud's header.

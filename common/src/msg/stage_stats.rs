@@ -33,6 +33,13 @@ pub struct StageStats {
     pub latency_p99_us: f64,
     pub latency_max_us: f64,
     pub latency_samples: u64,
+    /// Resident memory of the process now, its peak, and at the first report after
+    /// warm-up (100 messages handled): growth after warm-up is a leak.
+    pub rss_kb: u64,
+    pub peak_rss_kb: u64,
+    pub warm_rss_kb: u64,
+    /// CPU time (user + system) over the process's life, seconds.
+    pub cpu_s: f64,
     /// Set in the last report a stage sends before it exits.
     pub final_report: bool,
 }

@@ -7,6 +7,7 @@ use std::time::Duration;
 use super::stage::{PortSpec, Stage};
 use super::RuntimeError;
 use crate::domain::{Domain, DEFAULT_DOMAIN};
+use crate::msg::CLOUD_CAPACITY;
 
 pub const ENV_STAGE: &str = "PYLONLOC_STAGE";
 pub const ENV_STAGE_ID: &str = "PYLONLOC_STAGE_ID";
@@ -15,6 +16,10 @@ pub const ENV_PARAMS: &str = "PYLONLOC_PARAMS";
 /// `port=service` lines.
 pub const ENV_INPUTS: &str = "PYLONLOC_INPUTS";
 pub const ENV_OUTPUTS: &str = "PYLONLOC_OUTPUTS";
+/// `port=points` lines: the cloud capacity of output topics that do not use the default.
+pub const ENV_CAPACITIES: &str = "PYLONLOC_CAPACITIES";
+/// How long a stage polls its inputs after each message before it sleeps (µs).
+pub const ENV_SPIN_US: &str = "PYLONLOC_SPIN_US";
 /// Pipeline epoch, ns since the Unix epoch: sources count their periods from it.
 pub const ENV_EPOCH_NS: &str = "PYLONLOC_EPOCH_NS";
 pub const ENV_DEADLINE_MS: &str = "PYLONLOC_DEADLINE_MS";
@@ -38,6 +43,10 @@ pub struct StageEnv {
     pub params: String,
     pub inputs: Vec<String>,
     pub outputs: Vec<String>,
+    /// Largest cloud each output port may publish (points).
+    pub capacities: Vec<usize>,
+    /// Busy-poll the inputs this long after each message before blocking (zero: block at once).
+    pub spin: Duration,
     pub epoch_ns: u64,
     pub deadline: Duration,
     pub stats_topic: String,
@@ -54,6 +63,21 @@ impl StageEnv {
         let deadline_ms = parse(ENV_DEADLINE_MS, var(ENV_DEADLINE_MS), 1000u64)?;
         let inputs = resolve_ports(ENV_INPUTS, var(ENV_INPUTS), S::INPUTS)?;
         let outputs = resolve_ports(ENV_OUTPUTS, var(ENV_OUTPUTS), S::OUTPUTS)?;
+        let capacities = port_values(ENV_CAPACITIES, var(ENV_CAPACITIES), S::OUTPUTS)?;
+        let capacities = S::OUTPUTS
+            .iter()
+            .map(|spec| match capacities.get(spec.name) {
+                None => Ok(CLOUD_CAPACITY),
+                Some(value) => match value.parse::<usize>() {
+                    Ok(points) if points > 0 => Ok(points),
+                    _ => Err(RuntimeError::Env {
+                        var: ENV_CAPACITIES,
+                        reason: format!("`{}={value}`: not a positive number of points", spec.name),
+                    }),
+                },
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let spin_us = parse(ENV_SPIN_US, var(ENV_SPIN_US), 0u64)?;
         let stats_topic =
             var(ENV_STATS_TOPIC).unwrap_or_else(|| super::stats_topic_name("", &name));
         Ok(Self {
@@ -62,6 +86,8 @@ impl StageEnv {
             params: var(ENV_PARAMS).unwrap_or_default(),
             inputs,
             outputs,
+            capacities,
+            spin: Duration::from_micros(spin_us),
             epoch_ns,
             deadline: Duration::from_millis(deadline_ms.max(1)),
             stats_topic,
@@ -100,26 +126,7 @@ fn resolve_ports(
     value: Option<String>,
     specs: &[PortSpec],
 ) -> Result<Vec<String>, RuntimeError> {
-    let mut map = BTreeMap::new();
-    for line in value
-        .as_deref()
-        .unwrap_or("")
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-    {
-        let (port, service) = line.split_once('=').ok_or_else(|| RuntimeError::Env {
-            var,
-            reason: format!("`{line}` is not `port=service`"),
-        })?;
-        if !specs.iter().any(|s| s.name == port) {
-            let known: Vec<_> = specs.iter().map(|s| s.name).collect();
-            return Err(RuntimeError::Env {
-                var,
-                reason: format!("unknown port `{port}`, the stage has {known:?}"),
-            });
-        }
-        map.insert(port.to_owned(), service.to_owned());
-    }
+    let map = port_values(var, value, specs)?;
     Ok(specs
         .iter()
         .map(|s| {
@@ -128,4 +135,33 @@ fn resolve_ports(
                 .unwrap_or_else(|| s.name.to_owned())
         })
         .collect())
+}
+
+/// `port=value` lines of a variable, each port one of `specs`.
+fn port_values(
+    var: &'static str,
+    value: Option<String>,
+    specs: &[PortSpec],
+) -> Result<BTreeMap<String, String>, RuntimeError> {
+    let mut map = BTreeMap::new();
+    for line in value
+        .as_deref()
+        .unwrap_or("")
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+    {
+        let (port, value) = line.split_once('=').ok_or_else(|| RuntimeError::Env {
+            var,
+            reason: format!("`{line}` is not `port=value`"),
+        })?;
+        if !specs.iter().any(|s| s.name == port) {
+            let known: Vec<_> = specs.iter().map(|s| s.name).collect();
+            return Err(RuntimeError::Env {
+                var,
+                reason: format!("unknown port `{port}`, the stage has {known:?}"),
+            });
+        }
+        map.insert(port.to_owned(), value.to_owned());
+    }
+    Ok(map)
 }

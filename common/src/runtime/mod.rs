@@ -12,10 +12,12 @@ mod seq;
 mod services;
 mod stage;
 mod stats;
+pub mod usage;
 
 pub use env::{
-    StageEnv, ENV_CHECK, ENV_DEADLINE_MS, ENV_EPOCH_NS, ENV_INPUTS, ENV_OUTPUTS, ENV_PARAMS,
-    ENV_RESULTS, ENV_STAGE, ENV_STAGE_ID, ENV_STAGE_NAMES, ENV_STATS_TOPIC, EXIT_CONFIG,
+    StageEnv, ENV_CAPACITIES, ENV_CHECK, ENV_DEADLINE_MS, ENV_EPOCH_NS, ENV_INPUTS, ENV_OUTPUTS,
+    ENV_PARAMS, ENV_RESULTS, ENV_SPIN_US, ENV_STAGE, ENV_STAGE_ID, ENV_STAGE_NAMES,
+    ENV_STATS_TOPIC, EXIT_CONFIG,
 };
 pub use error::{RuntimeError, StageError};
 pub use outputs::Outputs;

@@ -13,6 +13,8 @@ pub struct Outputs<'a> {
     pub(crate) ports: &'a [OutPort],
     pub(crate) notifiers: &'a [Notifier<Ipc>],
     pub(crate) specs: &'static [PortSpec],
+    /// Largest cloud (points) of each output port.
+    pub(crate) capacities: &'a [usize],
     pub(crate) header: Header,
     pub(crate) stage_id: u32,
     pub(crate) received_ns: u64,
@@ -34,6 +36,11 @@ impl Outputs<'_> {
     /// The pipeline epoch (ns since the Unix epoch): time zero of sources' clocks.
     pub fn epoch_ns(&self) -> u64 {
         self.epoch_ns
+    }
+
+    /// The largest cloud (points) output `port` can carry (launch.toml's topic `capacity`).
+    pub fn capacity(&self, port: usize) -> usize {
+        self.capacities.get(port).copied().unwrap_or(CLOUD_CAPACITY)
     }
 
     /// Ends the stage after this call (a source whose flight or recording is over).
@@ -93,11 +100,12 @@ impl Outputs<'_> {
                 got: kind,
             });
         }
-        if kind == MsgKind::Cloud && len > CLOUD_CAPACITY {
+        let capacity = self.capacity(port);
+        if kind == MsgKind::Cloud && len > capacity {
             return Err(StageError::CloudTooLarge {
                 port: spec.name,
                 len,
-                capacity: CLOUD_CAPACITY,
+                capacity,
             });
         }
         Ok((out, spec.name))

@@ -10,7 +10,6 @@ use super::stage::Payload;
 use super::RuntimeError;
 use crate::msg::{
     Candidates, Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
-    CLOUD_CAPACITY,
 };
 use crate::topic::Qos;
 
@@ -104,6 +103,26 @@ impl InPort {
 
     /// Takes the oldest waiting message, hands it to `f` while it is borrowed from
     /// shared memory, and returns `f`'s result; `None` when the queue is empty.
+    /// Whether a message is waiting (for spinning without taking it).
+    pub(crate) fn has_samples(&self) -> bool {
+        macro_rules! has {
+            ($($variant:ident),*) => {
+                match self {
+                    $(InPort::$variant(s) => s.has_samples().unwrap_or(false),)*
+                }
+            };
+        }
+        has!(
+            Cloud,
+            Odometry,
+            Candidates,
+            TowerFix,
+            Estimate,
+            GroundTruth,
+            StageStats
+        )
+    }
+
     pub(crate) fn receive<R>(
         &self,
         f: impl FnOnce(&Header, Payload<'_>) -> R,
@@ -131,14 +150,20 @@ impl InPort {
 }
 
 impl OutPort {
-    pub(crate) fn open(node: &Node<Ipc>, name: &str, kind: MsgKind) -> Result<Self, RuntimeError> {
+    /// `capacity`: the largest cloud (points) this publisher can send; unused by other kinds.
+    pub(crate) fn open(
+        node: &Node<Ipc>,
+        name: &str,
+        kind: MsgKind,
+        capacity: usize,
+    ) -> Result<Self, RuntimeError> {
         Ok(match kind {
             MsgKind::Cloud => {
                 let factory = pubsub_factory!(node, name, &Qos::for_kind(kind), [PointXYZI]);
                 OutPort::Cloud(
                     factory
                         .publisher_builder()
-                        .initial_max_slice_len(CLOUD_CAPACITY)
+                        .initial_max_slice_len(capacity)
                         .allocation_strategy(AllocationStrategy::Static)
                         .max_loaned_samples(Qos::for_kind(kind).publisher_loaned)
                         .create()

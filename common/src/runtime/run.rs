@@ -14,6 +14,7 @@ use super::seq::SeqTracker;
 use super::services::{listener, notifier, open_event, Ipc};
 use super::stage::{Input, Stage, Tick};
 use super::stats::Percentiles;
+use super::usage;
 use super::{RuntimeError, StageEnv, StageError};
 use crate::clock::{monotonic_ns, realtime_ns};
 use crate::msg::{Header, MsgKind, StageStats};
@@ -95,14 +96,14 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
     }
     let mut ports = Vec::new();
     let mut notifiers = Vec::new();
-    for (spec, service) in S::OUTPUTS.iter().zip(&env.outputs) {
+    for ((spec, service), capacity) in S::OUTPUTS.iter().zip(&env.outputs).zip(&env.capacities) {
         ports.push(with_cleanup(&node, || {
-            OutPort::open(&node, service, spec.kind)
+            OutPort::open(&node, service, spec.kind, *capacity)
         })?);
         notifiers.push(notifier(&open_event(&node, service)?, service)?);
     }
     let stats_port = with_cleanup(&node, || {
-        OutPort::open(&node, &env.stats_topic, MsgKind::StageStats)
+        OutPort::open(&node, &env.stats_topic, MsgKind::StageStats, 1)
     })?;
 
     let waitset = WaitSetBuilder::new()
@@ -140,6 +141,9 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
     let period = stage.period();
     let mut clock = period.map(|p| SourceClock::new(env.epoch_ns, p));
     loop {
+        if !env.spin.is_zero() {
+            state.spin(&mut stage, &inputs, clock.as_ref());
+        }
         let timeout = clock.as_ref().map_or(STATS_PERIOD, |c| c.until_next());
         let result = waitset.wait_and_process_once_with_timeout(
             |id| {
@@ -270,7 +274,12 @@ struct StatsState {
     last_report_ns: u64,
     process: Percentiles,
     latency: Percentiles,
+    warm_rss_kb: u64,
 }
+
+/// Messages handled before the resident size counts as warmed up (buffers grown,
+/// k-d trees sized, pages of the sample pools touched).
+const WARM_UP_MESSAGES: u64 = 100;
 
 struct LoopState<'a> {
     env: &'a StageEnv,
@@ -294,6 +303,7 @@ impl LoopState<'_> {
             ports: self.ports,
             notifiers: self.notifiers,
             specs,
+            capacities: &self.env.capacities,
             header,
             stage_id: self.env.id,
             received_ns,
@@ -342,6 +352,42 @@ impl LoopState<'_> {
                     tracing::warn!("receive on `{}`: {e}", self.env.inputs[port]);
                     break;
                 }
+            }
+        }
+    }
+
+    /// The low-latency waiting mode: after each message, polls the inputs for up to
+    /// `env.spin` and handles what arrives at once, without the wake-up of a sleeping
+    /// process (about 100 µs on this VM). Stops early when a source's next period is
+    /// due, and returns to the WaitSet at least every quarter second so statistics
+    /// and deadlines are served; a message taken here leaves its event pending, so
+    /// that wait returns at once.
+    fn spin<S: Stage>(&mut self, stage: &mut S, inputs: &[InPort], clock: Option<&SourceClock>) {
+        let budget = || {
+            let spin = self
+                .env
+                .spin
+                .min(clock.map_or(Duration::MAX, |c| c.until_next()));
+            monotonic_ns().saturating_add(spin.as_nanos() as u64)
+        };
+        let back_to_waitset = monotonic_ns() + (STATS_PERIOD / 4).as_nanos() as u64;
+        let mut until = budget();
+        loop {
+            let now = monotonic_ns();
+            if self.finished || now >= until.min(back_to_waitset) {
+                return;
+            }
+            let mut any = false;
+            for (i, input) in inputs.iter().enumerate() {
+                if input.has_samples() {
+                    self.drain(stage, i, input);
+                    any = true;
+                }
+            }
+            if any {
+                until = budget();
+            } else {
+                core::hint::spin_loop();
             }
         }
     }
@@ -441,6 +487,13 @@ impl LoopState<'_> {
         self.stats.received_at_last_report = self.stats.received;
         self.stats.published_at_last_report = self.stats.published;
         self.stats.last_report_ns = now;
+        let rss_kb = usage::rss_kb();
+        let (peak_rss_kb, cpu_s) = usage::peak_rss_kb_and_cpu_s();
+        if self.stats.warm_rss_kb == 0
+            && self.stats.received + self.stats.published >= WARM_UP_MESSAGES
+        {
+            self.stats.warm_rss_kb = rss_kb;
+        }
         let s = &self.stats;
         let [process_p50_us, process_p99_us] = s.process.quantiles_us([0.5, 0.99]);
         let [latency_p50_us, latency_p99_us] = s.latency.quantiles_us([0.5, 0.99]);
@@ -462,6 +515,10 @@ impl LoopState<'_> {
             latency_p99_us,
             latency_max_us: s.latency.max_us(),
             latency_samples: s.latency.len() as u64,
+            rss_kb,
+            peak_rss_kb,
+            warm_rss_kb: s.warm_rss_kb,
+            cpu_s,
             final_report,
         };
         let header = Header {

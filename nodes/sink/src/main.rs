@@ -44,8 +44,8 @@ impl Stage for Sink {
                 .header
                 .trace
                 .origin_ns()
-                .map_or(0, |t| monotonic_ns().saturating_sub(t) / 1000);
-            writeln!(log, "{} {} {latency_us}", input.header.seq, points.len())?;
+                .map_or(0.0, |t| monotonic_ns().saturating_sub(t) as f64 / 1e3);
+            writeln!(log, "{} {} {latency_us:.3}", input.header.seq, points.len())?;
             // A killed sink must not lose what it already logged.
             log.flush()?;
         }

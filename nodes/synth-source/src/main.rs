@@ -47,24 +47,7 @@ impl Stage for SynthSource {
                 reason: format!("{} is not in (0, 1000]", params.rate_hz),
             });
         }
-        // A 128-beam, 2048-column ring pattern, made once: the source must not be the bottleneck.
-        let n = params.points.max(
-            params.oversize_every.min(1) as usize * (pylonloc_common::msg::CLOUD_CAPACITY + 1),
-        );
-        let cloud = (0..n)
-            .map(|i| {
-                let (beam, col) = ((i % 128) as f32, (i / 128) as f32);
-                let azimuth = col * core::f32::consts::TAU / 2048.0;
-                let elevation = (beam - 64.0).to_radians() * 0.7;
-                let range = 5.0 + (i % 7) as f32;
-                PointXYZI::new(
-                    range * elevation.cos() * azimuth.cos(),
-                    range * elevation.cos() * azimuth.sin(),
-                    range * elevation.sin(),
-                    beam,
-                )
-            })
-            .collect();
+        let cloud = ring_pattern(0..params.points);
         Ok(Self { params, cloud })
     }
 
@@ -77,12 +60,36 @@ impl Stage for SynthSource {
         let oversize =
             self.params.oversize_every > 0 && tick.seq.is_multiple_of(self.params.oversize_every);
         let len = if oversize {
-            self.cloud.len()
+            out.capacity(0) + 1
         } else {
-            self.params.points.min(self.cloud.len())
+            self.params.points
         };
+        if self.cloud.len() < len {
+            // Only the rare oversized cloud gets here: allocated once, then kept.
+            let more = ring_pattern(self.cloud.len()..len);
+            self.cloud.extend(more);
+        }
         out.send_cloud(0, &self.cloud[..len])
     }
+}
+
+/// Points `range` of a 128-beam, 2048-column ring pattern, made up front: the source
+/// must not be the bottleneck.
+fn ring_pattern(range: std::ops::Range<usize>) -> Vec<PointXYZI> {
+    range
+        .map(|i| {
+            let (beam, col) = ((i % 128) as f32, (i / 128) as f32);
+            let azimuth = col * core::f32::consts::TAU / 2048.0;
+            let elevation = (beam - 64.0).to_radians() * 0.7;
+            let range = 5.0 + (i % 7) as f32;
+            PointXYZI::new(
+                range * elevation.cos() * azimuth.cos(),
+                range * elevation.cos() * azimuth.sin(),
+                range * elevation.sin(),
+                beam,
+            )
+        })
+        .collect()
 }
 
 fn main() -> ExitCode {
