@@ -4,6 +4,9 @@
 # about 1.4 GB of packages); not part of CI.
 #
 #   bash benches/pcl_side_by_side.sh [SCANS]     # default 20 scans of the emi flight
+#
+# With PCL_SIDE_BY_SIDE_JSON=FILE it also writes the table as JSON (`pylonloc bench`
+# adds it to its report when PCL is installed).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 n="${1:-20}"
@@ -45,4 +48,9 @@ rows = [("filter (voxel, crop, ground)", pf, ours["filter_p50_ms"]),
 print("\n| step | PCL p50 ms | pylonloc p50 ms | PCL / pylonloc |\n|---|---|---|---|")
 for name, a, b in rows:
     print(f"| {name} | {a:.2f} | {b:.2f} | {a / b:.1f}x |")
+import os
+if os.environ.get("PCL_SIDE_BY_SIDE_JSON"):
+    with open(os.environ["PCL_SIDE_BY_SIDE_JSON"], "w") as f:
+        json.dump({"steps": [{"step": n, "pcl_p50_ms": a, "pylonloc_p50_ms": b, "pcl_over_pylonloc": a / b}
+                             for n, a, b in rows], "pcl": pcl, "pylonloc": ours}, f, indent=1)
 PY

@@ -1,5 +1,7 @@
 //! `pylonloc`: launches the pipeline and inspects it while it runs.
 
+mod alloc_count;
+mod bench;
 mod control;
 mod eval_cmd;
 mod gen_tower_cmd;
@@ -166,6 +168,30 @@ enum Cmd {
         #[arg(long, default_value = "models/lattice_tower.pcd")]
         out: PathBuf,
     },
+    /// Latency benchmarks: one hop per message size (iceoryx2 against a Unix socket),
+    /// each stage over the number of points, and a real-time flight end to end.
+    /// Writes bench.json, bench.md and PNG plots.
+    Bench {
+        /// A short run of every part on tiny sizes (checks the bench, measures little).
+        #[arg(long)]
+        quick: bool,
+        #[arg(long, default_value = "results/bench")]
+        out: PathBuf,
+        /// The pipeline of the end-to-end part.
+        #[arg(long, default_value = "launch.toml")]
+        launch: PathBuf,
+        /// Scenario of the stage scans and the icp step's tower map.
+        #[arg(long, default_value = "scenarios/emi.toml")]
+        scenario: PathBuf,
+    },
+    /// The receiving process of a bench hop (started by `pylonloc bench`).
+    #[command(hide = true)]
+    BenchPeer {
+        kind: String,
+        address: String,
+        bytes: usize,
+        count: usize,
+    },
     /// Print the headers of a topic as they arrive.
     Echo {
         /// Topic name from the launch file, or a full service name.
@@ -268,6 +294,19 @@ fn main() -> ExitCode {
             println!("{m}");
             ExitCode::SUCCESS
         }),
+        Cmd::Bench {
+            quick,
+            out,
+            launch,
+            scenario,
+        } => bench::run(bench::Settings::new(quick, launch, scenario), &out)
+            .map(|()| ExitCode::SUCCESS),
+        Cmd::BenchPeer {
+            kind,
+            address,
+            bytes,
+            count,
+        } => bench::peer(&kind, &address, bytes, count).map(|()| ExitCode::SUCCESS),
         Cmd::GenTower { out } => gen_tower_cmd::gen_tower(&out).map(|m| {
             println!("{m}");
             ExitCode::SUCCESS

@@ -322,3 +322,63 @@ pub fn box_plots(
             .map_err(e)
     })
 }
+
+/// Lines with a marker at each point on logarithmic axes (both positive): how a
+/// cost grows with size, where a straight line of slope 1 is linear growth.
+pub fn log_log(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series<'_>],
+) -> Result<(), PlotError> {
+    let positive = |f: fn(&(f64, f64)) -> f64| {
+        span(
+            series
+                .iter()
+                .flat_map(|s| s.points.iter().map(f))
+                .filter(|v| *v > 0.0),
+        )
+    };
+    let (x0, x1) = positive(|p| p.0);
+    let (y0, y1) = positive(|p| p.1);
+    let (x0, y0) = (x0.max(1e-12), y0.max(1e-12));
+    canvas(path, (1200, 750), |area| {
+        let e = |e: DrawingAreaErrorKind<_>| e.to_string();
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 24))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(75)
+            .build_cartesian_2d(
+                (x0 / 1.3..x1 * 1.3).log_scale(),
+                (y0 / 1.5..y1 * 1.5).log_scale(),
+            )
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .draw()
+            .map_err(e)?;
+        for s in series {
+            let color = s.color;
+            let points = || s.points.iter().copied().filter(|p| p.0 > 0.0 && p.1 > 0.0);
+            chart
+                .draw_series(LineSeries::new(points(), color.stroke_width(2)))
+                .map_err(e)?
+                .label(s.label)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
+            chart
+                .draw_series(points().map(|p| Circle::new(p, 4, color.filled())))
+                .map_err(e)?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(e)
+    })
+}

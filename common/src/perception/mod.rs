@@ -13,6 +13,7 @@ pub mod model;
 pub mod pca;
 pub mod perceive;
 pub mod segment;
+pub mod timing;
 pub mod tower_localizer;
 pub mod tower_map;
 pub mod voxel;

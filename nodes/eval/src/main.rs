@@ -198,6 +198,8 @@ impl Eval {
         let [p50, p99] = p50_p99_ms(&self.e2e);
         summary["latency_e2e_p50_ms"] = p50.into();
         summary["latency_e2e_p99_ms"] = p99.into();
+        summary["latency_e2e_max_ms"] = (self.e2e.max_us() / 1e3).into();
+        summary["latency_e2e_samples"] = self.e2e.len().into();
         let names: Vec<String> = std::env::var(ENV_STAGE_NAMES)
             .unwrap_or_default()
             .split(',')

@@ -1,0 +1,272 @@
+//! The bench report: `bench.json` for scripts, `bench.md` for people, and the
+//! plots `transport.png` and `stages.png`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use plotters::style::RGBColor;
+use pylonloc_common::eval::plot::{self, Series};
+
+use super::Bench;
+
+const IPC: RGBColor = RGBColor(30, 90, 200);
+const SPIN: RGBColor = RGBColor(40, 160, 60);
+const BARE: RGBColor = RGBColor(120, 120, 120);
+const SOCKET: RGBColor = RGBColor(230, 120, 20);
+const STAGE_COLORS: [RGBColor; 4] = [
+    RGBColor(30, 90, 200),
+    RGBColor(40, 160, 60),
+    RGBColor(200, 30, 30),
+    RGBColor(130, 60, 160),
+];
+
+pub fn write(bench: &Bench, out: &Path) -> Result<Vec<PathBuf>, String> {
+    let io = |p: &Path, e: std::io::Error| format!("{}: {e}", p.display());
+    let json = out.join("bench.json");
+    let text = serde_json::to_string_pretty(bench).map_err(|e| e.to_string())?;
+    std::fs::write(&json, text + "\n").map_err(|e| io(&json, e))?;
+    let md = out.join("bench.md");
+    std::fs::write(&md, markdown(bench)).map_err(|e| io(&md, e))?;
+    let mut files = vec![json, md];
+    match plots(bench, out) {
+        Ok(mut pngs) => files.append(&mut pngs),
+        // The figures are in the JSON and Markdown; only the pictures are missing.
+        Err(e) => eprintln!("pylonloc bench: no plots: {e}"),
+    }
+    Ok(files)
+}
+
+fn plots(bench: &Bench, out: &Path) -> Result<Vec<PathBuf>, String> {
+    let t = &bench.transport;
+    let line = |f: fn(&super::transport::TransportRow) -> f64| -> Vec<(f64, f64)> {
+        t.iter().map(|r| (r.bytes as f64, f(r))).collect()
+    };
+    let (ipc, spin, bare, socket) = (
+        line(|r| r.iceoryx2_p50_us),
+        line(|r| r.spin_p50_us),
+        line(|r| r.bare_iceoryx2_p50_us),
+        line(|r| r.socket_p50_us),
+    );
+    let transport = out.join("transport.png");
+    plot::log_log(
+        &transport,
+        "One hop between two processes: median latency",
+        "message, bytes",
+        "publish -> receive, us",
+        &[
+            Series {
+                label: "pylonloc (iceoryx2, event wake-up)",
+                color: IPC,
+                points: &ipc,
+            },
+            Series {
+                label: "pylonloc, spinning receiver",
+                color: SPIN,
+                points: &spin,
+            },
+            Series {
+                label: "bare iceoryx2 pair, event wake-up",
+                color: BARE,
+                points: &bare,
+            },
+            Series {
+                label: "Unix domain socket (copies)",
+                color: SOCKET,
+                points: &socket,
+            },
+        ],
+    )
+    .map_err(|e| e.to_string())?;
+    let lines: Vec<(String, Vec<(f64, f64)>)> = bench
+        .stages
+        .iter()
+        .filter(|(_, rows)| rows.len() > 1)
+        .map(|(name, rows)| {
+            (
+                format!("{name} (median)"),
+                rows.iter().map(|r| (r.points as f64, r.p50_ms)).collect(),
+            )
+        })
+        .collect();
+    let series: Vec<Series<'_>> = lines
+        .iter()
+        .zip(STAGE_COLORS.iter().cycle())
+        .map(|((label, points), &color)| Series {
+            label,
+            color,
+            points,
+        })
+        .collect();
+    let stages = out.join("stages.png");
+    plot::log_log(
+        &stages,
+        "Processing time per scan, one thread",
+        "points per scan",
+        "ms",
+        &series,
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(vec![transport, stages])
+}
+
+fn verdict(ok: bool) -> &'static str {
+    if ok {
+        "met"
+    } else {
+        "not met"
+    }
+}
+
+pub fn markdown(b: &Bench) -> String {
+    let mut md = String::new();
+    let s = &b.settings;
+    let _ = writeln!(
+        md,
+        "# pylonloc bench{}\n",
+        if s.quick { " (quick)" } else { "" }
+    );
+    let _ = writeln!(
+        md,
+        "## Transport: one hop between two processes\n\n{} messages per size at {} Hz (the receiver is asleep when each arrives); latency from the stamp just before publication to the receiver holding the message, CLOCK_MONOTONIC. The spinning receiver polls instead of sleeping (`spin_us` in launch.toml).\n",
+        s.transport_samples, s.rate_hz
+    );
+    let _ = writeln!(md, "| bytes | pylonloc p50 / p99 / max us | spinning p50 / p99 us | bare iceoryx2 p50 / p99 us | Unix socket p50 / p99 / max us | socket / pylonloc |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for r in &b.transport {
+        let _ = writeln!(
+            md,
+            "| {} | {:.1} / {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} / {:.1} | {:.1}x |",
+            r.bytes,
+            r.iceoryx2_p50_us,
+            r.iceoryx2_p99_us,
+            r.iceoryx2_max_us,
+            r.spin_p50_us,
+            r.spin_p99_us,
+            r.bare_iceoryx2_p50_us,
+            r.bare_iceoryx2_p99_us,
+            r.socket_p50_us,
+            r.socket_p99_us,
+            r.socket_max_us,
+            r.socket_over_iceoryx2
+        );
+    }
+    let at = |bytes: usize| b.transport.iter().find(|r| r.bytes == bytes);
+    if let (Some(first), Some(last)) = (b.transport.first(), b.transport.last()) {
+        let flat = last.iceoryx2_p50_us / first.iceoryx2_p50_us;
+        let overhead = b
+            .transport
+            .iter()
+            .map(|r| r.iceoryx2_p50_us - r.bare_iceoryx2_p50_us)
+            .sum::<f64>()
+            / b.transport.len() as f64;
+        let _ = writeln!(
+            md,
+            "\n- Flat across sizes: {} B is {flat:.2}x the {} B median (goal <= 1.5x: {}).",
+            last.bytes,
+            first.bytes,
+            verdict(flat <= 1.5)
+        );
+        let _ = writeln!(
+            md,
+            "- What the runtime adds to a bare iceoryx2 pair: {overhead:+.1} us on average over the sizes."
+        );
+    }
+    if let Some(r) = at(4 << 20) {
+        let _ = writeln!(
+            md,
+            "- 4 MiB: median {:.1} us (goal <= 40 us: {}); socket {:.1}x slower (goal >= 15x: {}); spinning {:.1} us.",
+            r.iceoryx2_p50_us,
+            verdict(r.iceoryx2_p50_us <= 40.0),
+            r.socket_over_iceoryx2,
+            verdict(r.socket_over_iceoryx2 >= 15.0),
+            r.spin_p50_us
+        );
+    }
+    if let Some(r) = at(16 << 20) {
+        let _ = writeln!(
+            md,
+            "- 16 MiB: socket {:.1}x slower (goal >= 100x: {}).",
+            r.socket_over_iceoryx2,
+            verdict(r.socket_over_iceoryx2 >= 100.0)
+        );
+    }
+
+    let _ = writeln!(
+        md,
+        "\n## Stages: processing time per scan\n\nfilter, segment and icp on {} simulated OS0-128 scans of `{}` thinned to each point count (524,288: two consecutive scans merged), one thread; fuse per message from the end-to-end run's own statistics.\n",
+        s.stage_scans,
+        s.scenario.display()
+    );
+    let _ = writeln!(
+        md,
+        "| stage | points | p50 ms | p99 ms | heap allocations per scan (median) |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|");
+    for (name, rows) in &b.stages {
+        for r in rows {
+            let allocs = if name == "fuse" {
+                "-".to_owned()
+            } else {
+                r.allocs_per_scan.to_string()
+            };
+            let _ = writeln!(
+                md,
+                "| {name} | {} | {:.3} | {:.3} | {allocs} |",
+                r.points, r.p50_ms, r.p99_ms
+            );
+        }
+    }
+    for (name, rows) in b.stages.iter().filter(|(_, r)| r.len() > 1) {
+        if let (Some(a), Some(z)) = (rows.first(), rows.last()) {
+            let _ = writeln!(
+                md,
+                "- {name}: {:.1}x the points cost {:.1}x the time.",
+                z.points as f64 / a.points as f64,
+                z.p50_ms / a.p50_ms.max(1e-9)
+            );
+        }
+    }
+
+    let e = &b.e2e;
+    let _ = writeln!(
+        md,
+        "\n## End to end: {:.1} s of flight in lockstep, {} scans\n\nFrom a scan's publication to the estimate for it (trace headers): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms (goals p50 <= 10 ms: {}, p99 <= 20 ms: {}).\n",
+        e.flight_s,
+        e.scans,
+        e.p50_ms,
+        e.p99_ms,
+        e.max_ms,
+        verdict(e.p50_ms <= 10.0),
+        verdict(e.p99_ms <= 20.0)
+    );
+    let _ = writeln!(md, "| stage | in stage p50 / p99 ms | per message p50 / p99 ms | received | CPU s | CPU % | RSS MiB | peak | after warm-up | growth |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
+    let ms = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
+    for st in &e.stages {
+        let _ = writeln!(
+            md,
+            "| {} | {} / {} | {:.3} / {:.3} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:+.1} % |",
+            st.stage,
+            ms(st.p50_ms),
+            ms(st.p99_ms),
+            st.process_p50_ms,
+            st.process_p99_ms,
+            st.received,
+            st.cpu_s,
+            st.cpu_percent,
+            st.rss_mb,
+            st.peak_rss_mb,
+            st.warm_rss_mb,
+            st.rss_growth_percent
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nShared memory: {:.1} MiB reserved (worst case of every topic), {:.1} MiB touched at most during the run.",
+        e.shm_budget_mb, e.shm_used_mb
+    );
+    if let Some(pcl) = &b.pcl {
+        let _ = writeln!(md, "\n## PCL side by side\n\n```json\n{pcl}\n```");
+    }
+    md
+}

@@ -1,0 +1,372 @@
+//! One hop between two processes, per message size: through pylonloc's runtime
+//! (a `synth-source` stage publishing to a `sink` stage, started by the launcher,
+//! the sink sleeping in its WaitSet or spinning), through a bare iceoryx2
+//! publisher/subscriber pair with event wake-up (what the runtime adds on top), and
+//! through a Unix domain socket carrying the same bytes (the copying baseline).
+//!
+//! Every variant stamps CLOCK_MONOTONIC just before the message leaves and the
+//! receiver reads the clock as it gets the message, at the same pacing.
+
+use std::io::{Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use pylonloc_common::clock::monotonic_ns;
+use pylonloc_common::domain::{Domain, DOMAIN_ENV};
+use pylonloc_common::msg::{PointXYZI, CLOUD_CAPACITY};
+
+use super::{Quantiles, Settings};
+
+/// Latency of one hop of `bytes`, each variant in µs.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TransportRow {
+    pub bytes: usize,
+    pub samples: usize,
+    pub iceoryx2_p50_us: f64,
+    pub iceoryx2_p99_us: f64,
+    pub iceoryx2_max_us: f64,
+    /// The receiving stage in the low-latency waiting mode (`spin_us`).
+    pub spin_p50_us: f64,
+    pub spin_p99_us: f64,
+    pub bare_iceoryx2_p50_us: f64,
+    pub bare_iceoryx2_p99_us: f64,
+    pub socket_p50_us: f64,
+    pub socket_p99_us: f64,
+    pub socket_max_us: f64,
+    /// socket p50 / iceoryx2 p50.
+    pub socket_over_iceoryx2: f64,
+}
+
+pub fn run(settings: &Settings, work: &Path) -> Result<Vec<TransportRow>, String> {
+    let mut rows = Vec::new();
+    for &bytes in &settings.transport_bytes {
+        let points = (bytes / size_of::<PointXYZI>()).max(1);
+        let bytes = points * size_of::<PointXYZI>();
+        super::progress(&format!("transport: {bytes} bytes"));
+        let framework = through_runtime(settings, work, points, 0)?;
+        // Spinning longer than the period: the receiver never sleeps.
+        let spin_us = (2e6 / settings.rate_hz) as u64;
+        let spin = through_runtime(settings, work, points, spin_us)?;
+        let bare = bare_iceoryx2(settings, bytes)?;
+        let socket = unix_socket(settings, work, bytes)?;
+        let (f, s, b, u) = (
+            Quantiles::of(framework),
+            Quantiles::of(spin),
+            Quantiles::of(bare),
+            Quantiles::of(socket),
+        );
+        rows.push(TransportRow {
+            bytes,
+            samples: f.n,
+            iceoryx2_p50_us: f.p50,
+            iceoryx2_p99_us: f.p99,
+            iceoryx2_max_us: f.max,
+            spin_p50_us: s.p50,
+            spin_p99_us: s.p99,
+            bare_iceoryx2_p50_us: b.p50,
+            bare_iceoryx2_p99_us: b.p99,
+            socket_p50_us: u.p50,
+            socket_p99_us: u.p99,
+            socket_max_us: u.max,
+            socket_over_iceoryx2: u.p50 / f.p50.max(1e-9),
+        });
+    }
+    Ok(rows)
+}
+
+/// The first messages include connection set-up, not the steady state.
+fn warm(mut us: Vec<f64>) -> Vec<f64> {
+    let skip = (us.len() / 10).min(5);
+    us.drain(..skip);
+    us
+}
+
+fn samples_needed(settings: &Settings) -> usize {
+    settings.transport_samples + 5
+}
+
+/// `synth-source -> sink` through the launcher; the sink logs each cloud's latency.
+fn through_runtime(
+    settings: &Settings,
+    work: &Path,
+    points: usize,
+    spin_us: u64,
+) -> Result<Vec<f64>, String> {
+    let dir = work.join(format!("hop-{points}-{spin_us}"));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let log = dir.join("sink.log");
+    let launch = dir.join("hop.toml");
+    let capacity = points.max(CLOUD_CAPACITY);
+    let text = format!(
+        r#"# One hop: written by `pylonloc bench`.
+[pipeline]
+stop_timeout_ms = 2000
+
+[topics]
+cloud = {{ kind = "cloud", capacity = {capacity} }}
+
+[stages.sink]
+executable = "sink"
+inputs = {{ in = "cloud" }}
+spin_us = {spin_us}
+params = {{ seq_log = "{}" }}
+
+[stages.source]
+executable = "synth-source"
+outputs = {{ out = "cloud" }}
+params = {{ points = {points}, rate_hz = {} }}
+"#,
+        log.display(),
+        settings.rate_hz
+    );
+    std::fs::write(&launch, text).map_err(|e| format!("{}: {e}", launch.display()))?;
+    let seconds = samples_needed(settings) as f64 / settings.rate_hz + 1.0;
+    super::launch(
+        &launch,
+        &dir.join("out"),
+        &settings.domain_name(&format!("hop{points}s{spin_us}")),
+        seconds,
+        &[],
+    )?;
+    let text = std::fs::read_to_string(&log).map_err(|e| format!("{}: {e}", log.display()))?;
+    let us: Vec<f64> = text
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(2)?.parse().ok())
+        .collect();
+    if us.is_empty() {
+        return Err(format!("{}: no cloud reached the sink", log.display()));
+    }
+    Ok(warm(us))
+}
+
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("pylonloc::BenchStamp")]
+#[repr(C)]
+struct Stamp {
+    sent_ns: u64,
+}
+
+fn bare_service(bytes: usize) -> String {
+    format!("pylonloc/bench/bare/{bytes}")
+}
+
+/// A publisher here, a subscriber woken by an event in a child process.
+fn bare_iceoryx2(settings: &Settings, bytes: usize) -> Result<Vec<f64>, String> {
+    let domain =
+        Domain::new(&settings.domain_name(&format!("bare{bytes}"))).map_err(|e| e.to_string())?;
+    let e = |what: &str| {
+        let what = what.to_owned();
+        move |err: &dyn std::fmt::Debug| format!("bare iceoryx2 {what}: {err:?}")
+    };
+    let node = NodeBuilder::new()
+        .config(&domain.iceoryx2_config())
+        .create::<ipc::Service>()
+        .map_err(|x| e("node")(&x))?;
+    let name: ServiceName = bare_service(bytes)
+        .as_str()
+        .try_into()
+        .map_err(|x| e("service name")(&x))?;
+    let service = node
+        .service_builder(&name)
+        .publish_subscribe::<[u8]>()
+        .user_header::<Stamp>()
+        .subscriber_max_buffer_size(2)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|x| e("service")(&x))?;
+    let events = node
+        .service_builder(&name)
+        .event()
+        .open_or_create()
+        .map_err(|x| e("event service")(&x))?;
+    let publisher = service
+        .publisher_builder()
+        .initial_max_slice_len(bytes)
+        .create()
+        .map_err(|x| e("publisher")(&x))?;
+    let notifier = events
+        .notifier_builder()
+        .create()
+        .map_err(|x| e("notifier")(&x))?;
+    let count = samples_needed(settings);
+    let child = Command::new(std::env::current_exe().map_err(|x| x.to_string())?)
+        .args(["bench-peer", "iceoryx2"])
+        .arg(bare_service(bytes))
+        .args([bytes.to_string(), count.to_string()])
+        .env(DOMAIN_ENV, domain.name())
+        .stdout(Stdio::piped())
+        .spawn()
+        .map_err(|x| format!("bench-peer: {x}"))?;
+    // Until the child's subscriber is connected, a sample would be lost.
+    let t0 = Instant::now();
+    while service.dynamic_config().number_of_subscribers() == 0 {
+        if t0.elapsed() > Duration::from_secs(10) {
+            return Err("bare iceoryx2: the receiver did not connect within 10 s".into());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let payload = vec![7u8; bytes];
+    pace(settings, count, || {
+        let sample = publisher
+            .loan_slice_uninit(bytes)
+            .map_err(|x| e("loan")(&x))?;
+        let mut sample = sample.write_from_slice(&payload);
+        sample.user_header_mut().sent_ns = monotonic_ns();
+        sample.send().map_err(|x| e("send")(&x))?;
+        notifier.notify().map_err(|x| e("notify")(&x))?;
+        Ok(())
+    })?;
+    collect(child, "bare iceoryx2 receiver")
+}
+
+/// The same bytes through a Unix stream socket, read by a child process.
+fn unix_socket(settings: &Settings, work: &Path, bytes: usize) -> Result<Vec<f64>, String> {
+    let path = work.join(format!("hop-{bytes}.sock"));
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path).map_err(|x| format!("{}: {x}", path.display()))?;
+    let count = samples_needed(settings);
+    let child = Command::new(std::env::current_exe().map_err(|x| x.to_string())?)
+        .args(["bench-peer", "socket"])
+        .arg(&path)
+        .args([bytes.to_string(), count.to_string()])
+        .stdout(Stdio::piped())
+        .spawn()
+        .map_err(|x| format!("bench-peer: {x}"))?;
+    let (mut stream, _) = listener
+        .accept()
+        .map_err(|x| format!("{}: {x}", path.display()))?;
+    let mut message = vec![7u8; 8 + bytes];
+    pace(settings, count, || {
+        message[..8].copy_from_slice(&monotonic_ns().to_le_bytes());
+        stream
+            .write_all(&message)
+            .map_err(|x| format!("socket write: {x}"))
+    })?;
+    drop(stream);
+    let _ = std::fs::remove_file(&path);
+    collect(child, "socket receiver")
+}
+
+/// Calls `send` `count` times at the bench's rate.
+fn pace(
+    settings: &Settings,
+    count: usize,
+    mut send: impl FnMut() -> Result<(), String>,
+) -> Result<(), String> {
+    let period = Duration::from_secs_f64(1.0 / settings.rate_hz);
+    let start = Instant::now();
+    for k in 0..count {
+        let due = start + period * k as u32;
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        send()?;
+    }
+    Ok(())
+}
+
+/// The child's latencies (µs, one per line on stdout).
+fn collect(child: std::process::Child, what: &str) -> Result<Vec<f64>, String> {
+    let out = child
+        .wait_with_output()
+        .map_err(|x| format!("{what}: {x}"))?;
+    if !out.status.success() {
+        return Err(format!("{what} failed: {}", out.status));
+    }
+    let us: Vec<f64> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.trim().parse().ok())
+        .collect();
+    if us.is_empty() {
+        return Err(format!("{what}: no message arrived"));
+    }
+    Ok(warm(us))
+}
+
+/// `pylonloc bench-peer`: the receiving side of the bare iceoryx2 and socket hops.
+/// Prints one latency (µs) per message received.
+pub fn peer(kind: &str, address: &str, bytes: usize, count: usize) -> Result<(), String> {
+    let mut out = std::io::stdout().lock();
+    let mut print = |sent_ns: u64| {
+        let us = monotonic_ns().saturating_sub(sent_ns) as f64 / 1e3;
+        writeln!(out, "{us:.3}").map_err(|e| e.to_string())
+    };
+    match kind {
+        "socket" => {
+            let mut stream = UnixStream::connect(address).map_err(|e| format!("{address}: {e}"))?;
+            let mut message = vec![0u8; 8 + bytes];
+            for _ in 0..count {
+                match stream.read_exact(&mut message) {
+                    Ok(()) => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => break,
+                    Err(e) => return Err(format!("{address}: {e}")),
+                }
+                let mut stamp = [0u8; 8];
+                stamp.copy_from_slice(&message[..8]);
+                print(u64::from_le_bytes(stamp))?;
+            }
+            Ok(())
+        }
+        "iceoryx2" => {
+            let domain = Domain::from_env_or("pylonloc").map_err(|e| e.to_string())?;
+            let e = |err: &dyn std::fmt::Debug| format!("bench-peer iceoryx2: {err:?}");
+            let node = NodeBuilder::new()
+                .config(&domain.iceoryx2_config())
+                .create::<ipc::Service>()
+                .map_err(|x| e(&x))?;
+            let name: ServiceName = address.try_into().map_err(|x| e(&x))?;
+            let service = node
+                .service_builder(&name)
+                .publish_subscribe::<[u8]>()
+                .user_header::<Stamp>()
+                .open()
+                .map_err(|x| e(&x))?;
+            let events = node
+                .service_builder(&name)
+                .event()
+                .open()
+                .map_err(|x| e(&x))?;
+            let subscriber = service.subscriber_builder().create().map_err(|x| e(&x))?;
+            let listener = events.listener_builder().create().map_err(|x| e(&x))?;
+            let waitset = WaitSetBuilder::new()
+                .create::<ipc::Service>()
+                .map_err(|x| e(&x))?;
+            let guard = waitset.attach_notification(&listener).map_err(|x| e(&x))?;
+            let (mut received, mut failed) = (0, None);
+            let mut last = Instant::now();
+            // Messages lost to a full queue never come: stop once the sender is quiet.
+            while received < count && last.elapsed() < Duration::from_secs(5) {
+                let before = received;
+                waitset
+                    .wait_and_process_once_with_timeout(
+                        |id| {
+                            if id.has_event_from(&guard) {
+                                let _ = listener.try_wait(|_| {});
+                                while let Ok(Some(sample)) = subscriber.receive() {
+                                    received += 1;
+                                    if let Err(err) = print(sample.user_header().sent_ns) {
+                                        failed = Some(err);
+                                    }
+                                }
+                            }
+                            CallbackProgression::Continue
+                        },
+                        Duration::from_secs(2),
+                    )
+                    .map_err(|x| e(&x))?;
+                if let Some(err) = failed.take() {
+                    return Err(err);
+                }
+                if received > before {
+                    last = Instant::now();
+                }
+            }
+            Ok(())
+        }
+        other => Err(format!("unknown bench peer `{other}` (socket or iceoryx2)")),
+    }
+}
