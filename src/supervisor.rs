@@ -122,8 +122,10 @@ impl StageProc {
             state: self.state().to_owned(),
             restarts: self.restarts,
             swaps: self.swaps,
+            // A stage that exited for good keeps showing its last process's final
+            // report; one waiting for a restart shows none until the new one reports.
             stats: pid
-                .or(self.last_pid)
+                .or(self.last_pid.filter(|_| self.restart_at.is_none()))
                 .and_then(|pid| self.stats.get(&pid).copied()),
             totals: self.totals(),
         }

@@ -54,6 +54,12 @@ fn the_quick_bench_writes_a_complete_report() {
         assert!(r["iceoryx2_p50_us"].as_f64() <= r["iceoryx2_p99_us"].as_f64());
         assert!(r["samples"].as_u64().unwrap() >= 10, "{r}");
     }
+    let wake = bench["wake_up"].as_array().unwrap();
+    assert_eq!(wake.len(), 1);
+    for key in ["iceoryx2_p50_us", "bare_iceoryx2_p50_us"] {
+        positive(&wake[0][key], key);
+    }
+    assert_eq!(wake[0]["rate_hz"].as_f64(), Some(500.0));
     for stage in ["filter", "segment", "icp", "fuse"] {
         let rows = bench["stages"][stage]
             .as_array()

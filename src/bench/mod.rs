@@ -28,6 +28,9 @@ pub struct Settings {
     pub transport_samples: usize,
     /// Messages per second in the transport part.
     pub rate_hz: f64,
+    /// The wake-up part: one size at these rates.
+    pub wake_bytes: usize,
+    pub wake_rates_hz: Vec<f64>,
     pub stage_points: Vec<usize>,
     pub stage_scans: u64,
     /// Wall-clock limit of the end-to-end run; 0: until the flight ends.
@@ -49,6 +52,8 @@ impl Settings {
                 transport_bytes: vec![kib, 64 * kib],
                 transport_samples: 20,
                 rate_hz: 50.0,
+                wake_bytes: 64 * kib,
+                wake_rates_hz: vec![500.0],
                 stage_points: vec![32_768, 65_536],
                 stage_scans: 2,
                 e2e_seconds: 6.0,
@@ -63,6 +68,8 @@ impl Settings {
                 transport_samples: 300,
                 // The sensor's order of magnitude: each message finds the receiver asleep.
                 rate_hz: 20.0,
+                wake_bytes: 4 * mib,
+                wake_rates_hz: vec![10.0, 100.0, 1000.0],
                 stage_points: vec![32_768, 131_072, 262_144, 524_288],
                 stage_scans: 20,
                 // The whole flight (120 s of the EMI scenario).
@@ -85,6 +92,7 @@ impl Settings {
 pub struct Bench {
     pub settings: Settings,
     pub transport: Vec<transport::TransportRow>,
+    pub wake_up: Vec<transport::WakeRow>,
     pub stages: stages::Stages,
     pub e2e: e2e::E2e,
     /// `rss_mb` per stage process of the end-to-end run (peak).
@@ -98,6 +106,7 @@ pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
     let work = out.join("work");
     std::fs::create_dir_all(&work).map_err(|e| format!("{}: {e}", work.display()))?;
     let transport = transport::run(&settings, &work)?;
+    let wake_up = transport::wake_up(&settings, &work)?;
     let (mut stages, scan_points) = stages::run(&settings)?;
     let e2e = e2e::run(&settings, &work)?;
     if let Some(fuse) = e2e.stages.iter().find(|s| s.stage == "fuse") {
@@ -121,6 +130,7 @@ pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
         pcl: pcl_side_by_side(&settings, &work),
         settings,
         transport,
+        wake_up,
         stages,
         e2e,
         rss_mb,

@@ -174,23 +174,48 @@ pub fn markdown(b: &Bench) -> String {
     if let Some(r) = at(4 << 20) {
         let _ = writeln!(
             md,
-            "- 4 MiB: median {:.1} us (goal <= 40 us: {}); socket {:.1}x slower (goal >= 15x: {}); spinning {:.1} us.",
+            "- 4 MiB: median {:.1} us (goal <= 40 us: {}); socket {:.1}x slower (goal >= 15x: {}); spinning {:.1} us, {:.0}x faster than the socket.",
             r.iceoryx2_p50_us,
             verdict(r.iceoryx2_p50_us <= 40.0),
             r.socket_over_iceoryx2,
             verdict(r.socket_over_iceoryx2 >= 15.0),
-            r.spin_p50_us
+            r.spin_p50_us,
+            r.socket_p50_us / r.spin_p50_us.max(1e-9)
         );
     }
     if let Some(r) = at(16 << 20) {
         let _ = writeln!(
             md,
-            "- 16 MiB: socket {:.1}x slower (goal >= 100x: {}).",
+            "- 16 MiB: socket {:.1}x slower (goal >= 100x: {}); {:.0}x slower than the spinning receiver.",
             r.socket_over_iceoryx2,
-            verdict(r.socket_over_iceoryx2 >= 100.0)
+            verdict(r.socket_over_iceoryx2 >= 100.0),
+            r.socket_p50_us / r.spin_p50_us.max(1e-9)
         );
     }
 
+    if !b.wake_up.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n### Wake-up against the message rate\n\nThe same hop at higher rates: the receiver sleeps less between messages. On a VM an idle vCPU is parked by the host after a short polling window, and waking it costs about 100 us whatever carries the message.\n"
+        );
+        let _ = writeln!(
+            md,
+            "| rate Hz | bytes | pylonloc p50 / p99 us | bare iceoryx2 p50 / p99 us |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|");
+        for w in &b.wake_up {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:.1} / {:.1} | {:.1} / {:.1} |",
+                w.rate_hz,
+                w.bytes,
+                w.iceoryx2_p50_us,
+                w.iceoryx2_p99_us,
+                w.bare_iceoryx2_p50_us,
+                w.bare_iceoryx2_p99_us
+            );
+        }
+    }
     let _ = writeln!(
         md,
         "\n## Stages: processing time per scan\n\nfilter, segment and icp on {} simulated OS0-128 scans of `{}` thinned to each point count (524,288: two consecutive scans merged), one thread; fuse per message from the end-to-end run's own statistics.\n",

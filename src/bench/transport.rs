@@ -40,18 +40,37 @@ pub struct TransportRow {
     pub socket_over_iceoryx2: f64,
 }
 
+/// One size at several message rates: how long a sleeping receiver takes to wake
+/// depends on how long it slept (a VM's idle vCPU is descheduled on the host after a
+/// short halt-polling window), not on the transport.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct WakeRow {
+    pub rate_hz: f64,
+    pub bytes: usize,
+    pub samples: usize,
+    pub iceoryx2_p50_us: f64,
+    pub iceoryx2_p99_us: f64,
+    pub bare_iceoryx2_p50_us: f64,
+    pub bare_iceoryx2_p99_us: f64,
+}
+
+fn points_of(bytes: usize) -> usize {
+    (bytes / size_of::<PointXYZI>()).max(1)
+}
+
 pub fn run(settings: &Settings, work: &Path) -> Result<Vec<TransportRow>, String> {
+    let rate = settings.rate_hz;
     let mut rows = Vec::new();
     for &bytes in &settings.transport_bytes {
-        let points = (bytes / size_of::<PointXYZI>()).max(1);
+        let points = points_of(bytes);
         let bytes = points * size_of::<PointXYZI>();
         super::progress(&format!("transport: {bytes} bytes"));
-        let framework = through_runtime(settings, work, points, 0)?;
+        let framework = through_runtime(settings, work, points, 0, rate)?;
         // Spinning longer than the period: the receiver never sleeps.
-        let spin_us = (2e6 / settings.rate_hz) as u64;
-        let spin = through_runtime(settings, work, points, spin_us)?;
-        let bare = bare_iceoryx2(settings, bytes)?;
-        let socket = unix_socket(settings, work, bytes)?;
+        let spin_us = (2e6 / rate) as u64;
+        let spin = through_runtime(settings, work, points, spin_us, rate)?;
+        let bare = bare_iceoryx2(settings, bytes, rate)?;
+        let socket = unix_socket(settings, work, bytes, rate)?;
         let (f, s, b, u) = (
             Quantiles::of(framework),
             Quantiles::of(spin),
@@ -77,6 +96,27 @@ pub fn run(settings: &Settings, work: &Path) -> Result<Vec<TransportRow>, String
     Ok(rows)
 }
 
+pub fn wake_up(settings: &Settings, work: &Path) -> Result<Vec<WakeRow>, String> {
+    let points = points_of(settings.wake_bytes);
+    let bytes = points * size_of::<PointXYZI>();
+    let mut rows = Vec::new();
+    for &rate in &settings.wake_rates_hz {
+        super::progress(&format!("wake-up: {bytes} bytes at {rate} Hz"));
+        let framework = Quantiles::of(through_runtime(settings, work, points, 0, rate)?);
+        let bare = Quantiles::of(bare_iceoryx2(settings, bytes, rate)?);
+        rows.push(WakeRow {
+            rate_hz: rate,
+            bytes,
+            samples: framework.n,
+            iceoryx2_p50_us: framework.p50,
+            iceoryx2_p99_us: framework.p99,
+            bare_iceoryx2_p50_us: bare.p50,
+            bare_iceoryx2_p99_us: bare.p99,
+        });
+    }
+    Ok(rows)
+}
+
 /// The first messages include connection set-up, not the steady state.
 fn warm(mut us: Vec<f64>) -> Vec<f64> {
     let skip = (us.len() / 10).min(5);
@@ -94,8 +134,9 @@ fn through_runtime(
     work: &Path,
     points: usize,
     spin_us: u64,
+    rate_hz: f64,
 ) -> Result<Vec<f64>, String> {
-    let dir = work.join(format!("hop-{points}-{spin_us}"));
+    let dir = work.join(format!("hop-{points}-{spin_us}-{rate_hz}"));
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let log = dir.join("sink.log");
     let launch = dir.join("hop.toml");
@@ -120,14 +161,14 @@ outputs = {{ out = "cloud" }}
 params = {{ points = {points}, rate_hz = {} }}
 "#,
         log.display(),
-        settings.rate_hz
+        rate_hz
     );
     std::fs::write(&launch, text).map_err(|e| format!("{}: {e}", launch.display()))?;
-    let seconds = samples_needed(settings) as f64 / settings.rate_hz + 1.0;
+    let seconds = samples_needed(settings) as f64 / rate_hz + 1.0;
     super::launch(
         &launch,
         &dir.join("out"),
-        &settings.domain_name(&format!("hop{points}s{spin_us}")),
+        &settings.domain_name(&format!("hop{points}s{spin_us}r{rate_hz}")),
         seconds,
         &[],
     )?;
@@ -154,9 +195,9 @@ fn bare_service(bytes: usize) -> String {
 }
 
 /// A publisher here, a subscriber woken by an event in a child process.
-fn bare_iceoryx2(settings: &Settings, bytes: usize) -> Result<Vec<f64>, String> {
-    let domain =
-        Domain::new(&settings.domain_name(&format!("bare{bytes}"))).map_err(|e| e.to_string())?;
+fn bare_iceoryx2(settings: &Settings, bytes: usize, rate_hz: f64) -> Result<Vec<f64>, String> {
+    let domain = Domain::new(&settings.domain_name(&format!("bare{bytes}r{rate_hz}")))
+        .map_err(|e| e.to_string())?;
     let e = |what: &str| {
         let what = what.to_owned();
         move |err: &dyn std::fmt::Debug| format!("bare iceoryx2 {what}: {err:?}")
@@ -210,7 +251,7 @@ fn bare_iceoryx2(settings: &Settings, bytes: usize) -> Result<Vec<f64>, String> 
         std::thread::sleep(Duration::from_millis(5));
     }
     let payload = vec![7u8; bytes];
-    pace(settings, count, || {
+    pace(rate_hz, count, || {
         let sample = publisher
             .loan_slice_uninit(bytes)
             .map_err(|x| e("loan")(&x))?;
@@ -224,7 +265,12 @@ fn bare_iceoryx2(settings: &Settings, bytes: usize) -> Result<Vec<f64>, String> 
 }
 
 /// The same bytes through a Unix stream socket, read by a child process.
-fn unix_socket(settings: &Settings, work: &Path, bytes: usize) -> Result<Vec<f64>, String> {
+fn unix_socket(
+    settings: &Settings,
+    work: &Path,
+    bytes: usize,
+    rate_hz: f64,
+) -> Result<Vec<f64>, String> {
     let path = work.join(format!("hop-{bytes}.sock"));
     let _ = std::fs::remove_file(&path);
     let listener = UnixListener::bind(&path).map_err(|x| format!("{}: {x}", path.display()))?;
@@ -240,7 +286,7 @@ fn unix_socket(settings: &Settings, work: &Path, bytes: usize) -> Result<Vec<f64
         .accept()
         .map_err(|x| format!("{}: {x}", path.display()))?;
     let mut message = vec![7u8; 8 + bytes];
-    pace(settings, count, || {
+    pace(rate_hz, count, || {
         message[..8].copy_from_slice(&monotonic_ns().to_le_bytes());
         stream
             .write_all(&message)
@@ -251,13 +297,13 @@ fn unix_socket(settings: &Settings, work: &Path, bytes: usize) -> Result<Vec<f64
     collect(child, "socket receiver")
 }
 
-/// Calls `send` `count` times at the bench's rate.
+/// Calls `send` `count` times at `rate_hz`.
 fn pace(
-    settings: &Settings,
+    rate_hz: f64,
     count: usize,
     mut send: impl FnMut() -> Result<(), String>,
 ) -> Result<(), String> {
-    let period = Duration::from_secs_f64(1.0 / settings.rate_hz);
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
     let start = Instant::now();
     for k in 0..count {
         let due = start + period * k as u32;
