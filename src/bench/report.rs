@@ -291,7 +291,21 @@ pub fn markdown(b: &Bench) -> String {
         e.shm_budget_mb, e.shm_used_mb
     );
     if let Some(pcl) = &b.pcl {
-        let _ = writeln!(md, "\n## PCL side by side\n\n```json\n{pcl}\n```");
+        let _ = writeln!(
+            md,
+            "\n## PCL side by side\n\n`benches/pcl_side_by_side.sh`: PCL 1.13 and pylonloc on the same simulated scans, one core each.\n\n| step | PCL p50 ms | pylonloc p50 ms | PCL / pylonloc |\n|---|---|---|---|"
+        );
+        for step in pcl["steps"].as_array().into_iter().flatten() {
+            let f = |key: &str| step[key].as_f64().unwrap_or(f64::NAN);
+            let _ = writeln!(
+                md,
+                "| {} | {:.2} | {:.2} | {:.1}x |",
+                step["step"].as_str().unwrap_or("?"),
+                f("pcl_p50_ms"),
+                f("pylonloc_p50_ms"),
+                f("pcl_over_pylonloc")
+            );
+        }
     }
     md
 }
