@@ -6,7 +6,6 @@
 //! memory, from the stages' own final reports) and the domain's shared memory.
 
 use std::path::Path;
-use std::process::Stdio;
 use std::time::Duration;
 
 use pylonloc_common::domain::Domain;
@@ -69,7 +68,6 @@ pub fn run(settings: &Settings, work: &Path) -> Result<E2e, String> {
         &domain_name,
         settings.e2e_seconds,
         &["sim.pacing=lockstep"],
-        Stdio::null(),
         || {
             shm_peak = shm_peak.max(shm_bytes(&domain));
             Duration::from_millis(250)

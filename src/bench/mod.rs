@@ -14,6 +14,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use pylonloc_common::runtime::Percentiles;
+
 pub use transport::peer;
 
 /// What one bench run measures, and how long.
@@ -117,7 +119,7 @@ pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
                 scans: fuse.received as usize,
                 p50_ms: fuse.process_p50_ms,
                 p99_ms: fuse.process_p99_ms,
-                allocs_per_scan: 0,
+                allocs_per_scan: None,
             }],
         );
     }
@@ -175,7 +177,8 @@ fn pcl_side_by_side(settings: &Settings, work: &Path) -> Option<serde_json::Valu
         .and_then(|t| serde_json::from_str(&t).ok())
 }
 
-/// Median, p99, max and count of latencies (nearest rank).
+/// Count, median, p99 and max of samples in any unit (µs, ms, counts), by the
+/// runtime's own percentiles (nearest rank within 0.1 %).
 #[derive(Debug, Clone, Copy)]
 struct Quantiles {
     n: usize,
@@ -185,21 +188,18 @@ struct Quantiles {
 }
 
 impl Quantiles {
-    fn of(mut v: Vec<f64>) -> Self {
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        let q = |q: f64| {
-            if n == 0 {
-                f64::NAN
-            } else {
-                v[((q * n as f64).ceil() as usize).clamp(1, n) - 1]
-            }
-        };
+    fn of(values: impl IntoIterator<Item = f64>) -> Self {
+        // Percentiles takes nanoseconds and answers in microseconds: a unit in, the same unit out.
+        let mut p = Percentiles::default();
+        for v in values {
+            p.record_ns((v * 1e3).round().max(0.0) as u64);
+        }
+        let [p50, p99] = p.quantiles_us([0.5, 0.99]);
         Self {
-            n,
-            p50: q(0.5),
-            p99: q(0.99),
-            max: q(1.0),
+            n: p.len(),
+            p50,
+            p99,
+            max: p.max_us(),
         }
     }
 }
@@ -216,7 +216,7 @@ fn launch(
     seconds: f64,
     sets: &[&str],
 ) -> Result<(), String> {
-    launch_watching(file, out, domain, seconds, sets, Stdio::null(), || {
+    launch_watching(file, out, domain, seconds, sets, || {
         Duration::from_millis(200)
     })
 }
@@ -229,7 +229,6 @@ fn launch_watching(
     domain: &str,
     seconds: f64,
     sets: &[&str],
-    stdout: Stdio,
     mut watch: impl FnMut() -> Duration,
 ) -> Result<(), String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
@@ -240,7 +239,7 @@ fn launch_watching(
     }
     command
         .env(pylonloc_common::domain::DOMAIN_ENV, domain)
-        .stdout(stdout)
+        .stdout(Stdio::null())
         .stderr(Stdio::piped());
     for set in sets {
         command.args(["--set", set]);

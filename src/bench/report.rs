@@ -229,11 +229,7 @@ pub fn markdown(b: &Bench) -> String {
     let _ = writeln!(md, "|---|---|---|---|---|");
     for (name, rows) in &b.stages {
         for r in rows {
-            let allocs = if name == "fuse" {
-                "-".to_owned()
-            } else {
-                r.allocs_per_scan.to_string()
-            };
+            let allocs = r.allocs_per_scan.map_or("-".to_owned(), |a| a.to_string());
             let _ = writeln!(
                 md,
                 "| {name} | {} | {:.3} | {:.3} | {allocs} |",

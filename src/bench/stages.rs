@@ -21,8 +21,8 @@ pub struct StageRow {
     pub scans: usize,
     pub p50_ms: f64,
     pub p99_ms: f64,
-    /// Median heap allocations per scan (0 for fuse: not counted in its process).
-    pub allocs_per_scan: u64,
+    /// Median heap allocations per scan (none for fuse: not counted in its process).
+    pub allocs_per_scan: Option<u64>,
 }
 
 /// The stages' rows and the number of points of a full simulated scan.
@@ -62,13 +62,13 @@ pub fn run(settings: &Settings) -> Result<(Stages, usize), String> {
             ("icp", times.icp_ms, times.icp_allocs),
         ] {
             let q = Quantiles::of(ms);
-            let allocs = Quantiles::of(allocs.into_iter().map(|a| a as f64).collect());
+            let allocs = Quantiles::of(allocs.into_iter().map(|a| a as f64));
             stages.entry(stage.to_owned()).or_default().push(StageRow {
                 points,
                 scans: q.n,
                 p50_ms: q.p50,
                 p99_ms: q.p99,
-                allocs_per_scan: allocs.p50 as u64,
+                allocs_per_scan: Some(allocs.p50.round() as u64),
             });
         }
     }

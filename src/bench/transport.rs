@@ -198,18 +198,14 @@ fn bare_service(bytes: usize) -> String {
 fn bare_iceoryx2(settings: &Settings, bytes: usize, rate_hz: f64) -> Result<Vec<f64>, String> {
     let domain = Domain::new(&settings.domain_name(&format!("bare{bytes}r{rate_hz}")))
         .map_err(|e| e.to_string())?;
-    let e = |what: &str| {
-        let what = what.to_owned();
-        move |err: &dyn std::fmt::Debug| format!("bare iceoryx2 {what}: {err:?}")
-    };
     let node = NodeBuilder::new()
         .config(&domain.iceoryx2_config())
         .create::<ipc::Service>()
-        .map_err(|x| e("node")(&x))?;
+        .map_err(ipc_error("bare iceoryx2", "node"))?;
     let name: ServiceName = bare_service(bytes)
         .as_str()
         .try_into()
-        .map_err(|x| e("service name")(&x))?;
+        .map_err(ipc_error("bare iceoryx2", "service name"))?;
     let service = node
         .service_builder(&name)
         .publish_subscribe::<[u8]>()
@@ -218,21 +214,21 @@ fn bare_iceoryx2(settings: &Settings, bytes: usize, rate_hz: f64) -> Result<Vec<
         .history_size(0)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|x| e("service")(&x))?;
+        .map_err(ipc_error("bare iceoryx2", "service"))?;
     let events = node
         .service_builder(&name)
         .event()
         .open_or_create()
-        .map_err(|x| e("event service")(&x))?;
+        .map_err(ipc_error("bare iceoryx2", "event service"))?;
     let publisher = service
         .publisher_builder()
         .initial_max_slice_len(bytes)
         .create()
-        .map_err(|x| e("publisher")(&x))?;
+        .map_err(ipc_error("bare iceoryx2", "publisher"))?;
     let notifier = events
         .notifier_builder()
         .create()
-        .map_err(|x| e("notifier")(&x))?;
+        .map_err(ipc_error("bare iceoryx2", "notifier"))?;
     let count = samples_needed(settings);
     let child = Command::new(std::env::current_exe().map_err(|x| x.to_string())?)
         .args(["bench-peer", "iceoryx2"])
@@ -254,11 +250,13 @@ fn bare_iceoryx2(settings: &Settings, bytes: usize, rate_hz: f64) -> Result<Vec<
     pace(rate_hz, count, || {
         let sample = publisher
             .loan_slice_uninit(bytes)
-            .map_err(|x| e("loan")(&x))?;
+            .map_err(ipc_error("bare iceoryx2", "loan"))?;
         let mut sample = sample.write_from_slice(&payload);
         sample.user_header_mut().sent_ns = monotonic_ns();
-        sample.send().map_err(|x| e("send")(&x))?;
-        notifier.notify().map_err(|x| e("notify")(&x))?;
+        sample.send().map_err(ipc_error("bare iceoryx2", "send"))?;
+        notifier
+            .notify()
+            .map_err(ipc_error("bare iceoryx2", "notify"))?;
         Ok(())
     })?;
     collect(child, "bare iceoryx2 receiver")
@@ -295,6 +293,14 @@ fn unix_socket(
     drop(stream);
     let _ = std::fs::remove_file(&path);
     collect(child, "socket receiver")
+}
+
+/// Turns an iceoryx2 error into the bench's message.
+fn ipc_error<E: std::fmt::Debug>(
+    side: &'static str,
+    what: &'static str,
+) -> impl FnOnce(E) -> String {
+    move |err| format!("{side} {what}: {err:?}")
 }
 
 /// Calls `send` `count` times at `rate_hz`.
@@ -359,29 +365,38 @@ pub fn peer(kind: &str, address: &str, bytes: usize, count: usize) -> Result<(),
         }
         "iceoryx2" => {
             let domain = Domain::from_env_or("pylonloc").map_err(|e| e.to_string())?;
-            let e = |err: &dyn std::fmt::Debug| format!("bench-peer iceoryx2: {err:?}");
             let node = NodeBuilder::new()
                 .config(&domain.iceoryx2_config())
                 .create::<ipc::Service>()
-                .map_err(|x| e(&x))?;
-            let name: ServiceName = address.try_into().map_err(|x| e(&x))?;
+                .map_err(ipc_error("bench-peer iceoryx2", "node"))?;
+            let name: ServiceName = address
+                .try_into()
+                .map_err(ipc_error("bench-peer iceoryx2", "service name"))?;
             let service = node
                 .service_builder(&name)
                 .publish_subscribe::<[u8]>()
                 .user_header::<Stamp>()
                 .open()
-                .map_err(|x| e(&x))?;
+                .map_err(ipc_error("bench-peer iceoryx2", "service"))?;
             let events = node
                 .service_builder(&name)
                 .event()
                 .open()
-                .map_err(|x| e(&x))?;
-            let subscriber = service.subscriber_builder().create().map_err(|x| e(&x))?;
-            let listener = events.listener_builder().create().map_err(|x| e(&x))?;
+                .map_err(ipc_error("bench-peer iceoryx2", "event service"))?;
+            let subscriber = service
+                .subscriber_builder()
+                .create()
+                .map_err(ipc_error("bench-peer iceoryx2", "subscriber"))?;
+            let listener = events
+                .listener_builder()
+                .create()
+                .map_err(ipc_error("bench-peer iceoryx2", "listener"))?;
             let waitset = WaitSetBuilder::new()
                 .create::<ipc::Service>()
-                .map_err(|x| e(&x))?;
-            let guard = waitset.attach_notification(&listener).map_err(|x| e(&x))?;
+                .map_err(ipc_error("bench-peer iceoryx2", "waitset"))?;
+            let guard = waitset
+                .attach_notification(&listener)
+                .map_err(ipc_error("bench-peer iceoryx2", "attach"))?;
             let (mut received, mut failed) = (0, None);
             let mut last = Instant::now();
             // Messages lost to a full queue never come: stop once the sender is quiet.
@@ -403,7 +418,7 @@ pub fn peer(kind: &str, address: &str, bytes: usize, count: usize) -> Result<(),
                         },
                         Duration::from_secs(2),
                     )
-                    .map_err(|x| e(&x))?;
+                    .map_err(ipc_error("bench-peer iceoryx2", "wait"))?;
                 if let Some(err) = failed.take() {
                     return Err(err);
                 }
