@@ -9,6 +9,7 @@ pub mod fusion;
 pub mod io;
 pub mod msg;
 pub mod noise;
+pub mod ouster;
 pub mod perception;
 pub mod runtime;
 pub mod sim;

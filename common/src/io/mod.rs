@@ -3,6 +3,7 @@
 pub mod cloud_file;
 pub mod image;
 pub mod mesh;
+pub mod pcap;
 pub mod pcd;
 pub mod ply;
 

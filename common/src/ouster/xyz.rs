@@ -1,0 +1,213 @@
+//! Ranges to points. Each pixel has a fixed direction and offset (the beam's
+//! altitude and azimuth, the column's encoder angle, the beam origin's offset from
+//! the lidar origin, then the lidar-to-sensor transform), so a frame is projected
+//! with one multiply-add per coordinate from a table built once per sensor, as
+//! ouster-sdk's XYZLut does. The cloud comes out destaggered: every row shifted by
+//! `pixel_shift_by_row` so a column of the image looks in one direction.
+
+use core::f64::consts::TAU;
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::{Frame, SensorInfo};
+use crate::msg::PointXYZI;
+
+/// Which measurement becomes a point's intensity.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Intensity {
+    /// Calibrated reflectivity (what the perception stages were tuned on).
+    #[default]
+    Reflectivity,
+    Signal,
+    NearIr,
+}
+
+#[derive(Debug, Clone)]
+pub struct XyzLut {
+    width: usize,
+    height: usize,
+    /// Per staggered pixel: metres per mm of range, and the offset in metres.
+    direction: Vec<[f32; 3]>,
+    offset: Vec<[f32; 3]>,
+    /// Per row: the destaggering shift, in 0..width.
+    shift: Vec<usize>,
+}
+
+impl XyzLut {
+    pub fn new(info: &SensorInfo) -> Self {
+        let (w, h) = (info.columns_per_frame, info.pixels_per_column);
+        let b2l = &info.beam_to_lidar;
+        let beam_x = b2l[(0, 3)];
+        let beam_z = b2l[(2, 3)];
+        let beam_distance = if beam_z != 0.0 {
+            beam_x.hypot(beam_z)
+        } else {
+            beam_x
+        };
+        let rotation: Matrix3<f64> = info.lidar_to_sensor.fixed_view::<3, 3>(0, 0).into();
+        let translation: Vector3<f64> = info.lidar_to_sensor.fixed_view::<3, 1>(0, 3).into();
+        const MM: f64 = 1e-3;
+
+        let mut direction = vec![[0.0; 3]; w * h];
+        let mut offset = vec![[0.0; 3]; w * h];
+        for row in 0..h {
+            let azimuth = -info.beam_azimuth_deg[row].to_radians();
+            let altitude = info.beam_altitude_deg[row].to_radians();
+            for col in 0..w {
+                let encoder = TAU - col as f64 * TAU / w as f64;
+                let d = Vector3::new(
+                    (encoder + azimuth).cos() * altitude.cos(),
+                    (encoder + azimuth).sin() * altitude.cos(),
+                    altitude.sin(),
+                );
+                let o = Vector3::new(
+                    encoder.cos() * beam_x - d.x * beam_distance,
+                    encoder.sin() * beam_x - d.y * beam_distance,
+                    -d.z * beam_distance + beam_z,
+                );
+                let d = rotation * d * MM;
+                let o = (rotation * o + translation) * MM;
+                let i = row * w + col;
+                direction[i] = [d.x as f32, d.y as f32, d.z as f32];
+                offset[i] = [o.x as f32, o.y as f32, o.z as f32];
+            }
+        }
+        let shift = info
+            .pixel_shift_by_row
+            .iter()
+            .map(|s| s.rem_euclid(w as i32) as usize)
+            .collect();
+        Self {
+            width: w,
+            height: h,
+            direction,
+            offset,
+            shift,
+        }
+    }
+
+    pub fn points(&self) -> usize {
+        self.width * self.height
+    }
+
+    /// Index in the destaggered cloud of staggered pixel (row, col).
+    pub fn destaggered_index(&self, row: usize, col: usize) -> usize {
+        row * self.width + (col + self.shift[row]) % self.width
+    }
+
+    /// Writes the organised, destaggered cloud of `frame` into `out` (`points()` long):
+    /// metres in the sensor frame, NaN where there is no return, the column did not
+    /// arrive or the sensor marked it invalid.
+    pub fn project(&self, frame: &Frame, intensity: Intensity, out: &mut [PointXYZI]) {
+        assert_eq!(out.len(), self.points(), "output size");
+        assert_eq!(
+            (frame.width, frame.height),
+            (self.width, self.height),
+            "frame size"
+        );
+        let w = self.width;
+        let source = match intensity {
+            Intensity::Reflectivity => &frame.reflectivity,
+            Intensity::Signal => &frame.signal,
+            Intensity::NearIr => &frame.near_ir,
+        };
+        let missing = PointXYZI::new(f32::NAN, f32::NAN, f32::NAN, 0.0);
+        for row in 0..self.height {
+            let base = row * w;
+            let shift = self.shift[row];
+            let out_row = &mut out[base..base + w];
+            for col in 0..w {
+                let i = base + col;
+                let r = frame.range_mm[i];
+                let dest = &mut out_row[if col + shift >= w {
+                    col + shift - w
+                } else {
+                    col + shift
+                }];
+                if r == 0 || !frame.valid[col] {
+                    *dest = missing;
+                    continue;
+                }
+                let r = r as f32;
+                let (d, o) = (self.direction[i], self.offset[i]);
+                *dest = PointXYZI::new(
+                    r.mul_add(d[0], o[0]),
+                    r.mul_add(d[1], o[1]),
+                    r.mul_add(d[2], o[2]),
+                    f32::from(source[i]),
+                );
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::packet::LidarProfile;
+    use super::*;
+
+    fn info(w: usize, h: usize) -> SensorInfo {
+        SensorInfo {
+            prod_line: "t".into(),
+            prod_sn: "1".into(),
+            firmware: "t".into(),
+            init_id: 0,
+            lidar_mode: format!("{w}x10"),
+            frame_rate_hz: 10.0,
+            profile: LidarProfile::Rng19Rfl8Sig16Nir16,
+            columns_per_frame: w,
+            columns_per_packet: 16,
+            pixels_per_column: h,
+            column_window: (0, w - 1),
+            pixel_shift_by_row: (0..h as i32).map(|r| r % 4 * 3).collect(),
+            beam_altitude_deg: (0..h).map(|r| 10.0 - r as f64).collect(),
+            beam_azimuth_deg: vec![0.0; h],
+            beam_to_lidar: nalgebra::Matrix4::identity(),
+            lidar_to_sensor: nalgebra::Matrix4::identity(),
+            udp_port_lidar: None,
+        }
+    }
+
+    #[test]
+    fn column_zero_looks_forward_and_columns_turn_clockwise() {
+        let info = info(512, 8);
+        let lut = XyzLut::new(&info);
+        let mut frame = Frame::new(512, 8, 512);
+        frame.valid.fill(true);
+        frame.range_mm.fill(10_000);
+        let mut cloud = vec![PointXYZI::default(); lut.points()];
+        lut.project(&frame, Intensity::Reflectivity, &mut cloud);
+        // Row 0 (altitude 10 deg), no shift: column 0 at +x, column 128 (a quarter
+        // turn later) at -y, as the sensor spins clockwise seen from above.
+        let p = cloud[0];
+        assert!(
+            (p.x - 10.0 * 10f32.to_radians().cos()).abs() < 1e-4,
+            "{p:?}"
+        );
+        assert!(p.y.abs() < 1e-4 && (p.z - 10.0 * 10f32.to_radians().sin()).abs() < 1e-4);
+        let q = cloud[128];
+        assert!(q.x.abs() < 1e-3 && q.y < -9.8, "{q:?}");
+    }
+
+    #[test]
+    fn destaggering_moves_each_row_by_its_shift_and_missing_is_nan() {
+        let info = info(512, 8);
+        let lut = XyzLut::new(&info);
+        let mut frame = Frame::new(512, 8, 512);
+        frame.valid.fill(true);
+        // Only staggered column 0 has returns.
+        for row in 0..8 {
+            frame.range_mm[row * 512] = 5_000;
+        }
+        let mut cloud = vec![PointXYZI::default(); lut.points()];
+        lut.project(&frame, Intensity::Reflectivity, &mut cloud);
+        for row in 0..8 {
+            let shift = row % 4 * 3;
+            for col in 0..512 {
+                let p = cloud[row * 512 + col];
+                assert_eq!(p.is_finite(), col == shift, "row {row} col {col}");
+            }
+        }
+    }
+}

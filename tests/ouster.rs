@@ -1,0 +1,190 @@
+//! The Ouster driver on real packets (ouster-sdk's test recordings under
+//! `$PYLONLOC_DATA/ouster/`), checked against the digests the vendor's own SDK tests
+//! assert. Skips with a message when the data folder is absent.
+
+use std::path::PathBuf;
+
+use md5::{Digest, Md5};
+use pylonloc_common::io::pcap::UdpPcap;
+use pylonloc_common::ouster::{Field, Frame, FrameAssembler, SensorInfo};
+use pylonloc_common::sim::scenario::data_dir;
+
+fn data(rel: &str) -> Option<PathBuf> {
+    let path = data_dir().join(rel);
+    if path.is_file() {
+        Some(path)
+    } else {
+        eprintln!(
+            "skipped: {} not found (set PYLONLOC_DATA to the shared data folder)",
+            path.display()
+        );
+        None
+    }
+}
+
+/// Every lidar datagram (port 7502) of a recording, in capture order.
+fn lidar_payloads(pcap: &PathBuf) -> Vec<Vec<u8>> {
+    let mut reader = UdpPcap::open(pcap).unwrap();
+    let mut out = Vec::new();
+    while let Some(d) = reader.next_datagram() {
+        let d = d.unwrap();
+        if d.dst.port() == 7502 {
+            out.push(d.payload);
+        }
+    }
+    out
+}
+
+fn frames(info: &SensorInfo, payloads: &[Vec<u8>]) -> Vec<Frame> {
+    let mut asm = FrameAssembler::new(info);
+    let mut frames = Vec::new();
+    for p in payloads {
+        asm.push(p, &mut |f| frames.push(f.clone())).unwrap();
+    }
+    asm.flush(&mut |f| frames.push(f.clone()));
+    frames
+}
+
+fn md5_hex(bytes: &[u8]) -> String {
+    Md5::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// A field image at the width ouster-sdk keeps it, little-endian, row-major.
+fn field_bytes(frame: &Frame, info: &SensorInfo, field: Field) -> Vec<u8> {
+    let width = info.profile.field_bytes(field).unwrap();
+    let values: Vec<u32> = match field {
+        Field::Range => frame.range_mm.clone(),
+        Field::Reflectivity => frame.reflectivity.iter().map(|v| u32::from(*v)).collect(),
+        Field::Signal => frame.signal.iter().map(|v| u32::from(*v)).collect(),
+        Field::NearIr => frame.near_ir.iter().map(|v| u32::from(*v)).collect(),
+    };
+    values
+        .iter()
+        .flat_map(|v| v.to_le_bytes()[..width].to_vec())
+        .collect()
+}
+
+#[test]
+fn os0_frame_matches_the_vendor_sdk_digests() {
+    let Some(pcap) = data("ouster/OS-0-128-U1_v2.3.0_1024x10.pcap") else {
+        return;
+    };
+    let info = SensorInfo::from_file(&pcap.with_extension("json")).unwrap();
+    let digest: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(data("ouster/OS-0-128-U1_v2.3.0_1024x10_digest.json").unwrap())
+            .unwrap(),
+    )
+    .unwrap();
+    let expected = &digest["scans"][0];
+
+    let payloads = lidar_payloads(&pcap);
+    assert_eq!(payloads.len(), 64);
+    let frames = frames(&info, &payloads);
+    assert_eq!(frames.len(), 1);
+    let frame = &frames[0];
+    assert!(
+        frame.is_complete(),
+        "{} columns missing",
+        frame.missing_columns()
+    );
+    assert_eq!(
+        frame.frame_id.to_string(),
+        expected["FRAME_ID"].as_str().unwrap()
+    );
+
+    let u64s = |v: &[u64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<_>>();
+    let status: Vec<u64> = frame.status.iter().map(|s| u64::from(*s)).collect();
+    let mids: Vec<u8> = frame
+        .measurement_id
+        .iter()
+        .flat_map(|m| m.to_le_bytes())
+        .collect();
+    let got = [
+        ("TIMESTAMP", md5_hex(&u64s(&frame.timestamp))),
+        ("STATUS", md5_hex(&u64s(&status))),
+        ("MEASUREMENT_ID", md5_hex(&mids)),
+        ("RANGE", md5_hex(&field_bytes(frame, &info, Field::Range))),
+        (
+            "REFLECTIVITY",
+            md5_hex(&field_bytes(frame, &info, Field::Reflectivity)),
+        ),
+        (
+            "NEAR_IR",
+            md5_hex(&field_bytes(frame, &info, Field::NearIr)),
+        ),
+    ];
+    for (name, md5) in got {
+        assert_eq!(md5, expected[name].as_str().unwrap(), "{name}");
+    }
+}
+
+#[test]
+fn os0_packets_match_the_vendor_sdk_packet_digests() {
+    let Some(pcap) = data("ouster/OS-0-128-U1_v2.3.0_1024x10.pcap") else {
+        return;
+    };
+    let info = SensorInfo::from_file(&pcap.with_extension("json")).unwrap();
+    let digest: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(data("ouster/OS-0-128-U1_v2.3.0_1024x10_digest.json").unwrap())
+            .unwrap(),
+    )
+    .unwrap();
+    let expected = &digest["packet_hash"];
+    let format = pylonloc_common::ouster::PacketFormat::for_sensor(&info);
+    let (cpp, ppc) = (info.columns_per_packet, info.pixels_per_column);
+    let mut hashes: std::collections::BTreeMap<&str, Md5> = Default::default();
+    for payload in lidar_payloads(&pcap) {
+        let packet = format.parse(&payload).unwrap();
+        let columns: Vec<_> = packet.columns().collect();
+        let mut put = |name, bytes: Vec<u8>| hashes.entry(name).or_default().update(bytes);
+        put(
+            "TIMESTAMP",
+            columns
+                .iter()
+                .flat_map(|c| c.timestamp().to_le_bytes())
+                .collect(),
+        );
+        put(
+            "MEASUREMENT_ID",
+            columns
+                .iter()
+                .flat_map(|c| c.measurement_id().to_le_bytes())
+                .collect(),
+        );
+        put(
+            "STATUS",
+            columns
+                .iter()
+                .flat_map(|c| c.status().to_le_bytes())
+                .collect(),
+        );
+        put(
+            "ENCODER_COUNT",
+            columns
+                .iter()
+                .flat_map(|c| c.encoder_count().to_le_bytes())
+                .collect(),
+        );
+        // Channel fields: a pixels x columns image per packet, at the SDK's width.
+        let pixels: Vec<Vec<_>> = columns.iter().map(|c| c.pixels().collect()).collect();
+        let image = |width: usize, get: &dyn Fn(&pylonloc_common::ouster::packet::Pixel) -> u32| {
+            let mut out = Vec::new();
+            for p in 0..ppc {
+                for c in 0..cpp {
+                    out.extend_from_slice(&get(&pixels[c][p]).to_le_bytes()[..width]);
+                }
+            }
+            out
+        };
+        put("RANGE", image(4, &|p| p.range_mm));
+        put("REFLECTIVITY", image(1, &|p| u32::from(p.reflectivity)));
+        put("NEAR_IR", image(2, &|p| u32::from(p.near_ir)));
+    }
+    for (name, md5) in hashes {
+        let got: String = md5.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        assert_eq!(got, expected[name].as_str().unwrap(), "{name}");
+    }
+}
