@@ -188,3 +188,107 @@ fn os0_packets_match_the_vendor_sdk_packet_digests() {
         assert_eq!(got, expected[name].as_str().unwrap(), "{name}");
     }
 }
+
+/// Frame k of the OS-1-128 recording in frame 0's coordinates, from the reference
+/// poses (KITTI: row-major 3x4 [R|t] per line, the first the identity).
+fn kitti_poses(path: &PathBuf) -> Vec<nalgebra::Matrix4<f64>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            let mut m = nalgebra::Matrix4::identity();
+            for r in 0..3 {
+                for c in 0..4 {
+                    m[(r, c)] = v[r * 4 + c];
+                }
+            }
+            m
+        })
+        .collect()
+}
+
+#[test]
+fn os1_frames_registered_with_6dof_icp_reproduce_the_reference_poses() {
+    use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion};
+    use pylonloc_common::msg::PointXYZI;
+    use pylonloc_common::ouster::{Intensity, XyzLut};
+    use pylonloc_common::perception::icp::{align, Dof, IcpParams, IcpTarget, Metric};
+    use pylonloc_common::perception::voxel::{voxel_downsample, VoxelParams};
+
+    let (Some(pcap), Some(poses)) = (
+        data("ouster/OS-1-128_v2.3.0_1024x10_lb_n3.pcap"),
+        data("ouster/OS-1-128_v2.3.0_1024x10_lb_n3_poses_kitti.txt"),
+    ) else {
+        return;
+    };
+    let info =
+        SensorInfo::from_file(&data("ouster/OS-1-128_v2.3.0_1024x10.json").unwrap()).unwrap();
+    let frames = frames(&info, &lidar_payloads(&pcap));
+    assert_eq!(frames.len(), 3);
+    assert!(frames.iter().all(Frame::is_complete));
+    let poses = kitti_poses(&poses);
+
+    let lut = XyzLut::new(&info);
+    let clouds: Vec<Vec<PointXYZI>> = frames
+        .iter()
+        .map(|f| {
+            let mut cloud = vec![PointXYZI::default(); lut.points()];
+            lut.project(f, Intensity::Reflectivity, &mut cloud);
+            // Returns closer than the sensor's minimum range are the vehicle itself.
+            let kept: Vec<_> = cloud
+                .into_iter()
+                .filter(|p| p.is_finite() && (p.x * p.x + p.y * p.y + p.z * p.z) > 1.0)
+                .collect();
+            voxel_downsample(
+                &kept,
+                &VoxelParams {
+                    leaf_m: 0.1,
+                    min_points: 1,
+                },
+            )
+        })
+        .collect();
+    let target = IcpTarget::new(&clouds[0], 10).unwrap();
+    for k in 1..3 {
+        let mut pose = Isometry3::identity();
+        // Coarse to fine, as odometry pipelines register consecutive scans.
+        for max_correspondence_m in [1.0, 0.3, 0.1] {
+            pose = align(
+                &clouds[k],
+                &target,
+                &pose,
+                &IcpParams {
+                    dof: Dof::Full,
+                    metric: Metric::PointToPlane,
+                    max_iterations: 50,
+                    max_correspondence_m,
+                    translation_epsilon_m: 1e-5,
+                    rotation_epsilon_rad: 1e-6,
+                },
+            )
+            .transform;
+        }
+        let want = poses[k];
+        let want_t = Translation3::new(want[(0, 3)], want[(1, 3)], want[(2, 3)]);
+        let want_r = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+            want.fixed_view::<3, 3>(0, 0).into_owned(),
+        ));
+        let error = Isometry3::from_parts(want_t, want_r).inverse() * pose;
+        let (dt, dr) = (
+            error.translation.vector.norm(),
+            error.rotation.angle().to_degrees(),
+        );
+        eprintln!(
+            "frame {k}: ICP t = {:.4?}, reference {:.4?}: error {:.4} m, {:.4} deg",
+            pose.translation.vector.as_slice(),
+            want_t.vector.as_slice(),
+            dt,
+            dr
+        );
+        assert!(
+            dt <= 0.02 && dr <= 0.2,
+            "frame {k}: {dt:.4} m, {dr:.4} deg off"
+        );
+    }
+}
