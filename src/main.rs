@@ -7,6 +7,7 @@ mod eval_cmd;
 mod gen_tower_cmd;
 mod launch_file;
 mod model_cmd;
+mod pcap_replay;
 mod perceive_cmd;
 mod preflight;
 mod report;
@@ -184,6 +185,25 @@ enum Cmd {
         #[arg(long, default_value = "scenarios/emi.toml")]
         scenario: PathBuf,
     },
+    /// Send a pcap's UDP payloads to HOST:PORT at their recorded timing (a sensor's
+    /// packets to the ouster stage), optionally dropping or swapping some on purpose.
+    PcapReplay {
+        file: PathBuf,
+        #[arg(long)]
+        to: String,
+        /// Speed-up over the recorded timing.
+        #[arg(long, default_value_t = 1.0)]
+        rate: f64,
+        /// Only datagrams recorded to this destination port (0: all).
+        #[arg(long, default_value_t = 7502)]
+        port: u16,
+        /// Indices (0-based, of the selected datagrams) not to send.
+        #[arg(long, value_delimiter = ',')]
+        drop: Vec<u64>,
+        /// Indices to send after their successor.
+        #[arg(long, value_delimiter = ',')]
+        swap: Vec<u64>,
+    },
     /// The receiving process of a bench hop (started by `pylonloc bench`).
     #[command(hide = true)]
     BenchPeer {
@@ -301,6 +321,27 @@ fn main() -> ExitCode {
             scenario,
         } => bench::run(bench::Settings::new(quick, launch, scenario), &out)
             .map(|()| ExitCode::SUCCESS),
+        Cmd::PcapReplay {
+            file,
+            to,
+            rate,
+            port,
+            drop,
+            swap,
+        } => pcap_replay::run(
+            &file,
+            &to,
+            rate,
+            port,
+            &pcap_replay::Faults {
+                drop: drop.into_iter().collect(),
+                swap: swap.into_iter().collect(),
+            },
+        )
+        .map(|m| {
+            println!("{m}");
+            ExitCode::SUCCESS
+        }),
         Cmd::BenchPeer {
             kind,
             address,

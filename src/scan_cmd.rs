@@ -24,15 +24,7 @@ pub fn scan(
     let mut points = vec![PointXYZI::default(); sim.lidar.points_per_scan()];
     sim.scan_into(k, &mut points);
     let pose = sim.sensor_pose(sim.scan_time(k));
-    let q = pose.rotation;
-    let viewpoint = Viewpoint {
-        translation: [
-            pose.translation.x as f64,
-            pose.translation.y as f64,
-            pose.translation.z as f64,
-        ],
-        rotation_wxyz: [q.w as f64, q.i as f64, q.j as f64, q.k as f64],
-    };
+    let viewpoint = Viewpoint::from_isometry(&pose);
     match out.extension().and_then(|e| e.to_str()) {
         Some("pcd") => {
             write_xyzi(out, &points, sim.lidar.width(), viewpoint).map_err(|e| e.to_string())?

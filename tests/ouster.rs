@@ -2,7 +2,10 @@
 //! `$PYLONLOC_DATA/ouster/`), checked against the digests the vendor's own SDK tests
 //! assert. Skips with a message when the data folder is absent.
 
-use std::path::PathBuf;
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use md5::{Digest, Md5};
 use pylonloc_common::io::pcap::UdpPcap;
@@ -23,7 +26,7 @@ fn data(rel: &str) -> Option<PathBuf> {
 }
 
 /// Every lidar datagram (port 7502) of a recording, in capture order.
-fn lidar_payloads(pcap: &PathBuf) -> Vec<Vec<u8>> {
+fn lidar_payloads(pcap: &Path) -> Vec<Vec<u8>> {
     let mut reader = UdpPcap::open(pcap).unwrap();
     let mut out = Vec::new();
     while let Some(d) = reader.next_datagram() {
@@ -134,7 +137,7 @@ fn os0_packets_match_the_vendor_sdk_packet_digests() {
     .unwrap();
     let expected = &digest["packet_hash"];
     let format = pylonloc_common::ouster::PacketFormat::for_sensor(&info);
-    let (cpp, ppc) = (info.columns_per_packet, info.pixels_per_column);
+    let ppc = info.pixels_per_column;
     let mut hashes: std::collections::BTreeMap<&str, Md5> = Default::default();
     for payload in lidar_payloads(&pcap) {
         let packet = format.parse(&payload).unwrap();
@@ -173,8 +176,8 @@ fn os0_packets_match_the_vendor_sdk_packet_digests() {
         let image = |width: usize, get: &dyn Fn(&pylonloc_common::ouster::packet::Pixel) -> u32| {
             let mut out = Vec::new();
             for p in 0..ppc {
-                for c in 0..cpp {
-                    out.extend_from_slice(&get(&pixels[c][p]).to_le_bytes()[..width]);
+                for column in &pixels {
+                    out.extend_from_slice(&get(&column[p]).to_le_bytes()[..width]);
                 }
             }
             out
@@ -191,7 +194,7 @@ fn os0_packets_match_the_vendor_sdk_packet_digests() {
 
 /// Frame k of the OS-1-128 recording in frame 0's coordinates, from the reference
 /// poses (KITTI: row-major 3x4 [R|t] per line, the first the identity).
-fn kitti_poses(path: &PathBuf) -> Vec<nalgebra::Matrix4<f64>> {
+fn kitti_poses(path: &Path) -> Vec<nalgebra::Matrix4<f64>> {
     std::fs::read_to_string(path)
         .unwrap()
         .lines()
@@ -290,5 +293,192 @@ fn os1_frames_registered_with_6dof_icp_reproduce_the_reference_poses() {
             dt <= 0.02 && dr <= 0.2,
             "frame {k}: {dt:.4} m, {dr:.4} deg off"
         );
+    }
+}
+
+/// The organised clouds a frame stream gives, projected by the library directly.
+fn clouds(info: &SensorInfo, payloads: &[Vec<u8>]) -> Vec<Vec<pylonloc_common::msg::PointXYZI>> {
+    use pylonloc_common::ouster::{Intensity, XyzLut};
+    let lut = XyzLut::new(info);
+    frames(info, payloads)
+        .iter()
+        .map(|f| {
+            let mut cloud = vec![pylonloc_common::msg::PointXYZI::default(); lut.points()];
+            lut.project(f, Intensity::Reflectivity, &mut cloud);
+            cloud
+        })
+        .collect()
+}
+
+/// The clouds the sink wrote, in seq order.
+fn dumped(dir: &Path) -> Vec<(u64, Vec<[f32; 3]>)> {
+    let mut out: Vec<(u64, Vec<[f32; 3]>)> = std::fs::read_dir(dir)
+        .map(|entries| {
+            entries
+                .filter_map(|e| {
+                    let path = e.ok()?.path();
+                    let seq = path.file_stem()?.to_str()?.parse().ok()?;
+                    Some((seq, pylonloc_common::io::pcd::read_xyz(&path).unwrap()))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    out.sort_by_key(|c| c.0);
+    out
+}
+
+/// Same point, NaN equal to NaN.
+fn same(a: &[f32; 3], b: &pylonloc_common::msg::PointXYZI) -> bool {
+    let eq = |x: f32, y: f32| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan());
+    eq(a[0], b.x) && eq(a[1], b.y) && eq(a[2], b.z)
+}
+
+fn ouster_launch(params: &str) -> String {
+    format!(
+        r#"
+[pipeline]
+namespace = "uav1"
+stop_timeout_ms = 3000
+
+[topics]
+scan = "cloud"
+
+[stages.ouster]
+executable = "ouster"
+outputs = {{ scan = "scan" }}
+ends_run = true
+[stages.ouster.params]
+{params}
+
+[stages.sink]
+executable = "sink"
+inputs = {{ in = "scan" }}
+[stages.sink.params]
+seq_log = "{{dir}}/seq.log"
+dump_dir = "{{dir}}/clouds"
+"#
+    )
+}
+
+/// The three-frame OS-1-128 recording and its metadata.
+fn os1_recording() -> Option<(PathBuf, PathBuf)> {
+    Some((
+        data("ouster/OS-1-128_v2.3.0_1024x10_lb_n3.pcap")?,
+        data("ouster/OS-1-128_v2.3.0_1024x10.json")?,
+    ))
+}
+
+#[test]
+fn ouster_stage_publishes_a_recording_as_the_library_decodes_it() {
+    let Some((pcap, meta)) = os1_recording() else {
+        return;
+    };
+    support::build_stage_binaries();
+    let toml = ouster_launch(&format!(
+        "metadata = \"{}\"\npcap = \"{}\"\nclock = \"sensor\"",
+        meta.display(),
+        pcap.display()
+    ));
+    let mut p = support::Pipeline::spawn("ouster_pcap", &toml, &[]);
+    assert!(p.wait_exit(Duration::from_secs(60)).success());
+    let info = SensorInfo::from_file(&meta).unwrap();
+    let want = clouds(&info, &lidar_payloads(&pcap));
+    let got = dumped(&p.path("clouds"));
+    assert_eq!(got.len(), 3, "clouds published");
+    let seqs: Vec<u64> = got.iter().map(|c| c.0).collect();
+    support::assert_contiguous(&seqs);
+    for ((_, g), w) in got.iter().zip(&want) {
+        assert_eq!(g.len(), 1024 * 128);
+        let differ = g.iter().zip(w).filter(|(a, b)| !same(a, b)).count();
+        assert_eq!(
+            differ, 0,
+            "points that differ from the library's projection"
+        );
+    }
+}
+
+#[test]
+fn udp_loopback_with_packets_dropped_and_reordered_loses_only_the_dropped_columns() {
+    let Some((pcap, meta)) = os1_recording() else {
+        return;
+    };
+    support::build_stage_binaries();
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let toml = ouster_launch(&format!(
+        "metadata = \"{}\"\nbind = \"127.0.0.1:{port}\"",
+        meta.display()
+    ));
+    let mut p = support::Pipeline::spawn("ouster_udp", &toml, &[]);
+    // The sink counts as running only once it has a cloud: wait for the listener.
+    p.wait_for("the ouster stage listening", Duration::from_secs(30), |s| {
+        support::Pipeline::stage(s, "ouster")["state"] == "running"
+    });
+    // Packet 10 of frame 0 and packet 36 of frame 1 lost; two pairs swapped.
+    let (drop, swap) = ([10usize, 64 + 36], [20usize, 64 + 50]);
+    let replay = std::process::Command::new(support::PYLONLOC)
+        .args([
+            "pcap-replay",
+            pcap.to_str().unwrap(),
+            "--to",
+            &format!("127.0.0.1:{port}"),
+        ])
+        .args(["--drop", &format!("{},{}", drop[0], drop[1])])
+        .args(["--swap", &format!("{},{}", swap[0], swap[1])])
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let summary = String::from_utf8_lossy(&replay.stdout);
+    assert!(summary.contains("sent 190 datagrams"), "{summary}");
+    p.wait_for("three clouds", Duration::from_secs(20), |_| {
+        dumped(&p.path("clouds")).len() >= 3
+    });
+    p.stop();
+
+    let info = SensorInfo::from_file(&meta).unwrap();
+    let all = lidar_payloads(&pcap);
+    let full = clouds(&info, &all);
+    let kept: Vec<Vec<u8>> = all
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !drop.contains(i))
+        .map(|(_, p)| p.clone())
+        .collect();
+    let want = clouds(&info, &kept);
+    let got = dumped(&p.path("clouds"));
+    assert_eq!(got.len(), 3);
+    for (k, ((_, g), w)) in got.iter().zip(&want).enumerate() {
+        let differ = g.iter().zip(w).filter(|(a, b)| !same(a, b)).count();
+        assert_eq!(
+            differ, 0,
+            "frame {k}: points that differ from the decode without the dropped packets"
+        );
+        // What is lost is exactly the dropped packets' 16 columns x 128 beams.
+        let lost = w
+            .iter()
+            .zip(&full[k])
+            .filter(|(a, b)| a.is_finite() != b.is_finite())
+            .count();
+        let lost_returns = full[k]
+            .iter()
+            .zip(w)
+            .filter(|(f, w)| f.is_finite() && !w.is_finite())
+            .count();
+        assert_eq!(lost, lost_returns, "frame {k}: only returns can be lost");
+        if k < 2 {
+            assert!(
+                lost > 0 && lost <= 16 * 128,
+                "frame {k}: {lost} points lost"
+            );
+        } else {
+            assert_eq!(lost, 0, "frame 2 was sent whole");
+        }
     }
 }

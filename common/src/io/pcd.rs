@@ -78,6 +78,25 @@ pub struct Viewpoint {
 }
 
 impl Viewpoint {
+    pub fn from_isometry<T>(iso: &nalgebra::Isometry3<T>) -> Self
+    where
+        T: nalgebra::RealField + Copy + Into<f64>,
+    {
+        let (t, q) = (iso.translation.vector, iso.rotation);
+        Self {
+            translation: [t.x.into(), t.y.into(), t.z.into()],
+            rotation_wxyz: [q.w.into(), q.i.into(), q.j.into(), q.k.into()],
+        }
+    }
+
+    /// A message header's sensor pose.
+    pub fn from_pose(pose: &crate::msg::Pose) -> Self {
+        Self::from_isometry(&nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(pose.x, pose.y, pose.z),
+            nalgebra::UnitQuaternion::from_euler_angles(pose.roll, pose.pitch, pose.yaw),
+        ))
+    }
+
     /// The sensor pose this viewpoint stores, as a transform (sensor -> world).
     pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
         let [w, x, y, z] = self.rotation_wxyz;

@@ -115,6 +115,16 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         .map(|(i, l)| waitset.attach_deadline(l, stage.deadline(i).unwrap_or(env.deadline)))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| RuntimeError::ipc("attach input", e))?;
+    let device = stage
+        .device()
+        .map(|fd| FileDescriptor::non_owning_new(fd).map(Device).ok_or(fd))
+        .transpose()
+        .map_err(|fd| RuntimeError::ipc("device", format!("descriptor {fd} is not open")))?;
+    let device_guard = device
+        .as_ref()
+        .map(|d| waitset.attach_notification(d))
+        .transpose()
+        .map_err(|e| RuntimeError::ipc("attach device", e))?;
     let stats_guard = waitset
         .attach_interval(STATS_PERIOD)
         .map_err(|e| RuntimeError::ipc("attach interval", e))?;
@@ -138,6 +148,10 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         env.outputs
     );
 
+    if device_guard.is_some() {
+        // A device source is ready once it listens; its sensor may not be sending yet.
+        state.mark_ready();
+    }
     let period = stage.period();
     let mut clock = period.map(|p| SourceClock::new(env.epoch_ns, p));
     loop {
@@ -154,6 +168,9 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
                     } else if id.has_missed_deadline(guard) {
                         state.missed_deadline(&mut stage, i, &node);
                     }
+                }
+                if device_guard.as_ref().is_some_and(|g| id.has_event_from(g)) {
+                    state.readable(&mut stage);
                 }
                 if id.has_event_from(&stats_guard) {
                     state.publish_stats(&stats_port, false);
@@ -215,6 +232,18 @@ fn with_cleanup<T>(
         }
     }
 }
+
+/// A stage's device descriptor in the form the WaitSet multiplexes.
+#[derive(Debug)]
+struct Device(FileDescriptor);
+
+impl FileDescriptorBased for Device {
+    fn file_descriptor(&self) -> &FileDescriptor {
+        &self.0
+    }
+}
+
+impl SynchronousMultiplexing for Device {}
 
 /// The clock of a source: period k starts at epoch + k * period.
 struct SourceClock {
@@ -410,6 +439,26 @@ impl LoopState<'_> {
         self.finish(result, published, tick.seq, received_ns, monotonic_ns());
     }
 
+    fn mark_ready(&mut self) {
+        if !self.ready {
+            self.ready = true;
+            let mut stdout = std::io::stdout().lock();
+            let _ = writeln!(stdout, "{READY_MARKER}");
+            let _ = stdout.flush();
+        }
+    }
+
+    fn readable<S: Stage>(&mut self, stage: &mut S) {
+        let received_ns = monotonic_ns();
+        let mut out = self.outputs(Header::default(), received_ns, S::OUTPUTS);
+        let result = stage.on_readable(&mut out);
+        let (published, seq) = (out.published, out.header.seq);
+        self.finished |= out.finished;
+        if published > 0 || result.is_err() {
+            self.finish(result, published, seq, received_ns, monotonic_ns());
+        }
+    }
+
     fn finish(
         &mut self,
         result: Result<(), StageError>,
@@ -424,14 +473,7 @@ impl LoopState<'_> {
             .process
             .record_ns(done_ns.saturating_sub(received_ns));
         match result {
-            Ok(()) => {
-                if !self.ready {
-                    self.ready = true;
-                    let mut stdout = std::io::stdout().lock();
-                    let _ = writeln!(stdout, "{READY_MARKER}");
-                    let _ = stdout.flush();
-                }
-            }
+            Ok(()) => self.mark_ready(),
             Err(e) => {
                 self.stats.errors += 1;
                 tracing::error!("stage `{}`, seq {seq}: {e}", self.env.name);

@@ -47,6 +47,20 @@ pub trait Stage: Sized {
         Ok(())
     }
 
+    /// Sources fed by a device (a UDP socket, a serial line): a descriptor the
+    /// runtime waits on beside its inputs, calling `on_readable` whenever it has data,
+    /// so the stage needs no polling clock. It must stay open while the stage lives.
+    fn device(&self) -> Option<std::os::fd::RawFd> {
+        None
+    }
+
+    /// The device is readable; read what is there without blocking. The stage sets
+    /// the header (`seq`, `stamp_ns`) of what it publishes.
+    fn on_readable(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let _ = out;
+        Ok(())
+    }
+
     /// An input stayed silent for longer than its deadline (a lockstep source uses
     /// this as its timeout).
     fn on_idle(&mut self, port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {

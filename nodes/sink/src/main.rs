@@ -1,11 +1,14 @@
 //! Consumes clouds. With `seq_log` set it appends one line per cloud
-//! (`seq points latency_us`), so tests can check exactly what arrived.
+//! (`seq points latency_us`), so tests can check exactly what arrived; with
+//! `dump_dir` it also writes every cloud there as `<seq>.pcd` (binary, organised).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use pylonloc_common::clock::monotonic_ns;
+use pylonloc_common::io::pcd::{write_xyzi, Viewpoint};
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError};
 
@@ -13,10 +16,12 @@ use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageE
 #[serde(default, deny_unknown_fields)]
 struct Params {
     seq_log: String,
+    dump_dir: String,
 }
 
 struct Sink {
     log: Option<BufWriter<File>>,
+    dump_dir: Option<PathBuf>,
 }
 
 impl Stage for Sink {
@@ -31,7 +36,11 @@ impl Stage for Sink {
                 File::options().create(true).append(true).open(path)?,
             )),
         };
-        Ok(Self { log })
+        let dump_dir = (!params.dump_dir.is_empty()).then(|| PathBuf::from(&params.dump_dir));
+        if let Some(dir) = &dump_dir {
+            std::fs::create_dir_all(dir)?;
+        }
+        Ok(Self { log, dump_dir })
     }
 
     fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
@@ -39,6 +48,22 @@ impl Stage for Sink {
             .payload
             .as_cloud()
             .ok_or_else(|| StageError::BadInput("expected a cloud".into()))?;
+        if let Some(dir) = &self.dump_dir {
+            let width = match input.header.layout.width as usize {
+                w if w > 0 && points.len().is_multiple_of(w) => w,
+                _ => points.len().max(1),
+            };
+            // Written aside and renamed, so a reader never sees half a cloud.
+            let part = dir.join(format!("{}.pcd.part", input.header.seq));
+            write_xyzi(
+                &part,
+                points,
+                width,
+                Viewpoint::from_pose(&input.header.pose),
+            )
+            .map_err(|e| StageError::BadInput(e.to_string()))?;
+            std::fs::rename(&part, part.with_extension(""))?;
+        }
         if let Some(log) = self.log.as_mut() {
             let latency_us = input
                 .header

@@ -1,0 +1,314 @@
+//! An Ouster OS lidar as a source: lidar packets from UDP (or from a pcap file,
+//! paced as recorded) are assembled into frames, projected, and published zero-copy
+//! as an organised, destaggered cloud (rows = beams, NaN where there is no return).
+
+mod pcap_feed;
+
+use std::net::UdpSocket;
+use std::os::fd::{AsRawFd, RawFd};
+use std::os::unix::net::UnixDatagram;
+use std::path::Path;
+use std::process::ExitCode;
+
+use pylonloc_common::clock::{monotonic_ns, realtime_ns};
+use pylonloc_common::msg::{CloudLayout, FrameId, MsgKind};
+use pylonloc_common::ouster::{Frame, FrameAssembler, Intensity, SensorInfo, XyzLut};
+use pylonloc_common::runtime::{run_main, Outputs, PortSpec, Stage, StageError};
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Clock {
+    /// Stamp frames with the host's clock at reception (a sensor without PTP counts
+    /// from its own boot).
+    #[default]
+    Host,
+    /// The sensor's column timestamps (PTP-synchronised sensors, recordings).
+    Sensor,
+}
+
+#[derive(Debug, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct Params {
+    /// The sensor's metadata JSON (as the sensor or ouster-sdk wrote it).
+    metadata: String,
+    /// Where to receive lidar packets; port 0 takes the metadata's `udp_port_lidar`.
+    bind: String,
+    /// Read this pcap instead of the network, paced as recorded.
+    pcap: String,
+    /// Replay speed of a pcap (2 = twice as fast as recorded).
+    rate: f64,
+    /// The lidar packets' destination port in the pcap; 0 takes the metadata's.
+    pcap_port: u16,
+    frame_id: String,
+    intensity: Intensity,
+    /// Publish frames that lack columns (NaN there) instead of dropping them.
+    publish_incomplete: bool,
+    clock: Clock,
+    /// Kernel receive buffer: a 2048x10 sensor sends 12.7 MB/s.
+    recv_buffer_bytes: usize,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            metadata: String::new(),
+            bind: "0.0.0.0:0".into(),
+            pcap: String::new(),
+            rate: 1.0,
+            pcap_port: 0,
+            frame_id: "os_sensor".into(),
+            intensity: Intensity::Reflectivity,
+            publish_incomplete: true,
+            clock: Clock::Host,
+            recv_buffer_bytes: 8 << 20,
+        }
+    }
+}
+
+enum Source {
+    Udp(UdpSocket),
+    /// The pcap feeder thread's datagrams; an empty one marks the end.
+    Pcap(UnixDatagram),
+}
+
+struct Ouster {
+    source: Source,
+    assembler: FrameAssembler,
+    publisher: Publisher,
+    buf: Vec<u8>,
+    logged_bad_packet: bool,
+}
+
+/// Turns finished frames into clouds.
+struct Publisher {
+    params: Params,
+    info: SensorInfo,
+    lut: XyzLut,
+    /// seq of the first frame and its frame id, per sensor run (init id).
+    seq_base: Option<(u64, u16, u32)>,
+    last_seq: Option<u64>,
+    dropped_incomplete: u64,
+}
+
+impl Stage for Ouster {
+    type Params = Params;
+    const INPUTS: &'static [PortSpec] = &[];
+    const OUTPUTS: &'static [PortSpec] = &[PortSpec::new("scan", MsgKind::Cloud)];
+
+    fn new(params: Params) -> Result<Self, StageError> {
+        let invalid = |key, reason: String| StageError::InvalidParam { key, reason };
+        if params.metadata.is_empty() {
+            return Err(invalid(
+                "metadata",
+                "the sensor's metadata JSON is required".into(),
+            ));
+        }
+        let info = SensorInfo::from_file(Path::new(&params.metadata))
+            .map_err(|e| invalid("metadata", e.to_string()))?;
+        if !(params.rate > 0.0 && params.rate.is_finite()) {
+            return Err(invalid(
+                "rate",
+                format!("{} is not a positive speed-up", params.rate),
+            ));
+        }
+        let source = if params.pcap.is_empty() {
+            let mut addr: std::net::SocketAddr = params
+                .bind
+                .parse()
+                .map_err(|e| invalid("bind", format!("`{}`: {e}", params.bind)))?;
+            if addr.port() == 0 {
+                addr.set_port(info.udp_port_lidar.unwrap_or(7502));
+            }
+            let socket =
+                UdpSocket::bind(addr).map_err(|e| invalid("bind", format!("{addr}: {e}")))?;
+            socket.set_nonblocking(true)?;
+            set_recv_buffer(socket.as_raw_fd(), params.recv_buffer_bytes);
+            tracing::info!(
+                "{} {} ({}, {} {}x{}) on udp {addr}",
+                info.prod_line,
+                info.prod_sn,
+                info.firmware,
+                info.profile,
+                info.columns_per_frame,
+                info.pixels_per_column
+            );
+            Source::Udp(socket)
+        } else {
+            let port = match params.pcap_port {
+                0 => info.udp_port_lidar.unwrap_or(7502),
+                p => p,
+            };
+            let reader = pcap_feed::start(Path::new(&params.pcap), port, params.rate)
+                .map_err(|e| invalid("pcap", e.to_string()))?;
+            Source::Pcap(reader)
+        };
+        Ok(Self {
+            assembler: FrameAssembler::new(&info),
+            source,
+            buf: vec![0; 65_536],
+            logged_bad_packet: false,
+            publisher: Publisher {
+                lut: XyzLut::new(&info),
+                info,
+                params,
+                seq_base: None,
+                last_seq: None,
+                dropped_incomplete: 0,
+            },
+        })
+    }
+
+    fn device(&self) -> Option<RawFd> {
+        Some(match &self.source {
+            Source::Udp(s) => s.as_raw_fd(),
+            Source::Pcap(s) => s.as_raw_fd(),
+        })
+    }
+
+    fn on_readable(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        // Bounded, so statistics and shutdown are served between bursts.
+        for _ in 0..1024 {
+            let received = match &self.source {
+                Source::Udp(s) => s.recv(&mut self.buf),
+                Source::Pcap(s) => s.recv(&mut self.buf),
+            };
+            let len = match received {
+                Ok(len) => len,
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(()),
+                Err(e) => return Err(e.into()),
+            };
+            if len == 0 && matches!(self.source, Source::Pcap(_)) {
+                let mut result = Ok(());
+                let publisher = &mut self.publisher;
+                self.assembler.flush(&mut |frame| {
+                    if let Err(e) = publisher.publish(frame, out) {
+                        result = Err(e);
+                    }
+                });
+                out.finish();
+                return result;
+            }
+            self.packet(len, out)?;
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) {
+        tracing::info!(
+            "ouster: {:?}; incomplete frames not published: {}",
+            self.assembler.stats,
+            self.publisher.dropped_incomplete
+        );
+    }
+}
+
+impl Ouster {
+    fn packet(&mut self, len: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let mut result = Ok(());
+        let Self {
+            assembler,
+            publisher,
+            buf,
+            ..
+        } = self;
+        let pushed = assembler.push(&buf[..len], &mut |frame| {
+            if let Err(e) = publisher.publish(frame, out) {
+                result = Err(e);
+            }
+        });
+        if let Err(e) = pushed {
+            if !std::mem::replace(&mut self.logged_bad_packet, true) {
+                tracing::warn!(
+                    "ouster: dropping packets that do not match the metadata ({}): {e}; counted from now on",
+                    self.publisher.params.metadata
+                );
+            }
+        }
+        result
+    }
+}
+
+impl Publisher {
+    fn publish(&mut self, frame: &Frame, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if !frame.is_complete() && !self.params.publish_incomplete {
+            self.dropped_incomplete += 1;
+            return Ok(());
+        }
+        let Some((first_ts, last_ts)) = frame.time_span_ns() else {
+            return Ok(());
+        };
+        let period = self.info.frame_period_ns();
+        let seq = self.seq(frame, out.epoch_ns(), period);
+        let stamp_ns = match self.params.clock {
+            Clock::Sensor => first_ts,
+            Clock::Host => realtime_ns().saturating_sub(last_ts - first_ts),
+        };
+        let header = out.header_mut();
+        header.seq = seq;
+        header.stamp_ns = stamp_ns;
+        header.frame_id = FrameId::new(&self.params.frame_id);
+        header.layout = CloudLayout {
+            width: self.info.columns_per_frame as u32,
+            height: self.info.pixels_per_column as u32,
+            sweep_ns: period,
+        };
+        let (lut, intensity) = (&self.lut, self.params.intensity);
+        let started = monotonic_ns();
+        out.send_cloud_with(0, lut.points(), |cloud| {
+            lut.project(frame, intensity, cloud)
+        })?;
+        tracing::trace!(
+            "frame {} projected in {} us",
+            frame.frame_id,
+            (monotonic_ns() - started) / 1000
+        );
+        Ok(())
+    }
+
+    /// Scan index: from the pipeline clock at the first frame of a sensor run, then
+    /// by frame id, so frames the network lost are gaps downstream.
+    fn seq(&mut self, frame: &Frame, epoch_ns: u64, period_ns: u64) -> u64 {
+        let (base_seq, base_id, _) = match self.seq_base {
+            Some(base) if base.2 == frame.init_id => base,
+            _ => {
+                let from_clock = realtime_ns().saturating_sub(epoch_ns) / period_ns;
+                let seq = self.last_seq.map_or(from_clock, |l| from_clock.max(l + 1));
+                let base = (seq, frame.frame_id, frame.init_id);
+                self.seq_base = Some(base);
+                base
+            }
+        };
+        let seq = base_seq + u64::from(frame.frame_id.wrapping_sub(base_id));
+        // A 16-bit frame id wraps after 109 min at 10 Hz: continue, never go back.
+        let seq = match self.last_seq {
+            Some(last) if seq <= last => {
+                self.seq_base = Some((last + 1, frame.frame_id, frame.init_id));
+                last + 1
+            }
+            _ => seq,
+        };
+        self.last_seq = Some(seq);
+        seq
+    }
+}
+
+fn set_recv_buffer(fd: RawFd, bytes: usize) {
+    let value = bytes.min(i32::MAX as usize) as libc::c_int;
+    // SAFETY: fd is an open socket; value outlives the call.
+    let rc = unsafe {
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUF,
+            (&value as *const libc::c_int).cast(),
+            core::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if rc != 0 {
+        tracing::warn!("SO_RCVBUF {bytes}: {}", std::io::Error::last_os_error());
+    }
+}
+
+fn main() -> ExitCode {
+    run_main::<Ouster>("ouster")
+}
