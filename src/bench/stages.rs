@@ -1,4 +1,4 @@
-//! Processing time of the perception stages per scan, on simulated OS0-128 scans
+//! Processing time of the ouster driver per frame and of the perception stages per scan, on simulated OS0-128 scans
 //! thinned to each point count (or consecutive scans merged, beyond one scan), one
 //! thread (the library calls the stage processes
 //! make). The fuse stage's cost does not depend on the cloud; it comes from the
@@ -6,7 +6,10 @@
 
 use std::collections::BTreeMap;
 
-use pylonloc_common::perception::timing::{simulated_scans, thinned, time_stages};
+use pylonloc_common::ouster::encode::{frame_packets, plain_sensor};
+use pylonloc_common::ouster::timing::time_frames;
+use pylonloc_common::ouster::LidarProfile;
+use pylonloc_common::perception::timing::{simulated_scans, thinned, time_stages, TimedScan};
 use pylonloc_common::perception::tower_map::TowerMap;
 
 use super::{Quantiles, Settings};
@@ -72,5 +75,49 @@ pub fn run(settings: &Settings) -> Result<(Stages, usize), String> {
             });
         }
     }
+    stages.insert("ouster".into(), ouster(&base)?);
     Ok((stages, native))
+}
+
+/// The ouster stage's work per frame: each packet copied into a receive buffer and
+/// assembled (single return, the firmware's default profile, 16 columns per packet),
+/// then the frame projected into an organised cloud, at 512, 1024 and 2048 columns
+/// of 128 beams. The ranges are a simulated scan's, so returns and gaps fall where a
+/// sensor's would.
+fn ouster(scans: &[TimedScan]) -> Result<Vec<StageRow>, String> {
+    let beams = 128;
+    let scan = scans.first().ok_or("no simulated scan")?;
+    let native = scan.points.len() / beams;
+    let mut rows = Vec::new();
+    for columns in [512, 1024, 2048] {
+        let info = plain_sensor(LidarProfile::Rng19Rfl8Sig16Nir16, columns, beams);
+        let step = (native / columns).max(1);
+        let ranges: Vec<u32> = (0..beams * columns)
+            .map(|i| {
+                let p = scan.points[(i / columns) * native + (i % columns) * step];
+                let r = (p.x * p.x + p.y * p.y + p.z * p.z).sqrt();
+                if r.is_finite() {
+                    (r * 1000.0) as u32
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let packets = frame_packets(&info, 0, 0, &ranges);
+        let t = time_frames(&info, &packets, scans.len().max(2) * 5, &allocations)?;
+        let ms = t.assemble_ms.iter().zip(&t.project_ms).map(|(a, p)| a + p);
+        let q = Quantiles::of(ms);
+        rows.push(StageRow {
+            points: columns * beams,
+            scans: q.n,
+            p50_ms: q.p50,
+            p99_ms: q.p99,
+            allocs_per_scan: Some(
+                Quantiles::of(t.allocations.iter().map(|a| *a as f64))
+                    .p50
+                    .round() as u64,
+            ),
+        });
+    }
+    Ok(rows)
 }

@@ -3,8 +3,11 @@
 //! columns of two frames mix: a frame is handed out once, either complete or marked
 //! with the columns it lacks (zero there, as ouster-sdk leaves them).
 
-use super::packet::{PacketError, PacketFormat};
+use super::packet::{decode_pixel, Field, LidarProfile, PacketError, PacketFormat, Pixel};
 use super::SensorInfo;
+
+/// The most columns one packet may carry (sensors send 16).
+pub const MAX_COLUMNS_PER_PACKET: usize = 64;
 
 /// Packets of a frame already handed out may still arrive this many frames later;
 /// a larger step back in the frame id is a restart of the counter, not a late packet.
@@ -143,12 +146,23 @@ pub struct FrameAssembler {
     active: bool,
     highest_column: Option<u16>,
     last_done: Option<(u32, u16)>,
+    /// Whether reflectivity, signal and near-IR are decoded (range always is).
+    fields: [bool; 3],
     pub stats: AssemblyStats,
 }
 
 impl FrameAssembler {
+    /// Decodes every field.
     pub fn new(info: &SensorInfo) -> Self {
+        Self::with_fields(info, &[Field::Reflectivity, Field::Signal, Field::NearIr])
+    }
+
+    /// Decodes the range and `fields` only (the others stay zero): a driver that
+    /// publishes one intensity saves half the work.
+    pub fn with_fields(info: &SensorInfo, fields: &[Field]) -> Self {
         Self {
+            fields: [Field::Reflectivity, Field::Signal, Field::NearIr]
+                .map(|f| fields.contains(&f)),
             format: PacketFormat::for_sensor(info),
             frame: Frame::new(
                 info.columns_per_frame,
@@ -226,6 +240,10 @@ impl FrameAssembler {
         let packet = self.format.parse(buf)?;
         let (width, frame) = (self.frame.width, &mut self.frame);
         let mut out_of_order = false;
+        // Headers first; then the pixels row by row across the packet's columns, so
+        // each row of the images is written in one run (the SDK's blocked copy).
+        let mut accepted = [(&[][..], 0usize); MAX_COLUMNS_PER_PACKET];
+        let mut n = 0;
         for column in packet.columns() {
             let m = column.measurement_id();
             let c = m as usize;
@@ -250,13 +268,23 @@ impl FrameAssembler {
             if !frame.valid[c] {
                 self.stats.invalid_columns += 1;
             }
-            for (row, px) in column.pixels().enumerate() {
-                let i = row * width + c;
-                frame.range_mm[i] = px.range_mm;
-                frame.reflectivity[i] = px.reflectivity;
-                frame.signal[i] = px.signal;
-                frame.near_ir[i] = px.near_ir;
-            }
+            accepted[n] = (column.pixel_data(), c);
+            n += 1;
+        }
+        let (columns, fields) = (&accepted[..n], self.fields);
+        match self.format.profile {
+            LidarProfile::Legacy => fill(frame, columns, fields, |b| {
+                decode_pixel(LidarProfile::Legacy, b)
+            }),
+            LidarProfile::Rng19Rfl8Sig16Nir16 => fill(frame, columns, fields, |b| {
+                decode_pixel(LidarProfile::Rng19Rfl8Sig16Nir16, b)
+            }),
+            LidarProfile::Rng19Rfl8Sig16Nir16Dual => fill(frame, columns, fields, |b| {
+                decode_pixel(LidarProfile::Rng19Rfl8Sig16Nir16Dual, b)
+            }),
+            LidarProfile::Rng15Rfl8Nir8 => fill(frame, columns, fields, |b| {
+                decode_pixel(LidarProfile::Rng15Rfl8Nir8, b)
+            }),
         }
         if out_of_order {
             self.stats.out_of_order_packets += 1;
@@ -284,6 +312,40 @@ impl FrameAssembler {
         }
         self.last_done = Some((self.frame.init_id, self.frame.frame_id));
         emit(&self.frame);
+    }
+}
+
+/// Writes the pixels of `columns` (raw pixel data, frame column) into the images.
+/// `decode` is one profile's, so the profile is resolved once per packet.
+#[inline(always)]
+fn fill(
+    frame: &mut Frame,
+    columns: &[(&[u8], usize)],
+    [reflectivity, signal, near_ir]: [bool; 3],
+    decode: impl Fn(&[u8]) -> Pixel,
+) {
+    let w = frame.width;
+    let Some(first) = columns.first() else {
+        return;
+    };
+    let pixel_bytes = first.0.len() / frame.height;
+    for row in 0..frame.height {
+        let at = row * pixel_bytes;
+        let base = row * w;
+        for &(data, c) in columns {
+            let px = decode(&data[at..at + pixel_bytes]);
+            let i = base + c;
+            frame.range_mm[i] = px.range_mm;
+            if reflectivity {
+                frame.reflectivity[i] = px.reflectivity;
+            }
+            if signal {
+                frame.signal[i] = px.signal;
+            }
+            if near_ir {
+                frame.near_ir[i] = px.near_ir;
+            }
+        }
     }
 }
 

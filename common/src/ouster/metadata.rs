@@ -104,10 +104,14 @@ impl SensorInfo {
         if !(1..=256).contains(&h) {
             return Err(format!("pixels_per_column: {h} is not in 1..=256"));
         }
-        if self.columns_per_packet == 0 || !w.is_multiple_of(self.columns_per_packet) {
+        if self.columns_per_packet == 0
+            || self.columns_per_packet > super::frame::MAX_COLUMNS_PER_PACKET
+            || !w.is_multiple_of(self.columns_per_packet)
+        {
             return Err(format!(
-                "columns_per_packet: {} does not divide columns_per_frame {w}",
-                self.columns_per_packet
+                "columns_per_packet: {} is not a divisor of columns_per_frame {w} in 1..={}",
+                self.columns_per_packet,
+                super::frame::MAX_COLUMNS_PER_PACKET
             ));
         }
         for (name, len) in [

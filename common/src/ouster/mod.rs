@@ -2,9 +2,11 @@
 //! projection to points. Plain functions and data; the `ouster` stage wires them to a
 //! socket or a pcap file.
 
+pub mod encode;
 pub mod frame;
 pub mod metadata;
 pub mod packet;
+pub mod timing;
 pub mod xyz;
 
 pub use frame::{AssemblyStats, Frame, FrameAssembler};

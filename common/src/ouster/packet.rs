@@ -281,6 +281,11 @@ impl<'a> Column<'a> {
         le_u16(self.header, 10)
     }
 
+    /// The column's raw pixel blocks, `profile.pixel_bytes()` each, beam 0 first.
+    pub fn pixel_data(&self) -> &'a [u8] {
+        self.pixels
+    }
+
     /// Decodes every pixel of the column in order (beam 0 first).
     pub fn pixels(&self) -> impl Iterator<Item = Pixel> + 'a {
         let profile = self.profile;
@@ -290,9 +295,10 @@ impl<'a> Column<'a> {
     }
 }
 
-/// Field positions per profile (firmware user manual, "Lidar Data Packet Format").
-#[inline]
-fn decode_pixel(profile: LidarProfile, b: &[u8]) -> Pixel {
+/// One raw pixel block of `profile`. Field positions per profile: firmware user
+/// manual, "Lidar Data Packet Format".
+#[inline(always)]
+pub fn decode_pixel(profile: LidarProfile, b: &[u8]) -> Pixel {
     match profile {
         LidarProfile::Legacy => Pixel {
             range_mm: le_u32(b, 0) & 0x000f_ffff,

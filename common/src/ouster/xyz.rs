@@ -23,6 +23,17 @@ pub enum Intensity {
     NearIr,
 }
 
+impl Intensity {
+    /// The packet field it comes from.
+    pub fn field(self) -> super::Field {
+        match self {
+            Intensity::Reflectivity => super::Field::Reflectivity,
+            Intensity::Signal => super::Field::Signal,
+            Intensity::NearIr => super::Field::NearIr,
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct XyzLut {
     width: usize,
@@ -112,31 +123,41 @@ impl XyzLut {
             Intensity::Signal => &frame.signal,
             Intensity::NearIr => &frame.near_ir,
         };
-        let missing = PointXYZI::new(f32::NAN, f32::NAN, f32::NAN, 0.0);
+        let nan = f32::NAN;
         for row in 0..self.height {
             let base = row * w;
+            let ranges = &frame.range_mm[base..base + w];
+            let values = &source[base..base + w];
+            let directions = &self.direction[base..base + w];
+            let offsets = &self.offset[base..base + w];
+            // Destaggering is a rotation of the row: the staggered column `col` lands
+            // at `col + shift`, so the row is two straight runs of the output.
             let shift = self.shift[row];
-            let out_row = &mut out[base..base + w];
-            for col in 0..w {
-                let i = base + col;
-                let r = frame.range_mm[i];
-                let dest = &mut out_row[if col + shift >= w {
-                    col + shift - w
-                } else {
-                    col + shift
-                }];
-                if r == 0 || !frame.valid[col] {
-                    *dest = missing;
-                    continue;
-                }
-                let r = r as f32;
-                let (d, o) = (self.direction[i], self.offset[i]);
-                *dest = PointXYZI::new(
-                    r.mul_add(d[0], o[0]),
-                    r.mul_add(d[1], o[1]),
-                    r.mul_add(d[2], o[2]),
-                    f32::from(source[i]),
+            let (tail, head) = out[base..base + w].split_at_mut(shift);
+            let runs = head.iter_mut().chain(tail.iter_mut());
+            for ((((dest, &r), &v), d), o) in
+                runs.zip(ranges).zip(values).zip(directions).zip(offsets)
+            {
+                // Plain multiply-add: f32::mul_add is a libm call without an FMA
+                // target feature, and took projection from 0.5 to 3 ms a frame.
+                let rf = r as f32;
+                let p = PointXYZI::new(
+                    rf * d[0] + o[0],
+                    rf * d[1] + o[1],
+                    rf * d[2] + o[2],
+                    f32::from(v),
                 );
+                *dest = if r == 0 {
+                    PointXYZI::new(nan, nan, nan, 0.0)
+                } else {
+                    p
+                };
+            }
+        }
+        // Columns that are missing or marked invalid by the sensor (rare) have no returns.
+        for col in (0..w).filter(|&c| !frame.valid[c]) {
+            for row in 0..self.height {
+                out[self.destaggered_index(row, col)] = PointXYZI::new(nan, nan, nan, 0.0);
             }
         }
     }

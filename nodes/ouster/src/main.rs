@@ -143,7 +143,8 @@ impl Stage for Ouster {
             Source::Pcap(reader)
         };
         Ok(Self {
-            assembler: FrameAssembler::new(&info),
+            // Only what the cloud carries: the range and the chosen intensity.
+            assembler: FrameAssembler::with_fields(&info, &[params.intensity.field()]),
             source,
             buf: vec![0; 65_536],
             logged_bad_packet: false,

@@ -1,0 +1,48 @@
+//! The ouster driver's work per frame, split: assembling a frame from its packets
+//! (receive copy included) and projecting it into an organised cloud, for each
+//! lidar profile at 2048x128 (goal: both together <= 2 ms). `cargo bench --bench ouster`.
+
+use pylonloc_common::ouster::encode::{frame_packets, plain_sensor};
+use pylonloc_common::ouster::timing::time_frames;
+use pylonloc_common::ouster::LidarProfile;
+use pylonloc_common::runtime::Percentiles;
+
+fn median_ms(samples: &[f64]) -> f64 {
+    let mut p = Percentiles::default();
+    for &v in samples {
+        p.record_ns((v * 1e6) as u64);
+    }
+    p.quantiles_us([0.5])[0] / 1e3
+}
+
+fn main() {
+    let (columns, beams, frames) = (2048, 128, 300);
+    println!("profile | assemble p50 ms | project p50 ms | both p50 ms ({columns}x{beams}, {frames} frames)");
+    for profile in LidarProfile::ALL {
+        let info = plain_sensor(profile, columns, beams);
+        // Ranges 1-100 m with a tenth of the pixels without a return.
+        let ranges: Vec<u32> = (0..columns * beams)
+            .map(|i| {
+                if i % 10 == 3 {
+                    0
+                } else {
+                    1000 + (i as u32 * 7919) % 99_000
+                }
+            })
+            .collect();
+        let packets = frame_packets(&info, 0, 0, &ranges);
+        let t = time_frames(&info, &packets, frames, &|| 0).expect("frames");
+        let both: Vec<f64> = t
+            .assemble_ms
+            .iter()
+            .zip(&t.project_ms)
+            .map(|(a, p)| a + p)
+            .collect();
+        println!(
+            "{profile} | {:.3} | {:.3} | {:.3}",
+            median_ms(&t.assemble_ms),
+            median_ms(&t.project_ms),
+            median_ms(&both)
+        );
+    }
+}
