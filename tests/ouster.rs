@@ -482,3 +482,73 @@ fn udp_loopback_with_packets_dropped_and_reordered_loses_only_the_dropped_column
         }
     }
 }
+
+#[test]
+fn truncated_pcap_yields_the_intact_datagrams_then_names_record_and_offset() {
+    let Some(pcap) = data("ouster/OS-0-128-U1_v2.3.0_1024x10.pcap") else {
+        return;
+    };
+    let bytes = std::fs::read(&pcap).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let cut = dir.path().join("cut.pcap");
+    // Cut inside the 11th record: walk the record headers (16 bytes, the captured
+    // length at +8) to where it starts.
+    let mut start = 24;
+    for _ in 0..10 {
+        let len = u32::from_le_bytes(bytes[start + 8..start + 12].try_into().unwrap());
+        start += 16 + len as usize;
+    }
+    std::fs::write(&cut, &bytes[..start + 16 + 100]).unwrap();
+    let mut reader = UdpPcap::open(&cut).unwrap();
+    let (mut ok, mut error) = (0, None);
+    while let Some(d) = reader.next_datagram() {
+        match d {
+            Ok(_) => ok += 1,
+            Err(e) => error = Some(e.to_string()),
+        }
+    }
+    assert_eq!(ok, 10, "intact datagrams before the damage");
+    let error = error.expect("the damage is reported");
+    assert!(
+        error.contains("cut.pcap")
+            && error.contains("record 11")
+            && error.contains(&format!("byte {start}")),
+        "{error}"
+    );
+}
+
+#[test]
+fn metadata_that_does_not_match_the_packets_is_counted_not_decoded() {
+    let Some(pcap) = data("ouster/OS-0-128-U1_v2.3.0_1024x10.pcap") else {
+        return;
+    };
+    let mut info = SensorInfo::from_file(&pcap.with_extension("json")).unwrap();
+    // The packets are RNG15_RFL8_NIR8; claim single return.
+    info.profile = pylonloc_common::ouster::LidarProfile::Rng19Rfl8Sig16Nir16;
+    let mut asm = FrameAssembler::new(&info);
+    let payloads = lidar_payloads(&pcap);
+    let mut frames = 0;
+    let errors: Vec<String> = payloads
+        .iter()
+        .filter_map(|p| asm.push(p, &mut |_| frames += 1).err())
+        .map(|e| e.to_string())
+        .collect();
+    assert_eq!(errors.len(), payloads.len());
+    assert!(
+        errors[0].contains("8448 bytes") && errors[0].contains("24832"),
+        "{}",
+        errors[0]
+    );
+    assert_eq!((asm.stats.bad_packets, frames), (64, 0));
+
+    let bad = std::fs::read_to_string(pcap.with_extension("json"))
+        .unwrap()
+        .replace("\"columns_per_frame\": 1024", "\"columns_per_frame\": 1000");
+    let e = SensorInfo::from_json(&bad, "os0.json")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("os0.json: ") && e.contains("columns_per_frame 1000"),
+        "{e}"
+    );
+}
