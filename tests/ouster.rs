@@ -403,11 +403,7 @@ fn udp_loopback_with_packets_dropped_and_reordered_loses_only_the_dropped_column
         return;
     };
     support::build_stage_binaries();
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = support::free_udp_port();
     let toml = ouster_launch(&format!(
         "metadata = \"{}\"\nbind = \"127.0.0.1:{port}\"",
         meta.display()

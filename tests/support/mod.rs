@@ -333,3 +333,11 @@ seq_log = "{{dir}}/seq.log"
 "#
     )
 }
+
+/// A loopback UDP port nothing listens on (free when asked; tests bind it at once).
+pub fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("a free loopback port")
+        .port()
+}

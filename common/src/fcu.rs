@@ -1,0 +1,238 @@
+//! The flight controller's MAVLink telemetry (PX4, ArduPilot: NED world, FRD body)
+//! as pylonloc's GPS and flight-controller odometry in the local ENU frame, and the
+//! fused estimate as the flight controller's external-vision input. Plain functions
+//! and state; the `fcu` stage owns the link.
+
+pub use mavlink::dialects::common::MavMessage;
+use mavlink::dialects::common::{
+    GpsFixType, MavEstimatorType, MavFrame, ODOMETRY_DATA, VISION_POSITION_ESTIMATE_DATA,
+};
+
+use crate::geo::{attitude_ned_to_enu, enu_to_ned, ned_to_enu, yaw_ned_to_enu, LocalFrame};
+use crate::msg::{Estimate, Odometry, OdometrySource};
+
+/// A single-frequency receiver's user range error, m: HDOP times this is the
+/// horizontal 1-sigma when the receiver does not report `h_acc`.
+const UERE_M: f64 = 2.5;
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FcuParams {
+    /// Latitude, longitude (deg) and altitude (m AMSL) of the local frame's origin,
+    /// the frame the tower map is in; empty: the first 3D fix.
+    pub origin: Option<[f64; 3]>,
+    /// Accuracy of the flight controller's heading (compass), 1 sigma, deg.
+    pub heading_sigma_deg: f64,
+}
+
+impl Default for FcuParams {
+    fn default() -> Self {
+        Self {
+            origin: None,
+            heading_sigma_deg: 5.0,
+        }
+    }
+}
+
+/// What the link delivered and what was set aside.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FcuCounts {
+    pub gps: u64,
+    /// GPS_RAW_INT without a 3D fix (not published).
+    pub gps_without_fix: u64,
+    pub attitude: u64,
+    pub local_position: u64,
+    /// Messages pylonloc does not use (HEARTBEAT, SYS_STATUS, ...).
+    pub other: u64,
+}
+
+/// One published measurement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Telemetry {
+    Gps(Odometry),
+    FlightController(Odometry),
+}
+
+#[derive(Debug, Clone)]
+pub struct FcuLink {
+    params: FcuParams,
+    frame: Option<LocalFrame>,
+    /// ENU position and velocity from LOCAL_POSITION_NED / ODOMETRY.
+    local: Option<([f64; 3], [f64; 3])>,
+    pub counts: FcuCounts,
+}
+
+impl FcuLink {
+    pub fn new(params: FcuParams) -> Self {
+        Self {
+            frame: params
+                .origin
+                .map(|[lat, lon, alt]| LocalFrame::new(lat, lon, alt)),
+            params,
+            local: None,
+            counts: FcuCounts::default(),
+        }
+    }
+
+    /// The local frame's origin, once known.
+    pub fn origin(&self) -> Option<[f64; 3]> {
+        self.frame.map(|f| f.origin)
+    }
+
+    pub fn ingest(&mut self, msg: &MavMessage) -> Option<Telemetry> {
+        match msg {
+            MavMessage::GPS_RAW_INT(g) => {
+                if (g.fix_type as u8) < GpsFixType::GPS_FIX_TYPE_3D_FIX as u8 {
+                    self.counts.gps_without_fix += 1;
+                    return None;
+                }
+                self.counts.gps += 1;
+                let (lat, lon, alt) = (
+                    f64::from(g.lat) * 1e-7,
+                    f64::from(g.lon) * 1e-7,
+                    f64::from(g.alt) * 1e-3,
+                );
+                let frame = *self
+                    .frame
+                    .get_or_insert_with(|| LocalFrame::new(lat, lon, alt));
+                let [x, y, z] = frame.enu(lat, lon, alt);
+                let speed = f64::from(g.vel) * 0.01;
+                let course = f64::from(g.cog) * 0.01_f64.to_radians();
+                let sigma = |acc_mm: u32, dop: u16| match (acc_mm, dop) {
+                    (a, _) if a > 0 => f64::from(a) * 1e-3,
+                    (_, d) if d != u16::MAX && d > 0 => f64::from(d) * 0.01 * UERE_M,
+                    _ => f64::INFINITY,
+                };
+                Some(Telemetry::Gps(Odometry {
+                    source: OdometrySource::Gps,
+                    x,
+                    y,
+                    z,
+                    vx: speed * course.sin(),
+                    vy: speed * course.cos(),
+                    horizontal_sigma: sigma(g.h_acc, g.eph),
+                    vertical_sigma: sigma(g.v_acc, g.epv),
+                    heading_sigma: f64::INFINITY,
+                    ..Default::default()
+                }))
+            }
+            MavMessage::LOCAL_POSITION_NED(l) => {
+                self.counts.local_position += 1;
+                self.local = Some((
+                    ned_to_enu([l.x, l.y, l.z].map(f64::from)),
+                    ned_to_enu([l.vx, l.vy, l.vz].map(f64::from)),
+                ));
+                None
+            }
+            MavMessage::ODOMETRY(o) if o.frame_id == MavFrame::MAV_FRAME_LOCAL_NED => {
+                self.counts.local_position += 1;
+                self.local = Some((
+                    ned_to_enu([o.x, o.y, o.z].map(f64::from)),
+                    ned_to_enu([o.vx, o.vy, o.vz].map(f64::from)),
+                ));
+                None
+            }
+            MavMessage::ATTITUDE(a) => {
+                self.counts.attitude += 1;
+                let [roll, pitch, heading] =
+                    attitude_ned_to_enu([a.roll, a.pitch, a.yaw].map(f64::from));
+                let ([x, y, z], [vx, vy, vz]) = self.local.unwrap_or_default();
+                Some(Telemetry::FlightController(Odometry {
+                    source: OdometrySource::FlightController,
+                    x,
+                    y,
+                    z,
+                    vx,
+                    vy,
+                    vz,
+                    roll,
+                    pitch,
+                    heading,
+                    horizontal_sigma: f64::INFINITY,
+                    vertical_sigma: f64::INFINITY,
+                    heading_sigma: self.params.heading_sigma_deg.to_radians(),
+                }))
+            }
+            _ => {
+                self.counts.other += 1;
+                None
+            }
+        }
+    }
+}
+
+/// Which message carries the estimate to the flight controller.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VisionMessage {
+    /// ODOMETRY in MAV_FRAME_LOCAL_NED with covariances (PX4 EKF2, ArduPilot EKF3).
+    #[default]
+    Odometry,
+    /// VISION_POSITION_ESTIMATE with covariance (older firmware).
+    VisionPositionEstimate,
+}
+
+/// The estimate in the flight controller's NED frame. Roll and pitch are left to the
+/// flight controller (pylonloc estimates position and heading): zero, and their
+/// variance marked unknown (NaN), as MAVLink asks.
+pub fn vision_message(est: &Estimate, time_usec: u64, kind: VisionMessage) -> MavMessage {
+    let [n, e, d] = enu_to_ned([est.x, est.y, est.z]);
+    let yaw = yaw_ned_to_enu(est.heading);
+    // ENU (x, y, z, roll, pitch, yaw) covariance to NED: x and y swap, z and yaw
+    // change sign (their variances stay, their cross terms flip).
+    let c = |r: usize, k: usize| est.pose_covariance[r * 6 + k] as f32;
+    let mut cov = [0f32; 21];
+    // Upper triangle, row-major, of (x, y, z, roll, pitch, yaw).
+    let ned = [1usize, 0, 2, 3, 4, 5];
+    let mut i = 0;
+    for r in 0..6 {
+        for k in r..6 {
+            cov[i] = match (r, k) {
+                (3 | 4, _) | (_, 3 | 4) => f32::NAN,
+                _ => {
+                    let flip = |i: usize| if i == 2 || i == 5 { -1.0 } else { 1.0 };
+                    flip(r) * flip(k) * c(ned[r], ned[k])
+                }
+            };
+            i += 1;
+        }
+    }
+    match kind {
+        VisionMessage::Odometry => {
+            let (s, c_) = ((yaw / 2.0).sin() as f32, (yaw / 2.0).cos() as f32);
+            let [vn, ve, vd] = enu_to_ned([est.vx, est.vy, est.vz]);
+            MavMessage::ODOMETRY(ODOMETRY_DATA {
+                time_usec,
+                x: n as f32,
+                y: e as f32,
+                z: d as f32,
+                q: [c_, 0.0, 0.0, s],
+                vx: vn as f32,
+                vy: ve as f32,
+                vz: vd as f32,
+                rollspeed: f32::NAN,
+                pitchspeed: f32::NAN,
+                yawspeed: f32::NAN,
+                pose_covariance: cov,
+                velocity_covariance: [f32::NAN; 21],
+                frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+                child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+                estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO,
+                ..Default::default()
+            })
+        }
+        VisionMessage::VisionPositionEstimate => {
+            MavMessage::VISION_POSITION_ESTIMATE(VISION_POSITION_ESTIMATE_DATA {
+                usec: time_usec,
+                x: n as f32,
+                y: e as f32,
+                z: d as f32,
+                roll: 0.0,
+                pitch: 0.0,
+                yaw: yaw as f32,
+                covariance: cov,
+                ..Default::default()
+            })
+        }
+    }
+}

@@ -1,0 +1,85 @@
+"""A flight controller as pymavlink (an independent MAVLink implementation) speaks it:
+streams GPS_RAW_INT (5 Hz), ATTITUDE and LOCAL_POSITION_NED (50 Hz) to pylonloc's fcu
+stage, with a garbage datagram and a CRC-corrupted message among them, and collects
+the ODOMETRY messages the stage sends back. Prints a JSON summary on stdout.
+
+usage: fake_fcu.py STAGE_PORT SECONDS LAT LON ALT
+"""
+import json
+import math
+import socket
+import sys
+import time
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+port, seconds = int(sys.argv[1]), float(sys.argv[2])
+lat, lon, alt = (float(v) for v in sys.argv[3:6])
+
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+sock.bind(("127.0.0.1", 0))
+sock.setblocking(False)
+stage = ("127.0.0.1", port)
+
+
+class Out:
+    def __init__(self):
+        self.buf = b""
+
+    def write(self, data):
+        self.buf += data
+
+
+out = Out()
+mav = mavlink2.MAVLink(out, srcSystem=1, srcComponent=1)
+mav.robust_parsing = True
+
+
+def send(msg):
+    out.buf = b""
+    msg.pack(mav)
+    data = msg.get_msgbuf()
+    sock.sendto(bytes(data), stage)
+
+
+received = []
+start = time.time()
+k = 0
+# North 20 m, east 10 m of the origin (1 deg latitude = 111,195 m on the sphere
+# pymavlink does not model; the stage uses WGS84, so the test allows 0.5 m).
+gps_lat = lat + 20.0 / 111_195.0
+gps_lon = lon + 10.0 / (111_195.0 * math.cos(math.radians(lat)))
+yaw_ned = math.radians(30.0)
+while time.time() - start < seconds:
+    t_ms = int((time.time() - start) * 1000)
+    send(mav.attitude_encode(t_ms, 0.01, -0.02, yaw_ned, 0.0, 0.0, 0.0))
+    send(mav.local_position_ned_encode(t_ms, 20.0, 10.0, -5.0, 0.0, 0.0, 0.0))
+    if k % 10 == 0:
+        send(mav.gps_raw_int_encode(
+            t_ms * 1000, 3, int(gps_lat * 1e7), int(gps_lon * 1e7), int(alt * 1000),
+            120, 180, 0, 0, 12, alt_ellipsoid=0, h_acc=1500, v_acc=2500))
+    if k == 25:
+        sock.sendto(b"not mavlink at all", stage)
+        bad = bytearray(mav.attitude_encode(t_ms, 0, 0, 0, 0, 0, 0).pack(mav))
+        bad[-1] ^= 0xFF  # CRC broken
+        sock.sendto(bytes(bad), stage)
+    k += 1
+    deadline = time.time() + 0.02
+    while time.time() < deadline:
+        try:
+            data, _ = sock.recvfrom(65536)
+        except BlockingIOError:
+            time.sleep(0.001)
+            continue
+        parser = mavlink2.MAVLink(None)
+        for msg in parser.parse_buffer(data) or []:
+            if msg.get_type() == "ODOMETRY":
+                w, x, y, z = msg.q
+                received.append({
+                    "x": msg.x, "y": msg.y, "z": msg.z,
+                    "yaw_deg": math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))),
+                    "frame_id": msg.frame_id, "cov_x": msg.pose_covariance[0],
+                    "cov_y": msg.pose_covariance[6],
+                    "src": [parser.srcSystem if hasattr(parser, "srcSystem") else None],
+                })
+print(json.dumps({"odometry": len(received), "last": received[-1] if received else None}))
