@@ -263,3 +263,68 @@ fn xy_yaw_icp_recovers_the_small_gicp_outdoor_pair_from_perturbed_starts() {
         }
     }
 }
+
+/// Great-circle distance on a sphere of the WGS84 mean radius (an independent
+/// formula; the map uses the ellipsoid, which differs by well under a percent).
+fn haversine_m(a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (la, lb) = (a.0.to_radians(), b.0.to_radians());
+    let (dlat, dlon) = (lb - la, (b.1 - a.1).to_radians());
+    let h = (dlat / 2.0).sin().powi(2) + la.cos() * lb.cos() * (dlon / 2.0).sin().powi(2);
+    2.0 * 6_371_008.8 * h.sqrt().asin()
+}
+
+#[test]
+fn a_surveyed_line_in_latitude_longitude_becomes_map_towers_along_their_spans() {
+    use pylonloc_common::perception::tower_map::TowerMap;
+    let Some(line) = data("ctu_aerialcore/gps/V463-464ISPD.txt") else {
+        return;
+    };
+    let line = line.canonicalize().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("line.toml");
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/lattice_tower.pcd");
+    // The origin is the first pylon (TUS2), as an operator would survey the site.
+    std::fs::write(
+        &map,
+        format!(
+            "[models.lattice]\nfile = \"{model}\"\n\n[[survey]]\nfile = \"{}\"\norigin = [50.380358077, 13.338793883, 341.271]\nmodel = \"lattice\"\n",
+            line.display()
+        ),
+    )
+    .unwrap();
+    let map = TowerMap::load(&map).unwrap();
+    let pylons = pylonloc_common::io::pylons::read(&line).unwrap();
+    assert_eq!(map.towers.len(), pylons.len());
+    assert_eq!(pylons[0].name, "TUS2");
+    let first = map.towers[0].position;
+    assert!(first.iter().all(|v| v.abs() < 1e-6), "{first:?}");
+    for k in 1..pylons.len() {
+        let (a, b) = (&map.towers[k - 1], &map.towers[k]);
+        let span = (b.position[0] - a.position[0]).hypot(b.position[1] - a.position[1]);
+        let want = haversine_m(
+            (pylons[k - 1].lat_deg, pylons[k - 1].lon_deg),
+            (pylons[k].lat_deg, pylons[k].lon_deg),
+        );
+        assert!(
+            (span - want).abs() < 0.005 * want,
+            "span {k}: {span:.2} m vs {want:.2} m"
+        );
+        assert_eq!(b.id, k as u32);
+    }
+    // The first pylon points along its only span; a middle one halfway between its two.
+    let bearing = |a: [f64; 3], b: [f64; 3]| (b[1] - a[1]).atan2(b[0] - a[0]);
+    let t = &map.towers;
+    assert!((t[0].yaw - bearing(t[0].position, t[1].position)).abs() < 1e-9);
+    let (into, out) = (
+        bearing(t[4].position, t[5].position),
+        bearing(t[5].position, t[6].position),
+    );
+    let mid = pylonloc_common::angle::wrap(into + pylonloc_common::angle::wrap(out - into) / 2.0);
+    assert!(
+        pylonloc_common::angle::wrap(t[5].yaw - mid).abs() < 1e-6,
+        "{} vs {mid}",
+        t[5].yaw
+    );
+    // Heights follow the surveyed altitudes (tangent plane: minus the curvature drop).
+    assert!((t[4].position[2] - (pylons[4].alt_m - 341.271)).abs() < 0.1);
+}

@@ -6,6 +6,7 @@ pub mod mesh;
 pub mod pcap;
 pub mod pcd;
 pub mod ply;
+pub mod pylons;
 
 use std::path::Path;
 

@@ -35,7 +35,26 @@ pub enum MapError {
 #[derive(Debug, Clone, serde::Deserialize)]
 struct MapFile {
     models: BTreeMap<String, ModelEntry>,
+    #[serde(default)]
     towers: Vec<TowerSpec>,
+    /// Surveyed power lines given in latitude/longitude.
+    #[serde(default)]
+    survey: Vec<SurveyEntry>,
+}
+
+/// `[[survey]]`: a pylon list in WGS84, placed in the local ENU frame of `origin`
+/// (the same origin as the fcu stage's). Pylon k of the file gets id `first_id + k`
+/// and the yaw of its line: the mean bearing of its two spans, as CTU's Gazebo
+/// plugin places them (the model's line direction is its x axis).
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SurveyEntry {
+    file: String,
+    /// Latitude, longitude (deg), altitude (m) of the local frame's origin.
+    origin: [f64; 3],
+    model: toml::Spanned<String>,
+    #[serde(default)]
+    first_id: u32,
 }
 
 /// A model as a map names it; the rendering keys of scenario files are ignored.
@@ -126,6 +145,47 @@ impl TowerModel {
     }
 }
 
+/// Pylons in the local frame, each turned along its line.
+fn surveyed_towers(
+    pylons: &[crate::io::pylons::Pylon],
+    [lat, lon, alt]: [f64; 3],
+    first_id: u32,
+    model: usize,
+) -> Vec<MapTower> {
+    let frame = crate::geo::LocalFrame::new(lat, lon, alt);
+    let at: Vec<[f64; 3]> = pylons
+        .iter()
+        .map(|p| frame.enu(p.lat_deg, p.lon_deg, p.alt_m))
+        .collect();
+    let unit = |a: &[f64; 3], b: &[f64; 3]| {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let n = dx.hypot(dy).max(1e-9);
+        [dx / n, dy / n]
+    };
+    (0..at.len())
+        .map(|k| {
+            let spans = [
+                k.checked_sub(1).map(|j| unit(&at[j], &at[k])),
+                at.get(k + 1).map(|b| unit(&at[k], b)),
+            ];
+            let [dx, dy] = spans
+                .iter()
+                .flatten()
+                .fold([0.0, 0.0], |s, d| [s[0] + d[0], s[1] + d[1]]);
+            MapTower {
+                id: first_id + k as u32,
+                position: at[k],
+                yaw: if dx == 0.0 && dy == 0.0 {
+                    0.0
+                } else {
+                    dy.atan2(dx)
+                },
+                model,
+            }
+        })
+        .collect()
+}
+
 impl TowerMap {
     pub fn load(path: &Path) -> Result<Self, MapError> {
         let file = path.display().to_string();
@@ -191,10 +251,35 @@ impl TowerMap {
                 model,
             });
         }
+        for survey in &map.survey {
+            let Some(&model) = index.get(survey.model.get_ref()) else {
+                let (line, column) =
+                    crate::text_position::line_column(&text, survey.model.span().start);
+                return Err(MapError::Invalid {
+                    file,
+                    line,
+                    column,
+                    message: format!("survey.model: unknown model `{}`", survey.model.get_ref()),
+                });
+            };
+            let pylons =
+                crate::io::pylons::read(&resolve_path(&survey.file, base)).map_err(|e| {
+                    MapError::Semantic {
+                        file: file.clone(),
+                        message: format!("survey: {e}"),
+                    }
+                })?;
+            towers.extend(surveyed_towers(
+                &pylons,
+                survey.origin,
+                survey.first_id,
+                model,
+            ));
+        }
         if towers.is_empty() {
             return Err(MapError::Semantic {
                 file,
-                message: "no [[towers]]".into(),
+                message: "no [[towers]] or [[survey]]".into(),
             });
         }
         Ok(Self { models, towers })
