@@ -342,9 +342,11 @@ stop_timeout_ms = 3000
 
 [topics]
 scan = "cloud"
+fcu = "odometry"
 
 [stages.ouster]
 executable = "ouster"
+inputs = {{ fcu = "fcu" }}
 outputs = {{ scan = "scan" }}
 ends_run = true
 [stages.ouster.params]

@@ -13,6 +13,7 @@ pub mod msg;
 pub mod noise;
 pub mod ouster;
 pub mod perception;
+pub mod pose_history;
 pub mod runtime;
 pub mod sim;
 pub mod text_position;

@@ -13,7 +13,8 @@ use std::process::ExitCode;
 use pylonloc_common::clock::{monotonic_ns, realtime_ns};
 use pylonloc_common::msg::{CloudLayout, FrameId, MsgKind};
 use pylonloc_common::ouster::{Frame, FrameAssembler, Intensity, SensorInfo, XyzLut};
-use pylonloc_common::runtime::{run_main, Outputs, PortSpec, Stage, StageError};
+use pylonloc_common::pose_history::PoseHistory;
+use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -88,11 +89,14 @@ struct Publisher {
     seq_base: Option<(u64, u16, u32)>,
     last_seq: Option<u64>,
     dropped_incomplete: u64,
+    poses: PoseHistory,
+    warned_no_pose: bool,
 }
 
 impl Stage for Ouster {
     type Params = Params;
-    const INPUTS: &'static [PortSpec] = &[];
+    /// The flight controller's odometry: each scan carries the pose at its capture.
+    const INPUTS: &'static [PortSpec] = &[PortSpec::new("fcu", MsgKind::Odometry)];
     const OUTPUTS: &'static [PortSpec] = &[PortSpec::new("scan", MsgKind::Cloud)];
 
     fn new(params: Params) -> Result<Self, StageError> {
@@ -155,8 +159,23 @@ impl Stage for Ouster {
                 seq_base: None,
                 last_seq: None,
                 dropped_incomplete: 0,
+                // 2 s of a 100 Hz flight controller.
+                poses: PoseHistory::new(200, 200_000_000),
+                warned_no_pose: false,
             },
         })
+    }
+
+    fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if let Payload::Odometry(odometry) = input.payload {
+            self.publisher.poses.push(input.header.stamp_ns, odometry);
+        }
+        Ok(())
+    }
+
+    fn warn_when_silent(&self, _port: usize) -> bool {
+        // A bench setup or a recording without a flight controller is normal.
+        false
     }
 
     fn device(&self) -> Option<RawFd> {
@@ -244,7 +263,12 @@ impl Publisher {
             Clock::Sensor => first_ts,
             Clock::Host => realtime_ns().saturating_sub(last_ts - first_ts),
         };
+        let pose = self.poses.at(stamp_ns);
+        if pose.is_none() && !std::mem::replace(&mut self.warned_no_pose, true) {
+            tracing::warn!("ouster: no flight-controller pose near the capture time; scans go out level at the origin until one arrives");
+        }
         let header = out.header_mut();
+        header.pose = pose.unwrap_or_default();
         header.seq = seq;
         header.stamp_ns = stamp_ns;
         header.frame_id = FrameId::new(&self.params.frame_id);
