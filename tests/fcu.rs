@@ -8,23 +8,9 @@ mod support;
 use std::process::Command;
 use std::time::Duration;
 
-fn python() -> Option<String> {
-    let python = std::env::var("PYLONLOC_PYTHON").unwrap_or_else(|_| "python3".into());
-    let ok = Command::new(&python)
-        .args(["-c", "import pymavlink"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        Some(python)
-    } else {
-        eprintln!("skipped: {python} cannot import pymavlink (set PYLONLOC_PYTHON)");
-        None
-    }
-}
-
 #[test]
 fn telemetry_from_a_pymavlink_flight_controller_comes_back_as_odometry() {
-    let Some(python) = python() else {
+    let Some(python) = support::pymavlink_python() else {
         return;
     };
     support::build_stage_binaries();

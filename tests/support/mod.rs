@@ -341,3 +341,19 @@ pub fn free_udp_port() -> u16 {
         .expect("a free loopback port")
         .port()
 }
+
+/// A Python that imports pymavlink (`PYLONLOC_PYTHON`, default `python3`), or `None`
+/// with the reason printed.
+pub fn pymavlink_python() -> Option<String> {
+    let python = std::env::var("PYLONLOC_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = Command::new(&python)
+        .args(["-c", "import pymavlink"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        Some(python)
+    } else {
+        eprintln!("skipped: {python} cannot import pymavlink (set PYLONLOC_PYTHON)");
+        None
+    }
+}

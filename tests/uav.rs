@@ -1,0 +1,100 @@
+//! `launch.uav.toml`, the on-board pipeline, with real packets and a real MAVLink
+//! peer on loopback: ouster-sdk's OS-1-128 recording sent over UDP as the sensor
+//! sends it, pymavlink as the flight controller. Skips with a message without the
+//! data folder or a Python with pymavlink (`PYLONLOC_PYTHON`).
+
+mod support;
+
+use std::process::Command;
+use std::time::Duration;
+
+use pylonloc_common::sim::scenario::data_dir;
+
+#[test]
+fn the_uav_launch_file_runs_on_real_packets_and_answers_the_flight_controller() {
+    let ouster = data_dir().join("ouster");
+    let (pcap, meta) = (
+        ouster.join("OS-1-128_v2.3.0_1024x10_lb_n3.pcap"),
+        ouster.join("OS-1-128_v2.3.0_1024x10.json"),
+    );
+    if !pcap.is_file() {
+        eprintln!("skipped: {} not found (set PYLONLOC_DATA)", pcap.display());
+        return;
+    }
+    let Some(python) = support::pymavlink_python() else {
+        return;
+    };
+    support::build_stage_binaries();
+    let (lidar_port, mavlink_port) = (support::free_udp_port(), support::free_udp_port());
+    let root = env!("CARGO_MANIFEST_DIR");
+    let toml = std::fs::read_to_string(format!("{root}/launch.uav.toml"))
+        .unwrap()
+        .replace("scenarios/emi.toml", &format!("{root}/scenarios/emi.toml"));
+    let sets = [
+        format!("ouster.metadata={}", meta.canonicalize().unwrap().display()),
+        format!("ouster.bind=127.0.0.1:{lidar_port}"),
+        format!("fcu.listen=127.0.0.1:{mavlink_port}"),
+    ];
+    let mut args = Vec::new();
+    for s in &sets {
+        args.extend(["--set", s.as_str()]);
+    }
+    let mut p = support::Pipeline::spawn("uav", &toml, &args);
+    p.wait_for(
+        "the device stages listening",
+        Duration::from_secs(60),
+        |s| {
+            ["ouster", "fcu"]
+                .iter()
+                .all(|n| support::Pipeline::stage(s, n)["state"] == "running")
+        },
+    );
+
+    // The flight controller streams for 5 s; the lidar recording (3 frames) is sent
+    // once meanwhile (a second pass would repeat its frame ids, which the driver
+    // rightly drops as late packets).
+    let script = format!("{root}/tests/fake_fcu.py");
+    let fc = Command::new(&python)
+        .args([script.as_str(), &mavlink_port.to_string(), "5"])
+        .args(["50.380358077", "13.338793883", "341.271"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(1));
+    let to = format!("127.0.0.1:{lidar_port}");
+    let replay = Command::new(support::PYLONLOC)
+        .args(["pcap-replay", pcap.to_str().unwrap(), "--to", &to])
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let published = |status: &serde_json::Value, stage: &str| {
+        support::Pipeline::stage(status, stage)["stats"]["published"]
+            .as_u64()
+            .unwrap_or(0)
+    };
+    // Every scan goes through the perception stages (no tower in this recording:
+    // the icp stage says so once per scan).
+    let status = p.wait_for("three scans through icp", Duration::from_secs(20), |s| {
+        published(s, "icp") >= 3
+    });
+    let fc = fc.wait_with_output().unwrap();
+    assert!(fc.status.success());
+    let summary: serde_json::Value = serde_json::from_slice(&fc.stdout).unwrap();
+    let stopped = p.stop();
+    for stage in ["ouster", "filter", "segment", "icp"] {
+        let n = published(&status, stage);
+        assert!(n >= 3, "{stage} published {n}\n{}", stopped.stderr);
+    }
+    // And the fused estimate reached the flight controller.
+    let n = summary["odometry"].as_u64().unwrap();
+    assert!(
+        n >= 50,
+        "{n} ODOMETRY messages reached the flight controller: {summary}"
+    );
+    let x = summary["last"]["x"].as_f64().unwrap();
+    assert!((x - 20.0).abs() < 0.5, "{summary}");
+}
