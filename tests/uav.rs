@@ -77,15 +77,19 @@ fn the_uav_launch_file_runs_on_real_packets_and_answers_the_flight_controller() 
             .unwrap_or(0)
     };
     // Every scan goes through the perception stages (no tower in this recording:
-    // the icp stage says so once per scan).
-    let status = p.wait_for("three scans through icp", Duration::from_secs(20), |s| {
-        published(s, "icp") >= 3
-    });
+    // the icp stage says so once per scan). Stages report once a second, each on
+    // its own beat: wait until every one has.
+    let stages = ["ouster", "filter", "segment", "icp"];
+    let status = p.wait_for(
+        "three scans through every stage",
+        Duration::from_secs(20),
+        |s| stages.iter().all(|stage| published(s, stage) >= 3),
+    );
     let fc = fc.wait_with_output().unwrap();
     assert!(fc.status.success());
     let summary: serde_json::Value = serde_json::from_slice(&fc.stdout).unwrap();
     let stopped = p.stop();
-    for stage in ["ouster", "filter", "segment", "icp"] {
+    for stage in stages {
         let n = published(&status, stage);
         assert!(n >= 3, "{stage} published {n}\n{}", stopped.stderr);
     }
