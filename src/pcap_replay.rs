@@ -37,6 +37,12 @@ pub fn run(file: &Path, to: &str, rate: f64, port: u16, faults: &Faults) -> Resu
     let (mut first, mut index, mut sent, mut dropped, mut swapped) = (None, 0u64, 0u64, 0u64, 0u64);
     let mut held: Option<Vec<u8>> = None;
     let mut damage = None;
+    let mut send = |payload: &[u8]| {
+        socket
+            .send_to(payload, target)
+            .map(|_| sent += 1)
+            .map_err(|e| format!("send to {target}: {e}"))
+    };
     while let Some(datagram) = pcap.next_datagram() {
         let datagram = match datagram {
             Ok(d) => d,
@@ -62,22 +68,13 @@ pub fn run(file: &Path, to: &str, rate: f64, port: u16, faults: &Faults) -> Resu
             swapped += 1;
             continue;
         }
-        let mut send = |payload: &[u8]| {
-            socket
-                .send_to(payload, target)
-                .map(|_| sent += 1)
-                .map_err(|e| format!("send to {target}: {e}"))
-        };
         send(&datagram.payload)?;
         if let Some(payload) = held.take() {
             send(&payload)?;
         }
     }
     if let Some(payload) = held.take() {
-        socket
-            .send_to(&payload, target)
-            .map_err(|e| format!("send to {target}: {e}"))?;
-        sent += 1;
+        send(&payload)?;
     }
     let summary = format!(
         "{}: sent {sent} datagrams to {target} in {:.2} s ({dropped} dropped, {swapped} swapped on purpose; {} records, {} not UDP, {} fragments)",

@@ -2,7 +2,7 @@
 //! current release, rpg_trajectory_evaluation's reference outputs), read in place
 //! from the data folder. Skips with a message when it is absent.
 
-use std::path::PathBuf;
+mod support;
 
 use nalgebra::Vector3;
 use pylonloc_common::eval::align::{position_yaw, residuals, umeyama_se3};
@@ -11,17 +11,7 @@ use pylonloc_common::eval::rpe::{
     pairs_by_path, path_length, relative_errors_at, subtrajectory_lengths, translation_errors,
 };
 use pylonloc_common::eval::tum::{associate, read, read_kitti};
-use pylonloc_common::sim::scenario::data_dir;
-
-fn data(rel: &str) -> Option<PathBuf> {
-    let p = data_dir().join(rel);
-    if p.is_file() {
-        Some(p)
-    } else {
-        eprintln!("skipped: {} not found (set PYLONLOC_DATA)", p.display());
-        None
-    }
-}
+use support::data;
 
 fn ape_se3(est: &str) -> Option<Stats> {
     let gt = read_kitti(&data("evo/test/data/KITTI_00_gt.txt")?).unwrap();

@@ -10,20 +10,7 @@ use std::time::Duration;
 use md5::{Digest, Md5};
 use pylonloc_common::io::pcap::UdpPcap;
 use pylonloc_common::ouster::{Field, Frame, FrameAssembler, SensorInfo};
-use pylonloc_common::sim::scenario::data_dir;
-
-fn data(rel: &str) -> Option<PathBuf> {
-    let path = data_dir().join(rel);
-    if path.is_file() {
-        Some(path)
-    } else {
-        eprintln!(
-            "skipped: {} not found (set PYLONLOC_DATA to the shared data folder)",
-            path.display()
-        );
-        None
-    }
-}
+use support::data;
 
 /// Every lidar datagram (port 7502) of a recording, in capture order.
 fn lidar_payloads(pcap: &Path) -> Vec<Vec<u8>> {
@@ -70,17 +57,20 @@ fn field_bytes(frame: &Frame, info: &SensorInfo, field: Field) -> Vec<u8> {
         .collect()
 }
 
+/// The OS-0-128 recording, its metadata and the SDK's digests of it.
+fn os0_recording() -> Option<(PathBuf, SensorInfo, serde_json::Value)> {
+    let pcap = data("ouster/OS-0-128-U1_v2.3.0_1024x10.pcap")?;
+    let digest = data("ouster/OS-0-128-U1_v2.3.0_1024x10_digest.json")?;
+    let info = SensorInfo::from_file(&pcap.with_extension("json")).unwrap();
+    let digest = serde_json::from_str(&std::fs::read_to_string(digest).unwrap()).unwrap();
+    Some((pcap, info, digest))
+}
+
 #[test]
 fn os0_frame_matches_the_vendor_sdk_digests() {
-    let Some(pcap) = data("ouster/OS-0-128-U1_v2.3.0_1024x10.pcap") else {
+    let Some((pcap, info, digest)) = os0_recording() else {
         return;
     };
-    let info = SensorInfo::from_file(&pcap.with_extension("json")).unwrap();
-    let digest: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(data("ouster/OS-0-128-U1_v2.3.0_1024x10_digest.json").unwrap())
-            .unwrap(),
-    )
-    .unwrap();
     let expected = &digest["scans"][0];
 
     let payloads = lidar_payloads(&pcap);
@@ -126,15 +116,9 @@ fn os0_frame_matches_the_vendor_sdk_digests() {
 
 #[test]
 fn os0_packets_match_the_vendor_sdk_packet_digests() {
-    let Some(pcap) = data("ouster/OS-0-128-U1_v2.3.0_1024x10.pcap") else {
+    let Some((pcap, info, digest)) = os0_recording() else {
         return;
     };
-    let info = SensorInfo::from_file(&pcap.with_extension("json")).unwrap();
-    let digest: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(data("ouster/OS-0-128-U1_v2.3.0_1024x10_digest.json").unwrap())
-            .unwrap(),
-    )
-    .unwrap();
     let expected = &digest["packet_hash"];
     let format = pylonloc_common::ouster::PacketFormat::for_sensor(&info);
     let ppc = info.pixels_per_column;

@@ -1,7 +1,7 @@
 //! The perception algorithms on real third-party data, against the values the
 //! peers' own tests assert. Skips with a message when the data folder is absent.
 
-use std::path::PathBuf;
+mod support;
 
 use nalgebra::{Isometry3, Matrix4};
 use pylonloc_common::msg::PointXYZI;
@@ -11,21 +11,7 @@ use pylonloc_common::perception::ground::{fit_plane, remove_ground_into, GroundP
 use pylonloc_common::perception::icp::{align, xy_yaw, yaw_of, Dof, IcpParams, IcpTarget, Metric};
 use pylonloc_common::perception::pca::pca;
 use pylonloc_common::perception::voxel::{voxel_downsample, VoxelParams};
-use pylonloc_common::sim::scenario::data_dir;
-
-/// `$PYLONLOC_DATA/<rel>`, or `None` (with the reason printed) when it is absent.
-fn data(rel: &str) -> Option<PathBuf> {
-    let path = data_dir().join(rel);
-    if path.is_file() {
-        Some(path)
-    } else {
-        eprintln!(
-            "skipped: {} not found (set PYLONLOC_DATA to the shared data folder)",
-            path.display()
-        );
-        None
-    }
-}
+use support::data;
 
 fn pcd(rel: &str) -> Option<Vec<PointXYZI>> {
     let path = data(rel)?;

@@ -8,19 +8,14 @@ mod support;
 use std::process::Command;
 use std::time::Duration;
 
-use pylonloc_common::sim::scenario::data_dir;
-
 #[test]
 fn the_uav_launch_file_runs_on_real_packets_and_answers_the_flight_controller() {
-    let ouster = data_dir().join("ouster");
-    let (pcap, meta) = (
-        ouster.join("OS-1-128_v2.3.0_1024x10_lb_n3.pcap"),
-        ouster.join("OS-1-128_v2.3.0_1024x10.json"),
-    );
-    if !pcap.is_file() {
-        eprintln!("skipped: {} not found (set PYLONLOC_DATA)", pcap.display());
+    let (Some(pcap), Some(meta)) = (
+        support::data("ouster/OS-1-128_v2.3.0_1024x10_lb_n3.pcap"),
+        support::data("ouster/OS-1-128_v2.3.0_1024x10.json"),
+    ) else {
         return;
-    }
+    };
     let Some(python) = support::pymavlink_python() else {
         return;
     };

@@ -357,3 +357,17 @@ pub fn pymavlink_python() -> Option<String> {
         None
     }
 }
+
+/// `$PYLONLOC_DATA/<rel>`, or `None` (with the reason printed) when it is absent.
+pub fn data(rel: &str) -> Option<PathBuf> {
+    let path = pylonloc_common::sim::scenario::data_dir().join(rel);
+    if path.is_file() {
+        Some(path)
+    } else {
+        eprintln!(
+            "skipped: {} not found (set PYLONLOC_DATA to the shared data folder)",
+            path.display()
+        );
+        None
+    }
+}

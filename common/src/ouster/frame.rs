@@ -189,7 +189,8 @@ impl FrameAssembler {
     /// Adds one UDP payload; `emit` gets every frame this packet finishes (the one it
     /// completes, or the previous one when it starts a newer frame).
     pub fn push(&mut self, buf: &[u8], emit: &mut dyn FnMut(&Frame)) -> Result<(), PacketError> {
-        let format = &self.format;
+        // A copy (a few sizes), so the packet does not borrow the assembler.
+        let format = self.format;
         let packet = match format.parse(buf) {
             Ok(p) => p,
             Err(e) => {
@@ -237,7 +238,6 @@ impl FrameAssembler {
             self.active = true;
         }
 
-        let packet = self.format.parse(buf)?;
         let (width, frame) = (self.frame.width, &mut self.frame);
         let mut out_of_order = false;
         // Headers first; then the pixels row by row across the packet's columns, so

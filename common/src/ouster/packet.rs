@@ -118,7 +118,7 @@ pub enum PacketError {
 }
 
 /// Sizes and offsets of one sensor configuration's lidar packets.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PacketFormat {
     pub profile: LidarProfile,
     pub columns_per_packet: usize,
@@ -456,7 +456,7 @@ mod tests {
         for profile in LidarProfile::ALL {
             let format = PacketFormat::new(profile, 32, 16);
             let writer = PacketWriter {
-                format: format.clone(),
+                format,
                 init_id: 0x12_3456,
                 prod_sn: 122_150_000_150,
             };

@@ -10,7 +10,7 @@ use std::os::unix::net::UnixDatagram;
 use std::path::Path;
 use std::process::ExitCode;
 
-use pylonloc_common::clock::{monotonic_ns, realtime_ns};
+use pylonloc_common::clock::realtime_ns;
 use pylonloc_common::msg::{CloudLayout, FrameId, MsgKind};
 use pylonloc_common::ouster::{Frame, FrameAssembler, Intensity, SensorInfo, XyzLut};
 use pylonloc_common::pose_history::PoseHistory;
@@ -199,12 +199,8 @@ impl Stage for Ouster {
             };
             if len == 0 && matches!(self.source, Source::Pcap(_)) {
                 let mut result = Ok(());
-                let publisher = &mut self.publisher;
-                self.assembler.flush(&mut |frame| {
-                    if let Err(e) = publisher.publish(frame, out) {
-                        result = Err(e);
-                    }
-                });
+                self.assembler
+                    .flush(&mut self.publisher.each(out, &mut result));
                 out.finish();
                 return result;
             }
@@ -231,11 +227,7 @@ impl Ouster {
             buf,
             ..
         } = self;
-        let pushed = assembler.push(&buf[..len], &mut |frame| {
-            if let Err(e) = publisher.publish(frame, out) {
-                result = Err(e);
-            }
-        });
+        let pushed = assembler.push(&buf[..len], &mut publisher.each(out, &mut result));
         if let Err(e) = pushed {
             if !std::mem::replace(&mut self.logged_bad_packet, true) {
                 tracing::warn!(
@@ -249,6 +241,20 @@ impl Ouster {
 }
 
 impl Publisher {
+    /// What the assembler hands finished frames to: publishes each, keeping the
+    /// last error for the caller.
+    fn each<'a, 'o>(
+        &'a mut self,
+        out: &'a mut Outputs<'o>,
+        result: &'a mut Result<(), StageError>,
+    ) -> impl FnMut(&Frame) + use<'a, 'o> {
+        move |frame| {
+            if let Err(e) = self.publish(frame, out) {
+                *result = Err(e);
+            }
+        }
+    }
+
     fn publish(&mut self, frame: &Frame, out: &mut Outputs<'_>) -> Result<(), StageError> {
         if !frame.is_complete() && !self.params.publish_incomplete {
             self.dropped_incomplete += 1;
@@ -278,16 +284,9 @@ impl Publisher {
             sweep_ns: period,
         };
         let (lut, intensity) = (&self.lut, self.params.intensity);
-        let started = monotonic_ns();
         out.send_cloud_with(0, lut.points(), |cloud| {
             lut.project(frame, intensity, cloud)
-        })?;
-        tracing::trace!(
-            "frame {} projected in {} us",
-            frame.frame_id,
-            (monotonic_ns() - started) / 1000
-        );
-        Ok(())
+        })
     }
 
     /// Scan index: from the pipeline clock at the first frame of a sensor run, then
