@@ -64,6 +64,9 @@ pub struct StageStatus {
     pub state: String,
     pub restarts: u32,
     pub swaps: u32,
+    /// Processes the launcher killed because their heartbeat stopped.
+    #[serde(default)]
+    pub hangs: u32,
     /// The latest report of the running process.
     pub stats: Option<StageStats>,
     /// Counters summed over every process this stage has had (restarts, swaps).

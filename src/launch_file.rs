@@ -99,6 +99,11 @@ struct RawStage {
     order: Option<i64>,
     #[serde(default = "default_deadline_ms")]
     deadline_ms: u64,
+    /// A running stage that sends no statistics (its 1 Hz heartbeat) for this long is
+    /// hung (stopped, deadlocked, spinning in `process`): the launcher kills it and
+    /// restarts it per `restart`. 0: never.
+    #[serde(default = "default_liveness_ms")]
+    liveness_ms: u64,
     /// When this stage finishes its work (a simulated flight, a recording), the run ends.
     #[serde(default)]
     ends_run: bool,
@@ -113,6 +118,10 @@ struct RawStage {
 
 fn default_deadline_ms() -> u64 {
     500
+}
+
+fn default_liveness_ms() -> u64 {
+    3000
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
@@ -169,6 +178,7 @@ pub struct StageSpec {
     pub outputs: IndexMap<String, String>,
     pub restart: Restart,
     pub deadline_ms: u64,
+    pub liveness_ms: u64,
     pub ends_run: bool,
     pub spin_us: u64,
 }
@@ -349,6 +359,7 @@ impl LaunchFile {
                         .collect(),
                     restart: stage.restart.clone(),
                     deadline_ms: stage.deadline_ms,
+                    liveness_ms: stage.liveness_ms,
                     ends_run: stage.ends_run,
                     spin_us: stage.spin_us,
                 },

@@ -15,11 +15,11 @@ pub fn markdown(status: &StatusReport) -> String {
     );
     let _ = writeln!(
         md,
-        "| stage | state | restarts | swaps | received | published | gaps | duplicates | errors | in/out Hz | process p50/p99 ms | latency p50/p99/max ms | cpu s | rss / peak MiB |"
+        "| stage | state | restarts | hangs | swaps | received | published | gaps | duplicates | errors | in/out Hz | process p50/p99 ms | latency p50/p99/max ms | cpu s | rss / peak MiB |"
     );
     let _ = writeln!(
         md,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for s in &status.stages {
         let t = &s.totals;
@@ -54,10 +54,11 @@ pub fn markdown(status: &StatusReport) -> String {
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {rate} | {process} | {latency} | {usage} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {rate} | {process} | {latency} | {usage} |",
             s.name,
             s.state,
             s.restarts,
+            s.hangs,
             s.swaps,
             t.received,
             t.published,

@@ -27,6 +27,9 @@ const SWAP_READY_TIMEOUT: Duration = Duration::from_secs(15);
 /// A stage that ran this long without failing starts its back-off from scratch.
 const STABLE_RUN: Duration = Duration::from_secs(10);
 const POLL: Duration = Duration::from_millis(250);
+/// How long a new process may take before its first heartbeat (loading models,
+/// building the scene) on top of its `liveness_ms`.
+const STARTUP_GRACE: Duration = Duration::from_secs(30);
 /// How long the pipeline runs on after a stage with `ends_run` finished.
 const DRAIN: Duration = Duration::from_millis(1000);
 
@@ -81,6 +84,10 @@ struct StageProc {
     failed: bool,
     exited_cleanly: bool,
     swaps: u32,
+    /// Processes killed for sending no heartbeat within `liveness_ms`.
+    hangs: u32,
+    /// When the current process last sent its statistics (its heartbeat).
+    heartbeat: Option<Instant>,
     /// Latest report of each process this stage has had.
     stats: BTreeMap<u32, StageStats>,
     /// The most recent process, kept after it exits so its final report stays shown.
@@ -122,6 +129,7 @@ impl StageProc {
             state: self.state().to_owned(),
             restarts: self.restarts,
             swaps: self.swaps,
+            hangs: self.hangs,
             // A stage that exited for good keeps showing its last process's final
             // report; one waiting for a restart shows none until the new one reports.
             stats: pid
@@ -195,6 +203,8 @@ impl Supervisor {
                 failed: false,
                 exited_cleanly: false,
                 swaps: 0,
+                hangs: 0,
+                heartbeat: None,
                 stats: BTreeMap::new(),
                 last_pid: None,
                 stats_reader,
@@ -317,6 +327,39 @@ impl Supervisor {
             }
         }
         self.poll_stats();
+        self.kill_hung(now);
+    }
+
+    /// A process whose heartbeat stopped is stopped, deadlocked or stuck in its work:
+    /// kill it, and its exit restarts it per policy like any crash.
+    fn kill_hung(&mut self, now: Instant) {
+        for s in &mut self.stages {
+            let (Some(proc), liveness_ms) = (s.current, s.spec.liveness_ms) else {
+                continue;
+            };
+            if liveness_ms == 0 || s.pending.is_some() {
+                continue;
+            }
+            let liveness = Duration::from_millis(liveness_ms);
+            let due = match s.heartbeat {
+                Some(beat) => beat + liveness,
+                None => proc.started + STARTUP_GRACE + liveness,
+            };
+            if now < due {
+                continue;
+            }
+            let silent = now.duration_since(s.heartbeat.unwrap_or(proc.started));
+            log(&format!(
+                "`{}` (pid {}) is hung: no heartbeat for {:.1} s (liveness_ms = {liveness_ms}); killing it",
+                s.spec.name,
+                proc.pid,
+                silent.as_secs_f64()
+            ));
+            kill(proc.pid, libc::SIGKILL);
+            s.hangs += 1;
+            // Once per process: its exit (reaped by its waiter) does the rest.
+            s.heartbeat = Some(now + Duration::from_secs(3600));
+        }
     }
 
     fn poll_stats(&mut self) {
@@ -326,6 +369,11 @@ impl Supervisor {
                 _ => None,
             }) {
                 if let Some(stats) = stats {
+                    if s.current.is_some_and(|p| p.pid == stats.pid)
+                        && s.heartbeat.is_none_or(|b| b <= Instant::now())
+                    {
+                        s.heartbeat = Some(Instant::now());
+                    }
                     s.stats.insert(stats.pid, stats);
                 }
             }
@@ -339,6 +387,7 @@ impl Supervisor {
                 let s = &mut self.stages[index];
                 s.last_pid = Some(proc.pid);
                 s.current = Some(proc);
+                s.heartbeat = None;
                 s.ready = false;
                 s.exited_cleanly = false;
             }
@@ -491,6 +540,7 @@ impl Supervisor {
         }
         s.spec = pending.spec;
         s.ready = true;
+        s.heartbeat = Some(now);
         s.swaps += 1;
         s.consecutive_failures = 0;
     }

@@ -174,6 +174,18 @@ impl Pipeline {
         }
     }
 
+    /// The launcher's output once it has exited by itself.
+    pub fn stop_exited(&mut self) -> Stopped {
+        let mut child = self.child.take().expect("the launcher was already stopped");
+        let status = child.wait().expect("wait for the launcher");
+        std::thread::sleep(Duration::from_millis(100));
+        Stopped {
+            status,
+            stdout: self.stdout.lock().unwrap().join("\n"),
+            stderr: self.stderr.lock().unwrap().join("\n"),
+        }
+    }
+
     /// Sends SIGINT (as Ctrl-C does) and waits for the launcher to exit.
     pub fn stop(&mut self) -> Stopped {
         let mut child = self.child.take().unwrap();
