@@ -440,6 +440,7 @@ impl Supervisor {
             .env(rt::ENV_SPIN_US, spec.spin_us.to_string())
             .env(rt::ENV_EPOCH_NS, self.epoch_ns.to_string())
             .env(rt::ENV_DEADLINE_MS, spec.deadline_ms.to_string())
+            .env(rt::ENV_RESTARTS, self.stages[index].restarts.to_string())
             .env(rt::ENV_STATS_TOPIC, stats_topic(&self.file, spec))
             .env(rt::ENV_RESULTS, &self.out_dir)
             .env(rt::ENV_STAGE_NAMES, names.join(","))

@@ -15,15 +15,8 @@ fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
         eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
         return;
     }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    // The main job's own launch file, run from the repository, shortened to 12 s.
-    let toml = std::fs::read_to_string(root.join("launch.toml"))
-        .unwrap()
-        .replace(
-            "\"scenarios/emi.toml\"",
-            &format!("{:?}", root.join("scenarios/emi.toml")),
-        )
-        .replace("set = []", "set = [\"duration_s=12\"]");
+    // The main job's own launch file, shortened to 12 s.
+    let toml = support::main_launch_file(&[("set = []", "set = [\"duration_s=12\"]")]);
     let mut p = support::Pipeline::spawn("fusion-flight", &toml, &[]);
     assert!(p.wait_exit(std::time::Duration::from_secs(300)).success());
     let out = p.path("out");
@@ -106,15 +99,10 @@ fn without_the_icp_stage_the_estimate_keeps_coming_from_gps_alone() {
         eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
         return;
     }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut toml = std::fs::read_to_string(root.join("launch.toml"))
-        .unwrap()
-        .replace(
-            "\"scenarios/emi.toml\"",
-            &format!("{:?}", root.join("scenarios/emi.toml")),
-        )
-        .replace("set = []", "set = [\"duration_s=4\"]")
-        .replace("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 40");
+    let mut toml = support::main_launch_file(&[
+        ("set = []", "set = [\"duration_s=4\"]"),
+        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 40"),
+    ]);
     // No icp stage at all: nobody publishes on `fix`.
     let start = toml.find("[stages.icp]").unwrap();
     let end = toml.find("[stages.fuse]").unwrap();

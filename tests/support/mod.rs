@@ -309,6 +309,75 @@ fn collect(stream: impl std::io::Read + Send + 'static) -> Arc<Mutex<Vec<String>
     lines
 }
 
+/// `pylonloc echo TOPIC --json` on a running pipeline: every message with the
+/// moment it arrived here.
+pub struct Echo {
+    child: Child,
+    pub lines: Arc<Mutex<Vec<(Instant, serde_json::Value)>>>,
+}
+
+impl Echo {
+    pub fn start(p: &Pipeline, topic: &str) -> Self {
+        let mut child = Command::new(PYLONLOC)
+            .args(["echo", topic, "--json", "--timeout", "600", "--domain"])
+            .arg(&p.domain)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start pylonloc echo");
+        let stdout = child.stdout.take().unwrap();
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        let sink = lines.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Ok(v) = serde_json::from_str(&line) {
+                    sink.lock().unwrap().push((Instant::now(), v));
+                }
+            }
+        });
+        Self { child, lines }
+    }
+
+    pub fn len(&self) -> usize {
+        self.lines.lock().unwrap().len()
+    }
+
+    /// `(arrival, seq)` of every message so far.
+    pub fn seqs(&self) -> Vec<(Instant, u64)> {
+        self.lines
+            .lock()
+            .unwrap()
+            .iter()
+            .map(|(t, v)| (*t, v["seq"].as_u64().unwrap()))
+            .collect()
+    }
+}
+
+impl Drop for Echo {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The main job's launch file (`launch.toml`), runnable from a test's folder, with
+/// `replace` applied as (from, to) pairs.
+pub fn main_launch_file(replace: &[(&str, &str)]) -> String {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut toml = std::fs::read_to_string(root.join("launch.toml"))
+        .unwrap()
+        .replace(
+            "\"scenarios/emi.toml\"",
+            &format!("{:?}", root.join("scenarios/emi.toml")),
+        );
+    for (from, to) in replace {
+        assert!(toml.contains(from), "launch.toml has no `{from}`");
+        toml = toml.replace(from, to);
+    }
+    toml
+}
+
 /// source -> relay -> sink, full-size clouds at `rate_hz`.
 pub fn chain(rate_hz: f64, extra_source_params: &str) -> String {
     format!(

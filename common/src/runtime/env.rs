@@ -23,6 +23,13 @@ pub const ENV_SPIN_US: &str = "PYLONLOC_SPIN_US";
 /// Pipeline epoch, ns since the Unix epoch: sources count their periods from it.
 pub const ENV_EPOCH_NS: &str = "PYLONLOC_EPOCH_NS";
 pub const ENV_DEADLINE_MS: &str = "PYLONLOC_DEADLINE_MS";
+/// How often the launcher has restarted this stage before this process (0: first start).
+pub const ENV_RESTARTS: &str = "PYLONLOC_RESTARTS";
+
+/// Whether this process is a restart of its stage (after a crash, hang or kill).
+pub fn is_restart() -> bool {
+    std::env::var(ENV_RESTARTS).is_ok_and(|n| n.parse::<u32>().is_ok_and(|n| n > 0))
+}
 pub const ENV_STATS_TOPIC: &str = "PYLONLOC_STATS_TOPIC";
 /// When set, the stage only validates its environment and parameters, then exits:
 /// the launcher's preflight check, run before any process of the pipeline starts.

@@ -3,6 +3,7 @@
 
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use super::services::{pubsub_factory, service_name, Ipc};
@@ -177,6 +178,20 @@ impl OutPort {
             MsgKind::GroundTruth => OutPort::GroundTruth(publisher!(node, name, GroundTruth, kind)),
             MsgKind::StageStats => OutPort::StageStats(publisher!(node, name, StageStats, kind)),
         })
+    }
+
+    /// Connects subscribers that joined since the last send and hands them the
+    /// history (the latest message), without waiting for the next message.
+    pub(crate) fn update_connections(&self) {
+        let _ = match self {
+            OutPort::Cloud(p) => p.update_connections(),
+            OutPort::Odometry(p) => p.update_connections(),
+            OutPort::Candidates(p) => p.update_connections(),
+            OutPort::TowerFix(p) => p.update_connections(),
+            OutPort::Estimate(p) => p.update_connections(),
+            OutPort::GroundTruth(p) => p.update_connections(),
+            OutPort::StageStats(p) => p.update_connections(),
+        };
     }
 
     pub(crate) fn kind(&self) -> MsgKind {

@@ -165,7 +165,10 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
                     if id.has_event_from(guard) {
                         let _ = listeners[i].try_wait(|_| {});
                         state.drain(&mut stage, i, &inputs[i]);
-                    } else if id.has_missed_deadline(guard) {
+                    } else if id.has_missed_deadline(guard)
+                        // A restarted publisher's history comes without a notification.
+                        && state.drain(&mut stage, i, &inputs[i]) == 0
+                    {
                         state.missed_deadline(&mut stage, i, &node);
                     }
                 }
@@ -174,6 +177,12 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
                 }
                 if id.has_event_from(&stats_guard) {
                     state.publish_stats(&stats_port, false);
+                    // A restarted consumer gets the latest message within a second
+                    // even when this stage has nothing new to send (it may be
+                    // waiting for that very consumer, as the lockstep simulator is).
+                    for port in &ports {
+                        port.update_connections();
+                    }
                 }
                 CallbackProgression::Continue
             },
@@ -342,14 +351,9 @@ impl LoopState<'_> {
         }
     }
 
-    fn drain<S: Stage>(&mut self, stage: &mut S, port: usize, input: &InPort) {
-        if std::mem::take(&mut self.silent[port]) {
-            tracing::info!(
-                "input `{}` ({}) is back",
-                S::INPUTS[port].name,
-                self.env.inputs[port]
-            );
-        }
+    /// Handles every message waiting on `port`; returns how many there were.
+    fn drain<S: Stage>(&mut self, stage: &mut S, port: usize, input: &InPort) -> u64 {
+        let before = self.stats.received;
         loop {
             let received = input.receive(|header, payload| {
                 self.stats.received += 1;
@@ -383,6 +387,15 @@ impl LoopState<'_> {
                 }
             }
         }
+        let received = self.stats.received - before;
+        if received > 0 && std::mem::take(&mut self.silent[port]) {
+            tracing::info!(
+                "input `{}` ({}) is back",
+                S::INPUTS[port].name,
+                self.env.inputs[port]
+            );
+        }
+        received
     }
 
     /// The low-latency waiting mode: after each message, polls the inputs for up to

@@ -6,12 +6,14 @@ mod worker;
 
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use pylonloc_common::msg::{
     CloudLayout, FrameId, GroundTruth, MsgKind, Odometry, OdometrySource, Pose,
 };
-use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError, Tick};
+use pylonloc_common::runtime::{
+    is_restart, run_main, Input, Outputs, PortSpec, Stage, StageError, Tick,
+};
 use pylonloc_common::sim::simulation::Simulation;
 
 use worker::ScanWorker;
@@ -65,7 +67,14 @@ struct SimStage {
     next_scan: u64,
     pacing: Pacing,
     lockstep_timeout: Duration,
+    /// Lockstep after a restart: until then, wait for the pipeline's last answer
+    /// (the `done` topic's history) before starting the flight from the beginning.
+    resume_until: Option<Instant>,
 }
+
+/// How long a restarted lockstep simulator waits for the pipeline's last answer;
+/// publishers hand their history to a new subscriber within a second.
+const RESUME_WAIT: Duration = Duration::from_millis(2500);
 
 impl Stage for SimStage {
     type Params = Params;
@@ -105,6 +114,8 @@ impl Stage for SimStage {
             next_scan: 0,
             pacing: params.pacing,
             lockstep_timeout: Duration::from_millis(params.lockstep_timeout_ms.max(1)),
+            resume_until: (params.pacing == Pacing::Lockstep && is_restart())
+                .then(|| Instant::now() + RESUME_WAIT),
         })
     }
 
@@ -122,7 +133,18 @@ impl Stage for SimStage {
 
     /// Lockstep: the pipeline answered a scan.
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        if self.pacing == Pacing::Lockstep && input.header.seq + 1 >= self.next_scan {
+        if self.pacing != Pacing::Lockstep {
+            return Ok(());
+        }
+        let answered = input.header.seq;
+        if answered + 1 > self.next_scan {
+            // An answer to a scan this process never sent: it was restarted, and the
+            // `done` topic's history says how far the flight got. Resume after it
+            // instead of replaying scans the pipeline drops as repeats.
+            self.resume_after(answered);
+        }
+        self.resume_until = None;
+        if answered + 1 >= self.next_scan {
             self.step(out)?;
         }
         Ok(())
@@ -130,6 +152,10 @@ impl Stage for SimStage {
 
     /// Lockstep: nobody answered in time; go on (also starts the flight).
     fn on_idle(&mut self, _port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if self.resume_until.is_some_and(|t| Instant::now() < t) {
+            return Ok(());
+        }
+        self.resume_until = None;
         if self.pacing == Pacing::Lockstep {
             self.step(out)?;
         }
@@ -158,6 +184,22 @@ impl Stage for SimStage {
 }
 
 impl SimStage {
+    /// Continues the flight at the scan after `answered`, with the samples of its period.
+    fn resume_after(&mut self, answered: u64) {
+        let scan = (answered + 1).min(self.sim.scans());
+        let t = self.sim.scan_time(scan);
+        eprintln!(
+            "resuming the flight at scan {scan} ({t:.1} s): the pipeline answered scan {answered}"
+        );
+        self.next_scan = scan;
+        self.next_fcu = self
+            .next_fcu
+            .max((t / FCU_PERIOD.as_secs_f64()).floor() as usize);
+        self.next_gps = self
+            .next_gps
+            .max((t * self.sim.scenario.gps.rate_hz).floor() as usize);
+    }
+
     /// Lockstep: the samples of the next scan period, then its scan.
     fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
         if self.next_scan >= self.sim.scans() {

@@ -1,0 +1,261 @@
+//! Stages killed and hung during a simulated inspection flight (the main job's
+//! launch file): the launcher restarts them, the rest keeps running, the estimate
+//! keeps coming, and downstream loses exactly the scans of the downtime. Skips
+//! with a message when the data folder (the CTU tower model) is absent.
+
+mod support;
+
+use std::time::{Duration, Instant};
+
+use pylonloc_common::sim::scenario::data_dir;
+use support::{main_launch_file, signal, Echo, Pipeline};
+
+fn have_data() -> bool {
+    let ok = data_dir().join("ctu_aerialcore").is_dir();
+    if !ok {
+        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
+    }
+    ok
+}
+
+fn pid(status: &serde_json::Value, stage: &str) -> Option<u64> {
+    Pipeline::stage(status, stage)["pid"].as_u64()
+}
+
+/// A stage's outage as the test saw it: from the kill until its new process was
+/// running again (it has handled a message).
+struct Outage {
+    stage: &'static str,
+    from: Instant,
+    to: Instant,
+}
+
+/// Kills `stage` with SIGKILL and waits until a new process of it runs.
+fn kill_and_wait(p: &Pipeline, stage: &'static str) -> Outage {
+    let old = pid(&p.status().unwrap(), stage).unwrap();
+    signal(old as u32, libc::SIGKILL);
+    let from = Instant::now();
+    p.wait_for(&format!("{stage} restarted"), Duration::from_secs(5), |s| {
+        pid(s, stage).is_some_and(|p| p != old)
+    });
+    let restarted = from.elapsed();
+    assert!(
+        restarted < Duration::from_secs(1),
+        "{stage}: restarted after {restarted:?}"
+    );
+    p.wait_for(&format!("{stage} running"), Duration::from_secs(20), |s| {
+        Pipeline::stage(s, stage)["state"] == "running"
+    });
+    Outage {
+        stage,
+        from,
+        to: Instant::now(),
+    }
+}
+
+/// Waits until `echo` has `more` messages beyond what it had.
+fn wait_more(echo: &Echo, more: usize, what: &str) {
+    let want = echo.len() + more;
+    let start = Instant::now();
+    while echo.len() < want {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "{what}: {} of {want} messages",
+            echo.len()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Scans the simulator published that never came out of the icp stage, each with
+/// the moment it was published; and no fix twice or out of order.
+fn lost_scans(scans: &Echo, fixes: &Echo) -> Vec<(Instant, u64)> {
+    let fix_seqs: Vec<u64> = fixes.seqs().iter().map(|(_, s)| *s).collect();
+    assert!(
+        fix_seqs.windows(2).all(|w| w[1] > w[0]),
+        "a fix came twice or out of order: {fix_seqs:?}"
+    );
+    let (first, last) = (fix_seqs[0], *fix_seqs.last().unwrap());
+    scans
+        .seqs()
+        .into_iter()
+        .filter(|(_, s)| (first..=last).contains(s) && fix_seqs.binary_search(s).is_err())
+        .collect()
+}
+
+#[test]
+fn each_stage_killed_in_turn_during_a_lockstep_flight_loses_only_its_downtime() {
+    if !have_data() {
+        return;
+    }
+    let toml = main_launch_file(&[
+        ("set = []", "set = [\"duration_s=120\"]"),
+        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 100"),
+    ]);
+    let mut p = Pipeline::start("flight-kills", &toml, &[]);
+    let scans = Echo::start(&p, "scan");
+    let fixes = Echo::start(&p, "fix");
+    let estimates = Echo::start(&p, "estimate");
+    wait_more(&fixes, 20, "fixes before the first kill");
+
+    let mut outages = Vec::new();
+    for stage in ["filter", "segment", "icp", "fuse", "sim"] {
+        outages.push(kill_and_wait(&p, stage));
+        wait_more(&fixes, 20, &format!("fixes after {stage} came back"));
+    }
+    let status = p.status().unwrap();
+    let out = p.stop();
+    assert!(out.status.success(), "{}", out.stderr);
+    for stage in ["filter", "segment", "icp", "fuse", "sim"] {
+        assert_eq!(
+            Pipeline::stage(&status, stage)["restarts"].as_u64(),
+            Some(1),
+            "{stage}"
+        );
+    }
+    assert_eq!(
+        Pipeline::stage(&status, "eval")["restarts"].as_u64(),
+        Some(0)
+    );
+    // The restarted simulator went on with the flight instead of starting it again.
+    assert!(
+        out.stderr.contains("resuming the flight at scan"),
+        "{}",
+        out.stderr
+    );
+    let scan_seqs: Vec<u64> = scans.seqs().iter().map(|(_, s)| *s).collect();
+    assert!(
+        scan_seqs.windows(2).all(|w| w[1] > w[0]),
+        "the simulator repeated scans: {scan_seqs:?}"
+    );
+
+    // Every scan lost on the way to a fix was published while a stage was down.
+    let lost = lost_scans(&scans, &fixes);
+    let slack = Duration::from_millis(300);
+    for (at, seq) in &lost {
+        let during = outages
+            .iter()
+            .find(|o| *at + slack >= o.from && *at <= o.to + slack);
+        assert!(
+            during.is_some(),
+            "scan {seq} was lost while every stage was up"
+        );
+    }
+    let per_stage: Vec<String> = outages
+        .iter()
+        .map(|o| {
+            let n = lost
+                .iter()
+                .filter(|(at, _)| *at + slack >= o.from && *at <= o.to + slack)
+                .count();
+            format!("{}: {n} lost in {:?}", o.stage, o.to - o.from)
+        })
+        .collect();
+    eprintln!("{}", per_stage.join(", "));
+
+    // The estimate kept coming through every outage but fuse's own.
+    let estimate_times: Vec<Instant> = estimates.seqs().iter().map(|(t, _)| *t).collect();
+    for o in outages.iter().filter(|o| o.stage != "fuse") {
+        let during = estimate_times
+            .iter()
+            .filter(|t| **t >= o.from && **t <= o.to)
+            .count();
+        assert!(during > 0, "no estimate while {} was down", o.stage);
+    }
+}
+
+#[test]
+fn a_hung_icp_stage_leaves_the_estimate_on_gps_with_a_growing_covariance() {
+    if !have_data() {
+        return;
+    }
+    let toml = main_launch_file(&[
+        ("set = []", "set = [\"duration_s=120\"]"),
+        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 100"),
+        (
+            "outputs = { fix = \"fix\" }\n",
+            "outputs = { fix = \"fix\" }\nliveness_ms = 5000\n",
+        ),
+    ]);
+    let mut p = Pipeline::start("flight-hang", &toml, &[]);
+    let fixes = Echo::start(&p, "fix");
+    let estimates = Echo::start(&p, "estimate");
+    let baseline = Echo::start(&p, "gps_only");
+    wait_more(&fixes, 30, "fixes before the hang");
+
+    let icp = pid(&p.status().unwrap(), "icp").unwrap();
+    let before = estimates.len();
+    signal(icp as u32, libc::SIGSTOP);
+    let stopped = Instant::now();
+    let after = p.wait_for("icp replaced", Duration::from_secs(15), |s| {
+        pid(s, "icp").is_some_and(|p| p != icp)
+    });
+    let replaced = Instant::now();
+    assert_eq!(Pipeline::stage(&after, "icp")["hangs"].as_u64(), Some(1));
+    let during_end = estimates.len();
+    wait_more(&fixes, 30, "fixes after the restart");
+    let out = p.stop();
+    assert!(out.status.success(), "{}", out.stderr);
+    assert!(out.stderr.contains("`icp`"), "{}", out.stderr);
+    assert!(
+        out.stderr.contains(&format!("(pid {icp}) is hung")),
+        "{}",
+        out.stderr
+    );
+    eprintln!("icp replaced {:?} after SIGSTOP", replaced - stopped);
+
+    let lines = estimates.lines.lock().unwrap();
+    let var_x = |v: &serde_json::Value| v["payload"]["pose_covariance"][0].as_f64().unwrap();
+    let with_fixes: Vec<f64> = lines[..before]
+        .iter()
+        .rev()
+        .take(200)
+        .map(|(_, v)| var_x(v))
+        .collect();
+    let outage: Vec<&serde_json::Value> = lines[before..during_end]
+        .iter()
+        .filter(|(t, _)| *t > stopped + Duration::from_millis(500))
+        .map(|(_, v)| v)
+        .collect();
+    let recovered: Vec<f64> = lines
+        .iter()
+        .rev()
+        .take(100)
+        .map(|(_, v)| var_x(v))
+        .collect();
+    assert!(
+        outage.len() > 50,
+        "{} estimates during the hang",
+        outage.len()
+    );
+    // No fix went in while icp was stopped: the count of used fixes stands still.
+    let used = |v: &serde_json::Value| v["payload"]["fixes_used"].as_u64().unwrap();
+    assert_eq!(used(outage[0]), used(outage.last().unwrap()));
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let fixed = median(with_fixes);
+    let worst = outage.iter().map(|v| var_x(v)).fold(0.0, f64::max);
+    let recovered = median(recovered);
+    // The GPS-only filter at the end of the hang: what the estimate falls back to.
+    let gps_only = baseline
+        .lines
+        .lock()
+        .unwrap()
+        .iter()
+        .rfind(|(t, _)| *t <= replaced)
+        .map(|(_, v)| var_x(v))
+        .unwrap();
+    eprintln!(
+        "var(x): {fixed:.4} m² with fixes, up to {worst:.4} m² during the hang, {recovered:.4} m² after; GPS-only {gps_only:.4} m²"
+    );
+    // Honest but not alarmed: the flight controller's velocity carries the position
+    // between fixes, so it grows slowly, and falls once fixes come back.
+    assert!(
+        worst > 1.5 * fixed,
+        "the covariance did not say the fixes were gone"
+    );
+    assert!(worst <= gps_only, "more uncertain than GPS alone");
+    assert!(recovered < 0.8 * worst, "fixes back, covariance still high");
+}
