@@ -259,3 +259,101 @@ fn a_hung_icp_stage_leaves_the_estimate_on_gps_with_a_growing_covariance() {
     assert!(worst <= gps_only, "more uncertain than GPS alone");
     assert!(recovered < 0.8 * worst, "fixes back, covariance still high");
 }
+
+#[test]
+fn random_stages_killed_repeatedly_during_a_real_time_flight() {
+    if !have_data() {
+        return;
+    }
+    // A quarter of the full scan, so that the 10 Hz of real time holds while other
+    // tests share the machine; the faults are the same.
+    let toml = main_launch_file(&[
+        (
+            "set = []",
+            "set = [\"duration_s=120\", \"lidar.columns=512\"]",
+        ),
+        ("pacing = \"lockstep\"", "pacing = \"realtime\""),
+    ]);
+    let mut p = Pipeline::start("flight-random-kills", &toml, &[]);
+    let scans = Echo::start(&p, "scan");
+    let fixes = Echo::start(&p, "fix");
+    let estimates = Echo::start(&p, "estimate");
+    wait_more(&fixes, 20, "fixes before the first kill");
+
+    let seed = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos() as u64;
+    eprintln!("kill order seed {seed}");
+    let stages = ["sim", "filter", "segment", "icp", "fuse"];
+    let mut state = seed | 1;
+    let mut outages = Vec::new();
+    for _ in 0..6 {
+        // xorshift: a different order every run, reproducible from the seed.
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let stage = stages[(state % stages.len() as u64) as usize];
+        outages.push(kill_and_wait(&p, stage));
+        wait_more(&fixes, 10, &format!("fixes after {stage} came back"));
+    }
+    let out = p.stop();
+    assert!(out.status.success(), "{}", out.stderr);
+    let order: Vec<&str> = outages.iter().map(|o| o.stage).collect();
+    eprintln!("killed {order:?}");
+
+    // From the first kill on: what the start-up costs is not this test's business.
+    let lost: Vec<(Instant, u64)> = lost_scans(&scans, &fixes)
+        .into_iter()
+        .filter(|(t, _)| *t + Duration::from_secs(1) >= outages[0].from)
+        .collect();
+    let slack = Duration::from_millis(300);
+    let t0 = scans.seqs()[0].0;
+    eprintln!(
+        "lost {:?}; outages {:?}",
+        lost.iter()
+            .map(|(t, s)| (*s, (*t - t0).as_secs_f64()))
+            .collect::<Vec<_>>(),
+        outages
+            .iter()
+            .map(|o| (
+                o.stage,
+                (o.from - t0).as_secs_f64(),
+                (o.to - t0).as_secs_f64()
+            ))
+            .collect::<Vec<_>>()
+    );
+    for (at, seq) in &lost {
+        assert!(
+            outages
+                .iter()
+                .any(|o| *at + slack >= o.from && *at <= o.to + slack),
+            "scan {seq} was lost while every stage was up"
+        );
+    }
+    // Real time: the estimate comes at 100 Hz, whatever is down but fuse and the
+    // simulator (it is the flight controller too, whose samples drive the estimate).
+    let times: Vec<Instant> = estimates.seqs().iter().map(|(t, _)| *t).collect();
+    let fuse_down: Vec<&Outage> = outages
+        .iter()
+        .filter(|o| o.stage == "fuse" || o.stage == "sim")
+        .collect();
+    for w in times.windows(2) {
+        let gap = w[1] - w[0];
+        if gap > Duration::from_millis(200) {
+            assert!(
+                fuse_down
+                    .iter()
+                    .any(|o| w[0] + slack >= o.from && w[1] <= o.to + slack),
+                "no estimate for {gap:?} while fuse and the flight controller were up"
+            );
+        }
+    }
+    eprintln!(
+        "{} scans, {} fixes, {} lost on the way, {} estimates",
+        scans.len(),
+        fixes.len(),
+        lost.len(),
+        times.len()
+    );
+}
