@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Coverage-guided fuzzing (cargo-fuzz / libFuzzer, nightly) of every parser that
+# reads outside data; see fuzz/fuzz_targets/. Each target runs SECONDS (default
+# 600) from seeds taken in place from the repository and $PYLONLOC_DATA, under
+# AddressSanitizer, with limits on memory (an input may not make the parser
+# allocate without bound) and on time per input (no hangs).
+#
+#   benches/fuzz.sh [--seconds N] [TARGET...]
+#
+# Report: target/fuzz-report/report.md (executions, coverage, crashes per target).
+# A crash leaves its input in fuzz/artifacts/TARGET/ and fails the script; turn it
+# into a regression test with the input embedded.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=600
+targets=()
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --seconds) seconds="$2"; shift 2 ;;
+        *) targets+=("$1"); shift ;;
+    esac
+done
+data="${PYLONLOC_DATA:-../shared/data}"
+if [ ${#targets[@]} -eq 0 ]; then
+    targets=(pcd ply xyz_text scenario ouster_packets ouster_metadata pcap mavlink)
+fi
+command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
+cargo +nightly fuzz build -O
+
+out=target/fuzz-report
+mkdir -p "$out"
+seed() { # target files...: seeds the corpus (outside the repository)
+    local t=$1; shift
+    mkdir -p "target/fuzz-corpus/$t"
+    for f in "$@"; do
+        [ -f "$f" ] && head -c 65536 "$f" > "target/fuzz-corpus/$t/seed-$(basename "$f")"
+    done
+    return 0
+}
+seed pcd "$data"/pcl/test/bun0.pcd "$data"/pcl/test/car6.pcd "$data"/ctu_octomap/data/*.pcd models/*.pcd
+seed ply "$data"/small_gicp/data/*.ply
+seed scenario scenarios/*.toml
+seed ouster_metadata "$data"/ouster/*.json
+seed pcap "$data"/ouster/*.pcap
+printf '1.0 2.0 3.0\n4 5 6 7 8\n' > target/fuzz-corpus/seed.xyz
+seed xyz_text target/fuzz-corpus/seed.xyz
+mkdir -p target/fuzz-corpus/ouster_packets target/fuzz-corpus/mavlink
+
+status=0
+{
+    echo "# Fuzzing: ${seconds} s per target, $(date -u +%FT%TZ)"
+    echo
+    echo "| target | executions | exec/s | coverage (edges) | corpus | crashes |"
+    echo "|---|---|---|---|---|---|"
+} > "$out/report.md"
+for t in "${targets[@]}"; do
+    log="$out/$t.log"
+    set +e
+    cargo +nightly fuzz run -O "$t" "target/fuzz-corpus/$t" -- \
+        -max_total_time="$seconds" -max_len=65536 -timeout=10 \
+        -rss_limit_mb=2048 -malloc_limit_mb=1024 -print_final_stats=1 >"$log" 2>&1
+    rc=$?
+    set -e
+    execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
+    rate=$(grep -o 'stat::average_exec_per_sec: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
+    cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1 | grep -o '[0-9]*' || echo 0)
+    corpus=$(find "target/fuzz-corpus/$t" -type f | wc -l)
+    crashes=$(find "fuzz/artifacts/$t" -type f 2>/dev/null | wc -l)
+    echo "| $t | $execs | $rate | $cov | $corpus | $crashes |" >> "$out/report.md"
+    if [ $rc -ne 0 ]; then
+        status=1
+        echo "fuzz target $t failed (exit $rc), see $log:" >&2
+        grep -E 'ERROR|panicked|SUMMARY|Test unit written' "$log" | head -20 >&2 || true
+    fi
+done
+cat "$out/report.md"
+exit $status
