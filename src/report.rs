@@ -176,11 +176,16 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
     );
     let _ = writeln!(
         md,
-        "\nTower fixes: {:.2} Hz used, {} rejected by the gate; GPS fixes rejected: {}. \
+        "\nTower fixes: {:.2} Hz used, {} rejected by the gate; GPS fixes rejected: {}, \
+         compass readings rejected as jumps: {}, persistent offsets taken as the new bias: \
+         GPS {}, compass {}. \
          Valid fixes against ground truth: {:.3} m horizontal, {:.2} deg heading (RMSE).",
         f("fix_rate_hz"),
         s["fixes_rejected"],
         s["gps_rejected"],
+        s["compass_rejected"],
+        s["gps_reacquired"],
+        s["compass_reacquired"],
         f("fix_error_m"),
         f("fix_heading_error_deg"),
     );

@@ -357,3 +357,167 @@ fn random_stages_killed_repeatedly_during_a_real_time_flight() {
         times.len()
     );
 }
+
+/// TUM rows `t x y z qx qy qz qw` as (t, x, y, yaw).
+fn tum_xy_yaw(path: &std::path::Path) -> Vec<(f64, f64, f64, f64)> {
+    pylonloc_common::eval::tum::read(path)
+        .unwrap()
+        .iter()
+        .map(|p| (p.t, p.p[0], p.p[1], p.rpy[2]))
+        .collect()
+}
+
+#[test]
+fn sensor_faults_in_flight_are_gated_counted_and_leave_the_estimate_continuous() {
+    if !have_data() {
+        return;
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("faults.toml");
+    let faults = r#"
+[[faults]]
+kind = "lidar_outage"
+from_s = 6.0
+duration_s = 5.0
+
+[[faults]]
+kind = "gps_outage"
+from_s = 13.0
+duration_s = 4.0
+
+[[faults]]
+kind = "gps_jump"
+from_s = 19.0
+duration_s = 3.0
+offset_m = [20.0, 0.0]
+
+[[faults]]
+kind = "compass_jump"
+from_s = 24.0
+duration_s = 3.0
+offset_deg = 90.0
+"#;
+    let emi = std::fs::read_to_string(root.join("scenarios/emi.toml")).unwrap();
+    std::fs::write(&scenario, format!("{emi}\n{faults}")).unwrap();
+    let scenario = scenario.display().to_string();
+    let toml = main_launch_file(&[
+        ("set = []", "set = [\"duration_s=30\"]"),
+        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 100"),
+    ])
+    .replace(
+        &format!("{:?}", root.join("scenarios/emi.toml")),
+        &format!("{scenario:?}"),
+    );
+    let mut p = Pipeline::spawn("flight-sensor-faults", &toml, &[]);
+    assert!(p.wait_exit(Duration::from_secs(300)).success());
+    let out = p.path("out");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let n = |k: &str| summary[k].as_u64().unwrap();
+    eprintln!(
+        "GPS rejected {}, compass rejected {}, reacquired GPS {} compass {}, fixes used {}",
+        n("gps_rejected"),
+        n("compass_rejected"),
+        n("gps_reacquired"),
+        n("compass_reacquired"),
+        n("fixes_used")
+    );
+    // 3 s of jumped GPS at 10 Hz and of a flipped compass at 100 Hz: all rejected,
+    // and none taken as the new truth (shorter than the 5 s re-acquisition).
+    assert!(n("gps_rejected") >= 28, "{summary:#}");
+    assert!(n("compass_rejected") >= 290, "{summary:#}");
+    assert_eq!(n("gps_reacquired"), 0);
+    assert_eq!(n("compass_reacquired"), 0);
+
+    let truth = tum_xy_yaw(&out.join("stamped_groundtruth.txt"));
+    let fused = tum_xy_yaw(&out.join("stamped_traj_estimate.txt"));
+    let t0 = truth[0].0;
+    // Continuous: 100 Hz throughout, no step larger than the flight's own motion.
+    // From the first fix's pull on (the start, GPS-only, is not a fault).
+    let (mut worst_step, mut worst_turn) = ((0.0f64, 0.0), (0.0f64, 0.0));
+    for w in fused.windows(2) {
+        let t = w[0].0 - t0;
+        assert!(w[1].0 - w[0].0 < 0.05, "a hole at {t:.2} s");
+        if t < 4.0 {
+            continue;
+        }
+        let step = (w[1].1 - w[0].1).hypot(w[1].2 - w[0].2);
+        let turn = pylonloc_common::angle::wrap(w[1].3 - w[0].3).abs();
+        if step >= worst_step.0 {
+            worst_step = (step, t);
+        }
+        if turn >= worst_turn.0 {
+            worst_turn = (turn, t);
+        }
+    }
+    eprintln!(
+        "largest step between estimates {:.3} m at {:.2} s, turn {:.2} deg at {:.2} s",
+        worst_step.0,
+        worst_step.1,
+        worst_turn.0.to_degrees(),
+        worst_turn.1
+    );
+    let truth_at = |t: f64| {
+        let i = truth.partition_point(|s| s.0 < t).min(truth.len() - 1);
+        truth[i]
+    };
+    assert!(worst_step.0 < 0.5, "a jump of {} m", worst_step.0);
+    // The largest turn is the first fix after the LiDAR outage taking out the
+    // compass drift of those 5 s: a correction towards the truth, not a glitch.
+    assert!(
+        worst_turn.0.to_degrees() < 15.0,
+        "a turn of {} deg",
+        worst_turn.0.to_degrees()
+    );
+    let i = fused.partition_point(|s| s.0 - t0 < worst_turn.1);
+    let heading_error =
+        |s: &(f64, f64, f64, f64)| pylonloc_common::angle::wrap(s.3 - truth_at(s.0).3).abs();
+    assert!(
+        heading_error(&fused[i + 1]) < heading_error(&fused[i]),
+        "the turn at {:.2} s took the heading away from the truth",
+        worst_turn.1
+    );
+
+    // Accurate through every fault: against ground truth at the same stamps.
+    let baseline = tum_xy_yaw(&out.join("stamped_gps_only.txt"));
+    let worst_in = |track: &[(f64, f64, f64, f64)], from: f64, to: f64| {
+        let window: Vec<_> = track
+            .iter()
+            .filter(|s| (from..to).contains(&(s.0 - t0)))
+            .collect();
+        let (mut pos, mut hdg): (f64, f64) = (0.0, 0.0);
+        for s in &window {
+            let g = truth_at(s.0);
+            pos = pos.max((s.1 - g.1).hypot(s.2 - g.2));
+            hdg = hdg.max(pylonloc_common::angle::wrap(s.3 - g.3).abs().to_degrees());
+        }
+        (window.len(), pos, hdg)
+    };
+    for (name, from, to) in [
+        ("lidar outage", 6.0, 11.0),
+        ("gps outage", 13.0, 17.0),
+        ("gps jump", 19.0, 22.0),
+        ("compass jump", 24.0, 27.0),
+    ] {
+        let (count, pos, hdg) = worst_in(&fused, from, to);
+        let (_, gps_pos, compass_hdg) = worst_in(&baseline, from, to);
+        eprintln!(
+            "{name}: worst error {pos:.2} m, {hdg:.1} deg (GPS and compass alone: {gps_pos:.2} m, {compass_hdg:.1} deg)"
+        );
+        assert!(
+            count > 90 * (to - from) as usize,
+            "{name}: {count} estimates"
+        );
+        assert!(pos < 2.0, "{name}: {pos} m off");
+        if name == "lidar outage" {
+            // No fixes: the heading is the compass's, EMI and all, never worse.
+            assert!(
+                hdg <= compass_hdg + 1.0,
+                "{name}: {hdg} deg vs the compass's {compass_hdg}"
+            );
+        } else {
+            assert!(hdg < 10.0, "{name}: {hdg} deg off");
+        }
+    }
+}

@@ -39,6 +39,11 @@ pub struct Counts {
     pub fixes_late: u32,
     /// Measurements older than the history (dropped).
     pub too_old: u32,
+    /// Compass readings rejected as jumps.
+    pub compass_rejected: u32,
+    /// Persistent GPS and compass offsets taken as real (bias re-initialised).
+    pub gps_reacquired: u32,
+    pub compass_reacquired: u32,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -140,6 +145,14 @@ impl Fuser {
             self.history[i].accepted = now;
         }
         self.now = filters;
+        // Kept in the filters' own state, so replays after a late fix count right.
+        if let Some(pos) = &self.now.pos {
+            self.counts.gps_reacquired = pos.gps_reacquired;
+        }
+        if let Some(hdg) = &self.now.hdg {
+            self.counts.compass_rejected = hdg.compass_rejected;
+            self.counts.compass_reacquired = hdg.compass_reacquired;
+        }
         let horizon = self.now.t - self.history_s;
         while self.history.front().is_some_and(|e| e.t < horizon) {
             self.history.pop_front();
@@ -204,7 +217,7 @@ fn apply(f: &mut Filters, t: f64, m: &Measurement, p: &FusionParams) -> Option<b
     let ok = |u: Update| matches!(u, Update::Applied { .. });
     match *m {
         Measurement::Gps { x, y, sigma } => match f.pos.as_mut() {
-            Some(pos) => Some(ok(pos.gps(x, y, sigma, p))),
+            Some(pos) => Some(ok(pos.gps(t, x, y, sigma, p))),
             None => {
                 f.pos = Some(PositionFilter::new(x, y, p));
                 Some(true)
@@ -219,7 +232,7 @@ fn apply(f: &mut Filters, t: f64, m: &Measurement, p: &FusionParams) -> Option<b
         Measurement::Compass { heading, sigma } => {
             match f.hdg.as_mut() {
                 Some(h) => {
-                    h.compass(heading, sigma, p);
+                    h.compass(t, heading, sigma, p);
                 }
                 None => f.hdg = Some(HeadingFilter::new(heading, p)),
             }
@@ -332,5 +345,71 @@ mod tests {
         // Across the +-pi seam the compass (3.1) and the fixes (-3.1) are 0.08 rad
         // apart, not 6.2: the fixes win and the compass bias takes the rest.
         assert!(wrap(s.heading + 3.1).abs() < 0.01, "{}", s.heading);
+    }
+
+    /// GPS and compass at 10 Hz, standing still at the origin facing east, with
+    /// GPS off by `gps_off(t)` and the compass by `compass_off(t)`.
+    fn flight(gps_off: impl Fn(f64) -> f64, compass_off: impl Fn(f64) -> f64, until: f64) -> Fuser {
+        let mut f = Fuser::new(FusionParams::default(), 1.0);
+        for i in 0..(until * 10.0) as usize {
+            let t = i as f64 * 0.1;
+            let (x, heading) = (gps_off(t), compass_off(t));
+            f.add(
+                t,
+                Measurement::Gps {
+                    x,
+                    y: 0.0,
+                    sigma: 0.3,
+                },
+            );
+            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
+            f.add(
+                t,
+                Measurement::Compass {
+                    heading,
+                    sigma: 0.02,
+                },
+            );
+        }
+        f
+    }
+
+    #[test]
+    fn a_short_compass_flip_is_rejected_and_a_lasting_one_becomes_the_new_bias() {
+        let flip =
+            |from: f64, to: f64| move |t: f64| if (from..to).contains(&t) { 1.5 } else { 0.0 };
+        let short = flight(|_| 0.0, flip(20.0, 23.0), 30.0);
+        assert_eq!(short.counts.compass_rejected, 30, "{:?}", short.counts);
+        assert_eq!(short.counts.compass_reacquired, 0);
+        let during = flight(|_| 0.0, flip(20.0, 23.0), 22.0)
+            .state_at(22.0)
+            .unwrap();
+        assert!(
+            during.heading.abs() < 0.02,
+            "heading {} during the flip",
+            during.heading
+        );
+
+        // Longer than reacquire_s (5 s): the compass's new offset is real.
+        let lasting = flight(|_| 0.0, flip(20.0, 60.0), 60.0);
+        assert_eq!(lasting.counts.compass_reacquired, 1, "{:?}", lasting.counts);
+        assert!(lasting.counts.compass_rejected >= 49 && lasting.counts.compass_rejected <= 51);
+    }
+
+    #[test]
+    fn a_short_gps_jump_is_rejected_and_a_lasting_one_becomes_the_new_bias() {
+        let jump =
+            |from: f64, to: f64| move |t: f64| if (from..to).contains(&t) { 20.0 } else { 0.0 };
+        let short = flight(jump(20.0, 23.0), |_| 0.0, 30.0);
+        assert_eq!(short.counts.gps_rejected, 30, "{:?}", short.counts);
+        assert_eq!(short.counts.gps_reacquired, 0);
+        assert!(short.state_at(30.0).unwrap().x.abs() < 0.3);
+
+        let lasting = flight(jump(20.0, 60.0), |_| 0.0, 60.0);
+        assert_eq!(lasting.counts.gps_reacquired, 1, "{:?}", lasting.counts);
+        // The jump went into the GPS bias, not into the position (which, with GPS
+        // alone, follows it back only as slowly as the bias model forgets).
+        let s = lasting.state_at(60.0).unwrap();
+        assert!(s.x.abs() < 2.0 && s.bias[0] > 17.0, "{s:?}");
     }
 }

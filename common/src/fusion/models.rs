@@ -34,6 +34,12 @@ pub struct FusionParams {
     pub compass_sigma_floor: f64,
     /// Chi-square gate on every update (a quantile; 0 disables gating).
     pub gate_sigma: f64,
+    /// A compass reading further than this from the filter's heading plus bias is a
+    /// jump (a flipped or disturbed magnetometer) and is rejected, deg; 0: never.
+    pub compass_jump_deg: f64,
+    /// After this long of rejections in a row, a GPS or compass offset that persists
+    /// is taken as real: the bias is re-initialised from it (counted), s.
+    pub reacquire_s: f64,
 }
 
 impl Default for FusionParams {
@@ -51,6 +57,8 @@ impl Default for FusionParams {
             compass_bias_tau_s: 20.0,
             compass_sigma_floor: 2f64.to_radians(),
             gate_sigma: 1.0,
+            compass_jump_deg: 30.0,
+            reacquire_s: 5.0,
         }
     }
 }
@@ -63,6 +71,10 @@ fn mat(rows: usize, cols: usize, v: &[f64]) -> Mat<f64> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct PositionFilter {
     pub kf: Kalman,
+    /// Since when GPS has been rejected without a break (s), if it is.
+    gps_rejected_since: Option<f64>,
+    /// GPS offsets taken as real after `reacquire_s` of rejections.
+    pub gps_reacquired: u32,
 }
 
 impl PositionFilter {
@@ -73,6 +85,8 @@ impl PositionFilter {
                 &[x, y, 0.0, 0.0, 0.0, 0.0],
                 &[b2 + 1.0, b2 + 1.0, 4.0, 4.0, b2, b2],
             ),
+            gps_rejected_since: None,
+            gps_reacquired: 0,
         }
     }
 
@@ -119,7 +133,10 @@ impl PositionFilter {
         }
     }
 
-    pub fn gps(&mut self, x: f64, y: f64, sigma: f64, p: &FusionParams) -> Update {
+    /// A GPS fix at time `t` (s). A jump is gated; one that persists for
+    /// `reacquire_s` is a new bias (a receiver that re-converged elsewhere), and
+    /// the bias is re-initialised from it rather than rejecting GPS for good.
+    pub fn gps(&mut self, t: f64, x: f64, y: f64, sigma: f64, p: &FusionParams) -> Update {
         let s = (sigma * p.gps_sigma_scale).max(p.gps_sigma_floor_m);
         let h = mat(
             2,
@@ -127,7 +144,27 @@ impl PositionFilter {
             &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
         );
         let r = mat(2, 2, &[s * s, 0.0, 0.0, s * s]);
-        self.kf.update(&h, &[x, y], &r, Self::gate(p, 2), |_, v| v)
+        let u = self.kf.update(&h, &[x, y], &r, Self::gate(p, 2), |_, v| v);
+        if !matches!(u, Update::Gated { .. }) {
+            self.gps_rejected_since = None;
+            return u;
+        }
+        let since = *self.gps_rejected_since.get_or_insert(t);
+        if p.reacquire_s <= 0.0 || t - since < p.reacquire_s {
+            return u;
+        }
+        self.gps_rejected_since = None;
+        self.gps_reacquired += 1;
+        let b2 = p.gps_bias_sigma_m.powi(2);
+        for (i, z) in [(4, x - self.kf.state(0)), (5, y - self.kf.state(1))] {
+            self.kf.x[(i, 0)] = z;
+            for j in 0..self.kf.dim() {
+                self.kf.p[(i, j)] = 0.0;
+                self.kf.p[(j, i)] = 0.0;
+            }
+            self.kf.p[(i, i)] = b2 + s * s;
+        }
+        self.kf.update(&h, &[x, y], &r, f64::INFINITY, |_, v| v)
     }
 
     pub fn velocity(&mut self, vx: f64, vy: f64, p: &FusionParams) -> Update {
@@ -159,6 +196,11 @@ impl PositionFilter {
 #[derive(Debug, Clone, PartialEq)]
 pub struct HeadingFilter {
     pub kf: Kalman,
+    /// The compass's jump in force: since when (s) and by how much (rad).
+    compass_jump: Option<(f64, f64)>,
+    pub compass_rejected: u32,
+    /// Compass offsets taken as real after `reacquire_s` of rejections.
+    pub compass_reacquired: u32,
 }
 
 impl HeadingFilter {
@@ -166,6 +208,9 @@ impl HeadingFilter {
         let b2 = p.compass_bias_sigma.powi(2);
         Self {
             kf: Kalman::new(&[heading, 0.0, 0.0], &[b2 + 0.01, 1.0, b2]),
+            compass_jump: None,
+            compass_rejected: 0,
+            compass_reacquired: 0,
         }
     }
 
@@ -196,15 +241,39 @@ impl HeadingFilter {
         self.kf.x[(0, 0)] = wrap(self.kf.x[(0, 0)]);
     }
 
-    pub fn compass(&mut self, heading: f64, sigma: f64, p: &FusionParams) -> Update {
+    /// A compass heading at time `t` (s), as the flight controller reports it (its
+    /// own gyro-integrated heading). Slow disturbances go into the bias. A jump
+    /// beyond `compass_jump_deg` (a flipped or disturbed magnetometer) is an offset:
+    /// its readings are counted as rejected and used only for how they change, with
+    /// the jump taken out, until they come back; one that lasts `reacquire_s` is the
+    /// compass's new offset, and the bias takes it.
+    pub fn compass(&mut self, t: f64, heading: f64, sigma: f64, p: &FusionParams) -> Update {
         let s = sigma.max(p.compass_sigma_floor);
         let h = mat(1, 3, &[1.0, 0.0, 1.0]);
         let r = mat(1, 1, &[s * s]);
-        // The compass is the heading's only continuous source: its jumps go into
-        // the bias, never gated.
-        let u = self
-            .kf
-            .update(&h, &[heading], &r, f64::INFINITY, |_, v| wrap(v));
+        let limit = p.compass_jump_deg.to_radians();
+        let innovation = wrap(heading - self.kf.state(0) - self.kf.state(2));
+        let mut z = heading;
+        if p.compass_jump_deg > 0.0 {
+            match self.compass_jump {
+                None if innovation.abs() > limit => {
+                    self.compass_jump = Some((t, innovation));
+                }
+                Some(_) if innovation.abs() <= limit => self.compass_jump = None,
+                _ => {}
+            }
+            if let Some((since, offset)) = self.compass_jump {
+                if p.reacquire_s > 0.0 && t - since >= p.reacquire_s {
+                    self.compass_jump = None;
+                    self.compass_reacquired += 1;
+                    self.kf.x[(2, 0)] = wrap(self.kf.state(2) + offset);
+                } else {
+                    self.compass_rejected += 1;
+                    z = wrap(heading - offset);
+                }
+            }
+        }
+        let u = self.kf.update(&h, &[z], &r, f64::INFINITY, |_, v| wrap(v));
         self.kf.x[(0, 0)] = wrap(self.kf.x[(0, 0)]);
         u
     }

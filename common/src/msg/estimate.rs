@@ -26,6 +26,11 @@ pub struct Estimate {
     pub fixes_used: u32,
     pub fixes_rejected: u32,
     pub gps_rejected: u32,
+    /// Compass readings rejected as jumps; GPS and compass offsets that persisted
+    /// past the re-acquisition time and were taken as the new bias.
+    pub compass_rejected: u32,
+    pub gps_reacquired: u32,
+    pub compass_reacquired: u32,
     /// True when only GPS and the compass went into this estimate.
     pub gps_only: bool,
 }
@@ -46,6 +51,9 @@ impl Default for Estimate {
             fixes_used: 0,
             fixes_rejected: 0,
             gps_rejected: 0,
+            compass_rejected: 0,
+            gps_reacquired: 0,
+            compass_reacquired: 0,
             gps_only: true,
         }
     }

@@ -4,6 +4,7 @@
 
 pub mod beams;
 pub mod bvh;
+pub mod faults;
 pub mod flight_controller;
 pub mod geometry;
 pub mod gnss;

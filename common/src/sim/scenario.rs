@@ -54,6 +54,9 @@ pub struct Scenario {
     pub fcu: FcuConfig,
     #[serde(default)]
     pub mount: Mount,
+    /// Sensor faults during the flight.
+    #[serde(default)]
+    pub faults: Vec<super::faults::Fault>,
 }
 
 /// A tower model: a PCD file, or pylonloc's generator.
@@ -170,6 +173,10 @@ impl Scenario {
             .map_err(|m| semantic(format!("[gps] {m}")))?;
         if self.towers.is_empty() {
             return Err(semantic("no [[towers]]".into()));
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            f.validate()
+                .map_err(|m| semantic(format!("[[faults]] #{}: {m}", i + 1)))?;
         }
         for t in &self.towers {
             if !self.models.contains_key(t.model.get_ref()) {

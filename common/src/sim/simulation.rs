@@ -292,11 +292,40 @@ impl Simulation {
         self.fcu.len()
     }
 
-    /// GPS fix j: the measured position and the receiver's claimed sigma.
+    /// GPS fix j: the measured position (with any scheduled jump) and the
+    /// receiver's claimed sigma; `None` past the flight or during a GPS outage.
     pub fn gps(&self, j: usize) -> Option<(V3d, &GpsError)> {
         let e = self.gps.get(j)?;
         let t = j as f64 / self.scenario.gps.rate_hz;
-        Some((self.truth(t).position + e.error, e))
+        if self.faults().gps_silent(t) {
+            return None;
+        }
+        Some((
+            self.truth(t).position + e.error + self.faults().gps_offset(t),
+            e,
+        ))
+    }
+
+    /// Flight-controller sample i as it reports it (with any scheduled compass jump).
+    pub fn fcu_reported(&self, i: usize) -> Option<FcuSample> {
+        let mut f = *self.fcu.get(i)?;
+        let offset = self
+            .faults()
+            .compass_offset(i as f64 / self.scenario.fcu.rate_hz);
+        if offset != 0.0 {
+            f.heading = crate::angle::wrap(f.heading + offset);
+            f.compass = crate::angle::wrap(f.compass + offset);
+        }
+        Some(f)
+    }
+
+    /// Whether the LiDAR delivers scan k (not during a scheduled outage).
+    pub fn scan_delivered(&self, k: u64) -> bool {
+        !self.faults().lidar_silent(self.scan_time(k))
+    }
+
+    pub fn faults(&self) -> super::faults::Faults<'_> {
+        super::faults::Faults(&self.scenario.faults)
     }
 
     pub fn gps_fixes(&self) -> usize {

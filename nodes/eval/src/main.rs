@@ -32,6 +32,9 @@ struct Eval {
     fixes_used: u32,
     fixes_rejected: u32,
     gps_rejected: u32,
+    compass_rejected: u32,
+    gps_reacquired: u32,
+    compass_reacquired: u32,
     e2e: Percentiles,
     stage: BTreeMap<u32, Percentiles>,
 }
@@ -92,6 +95,9 @@ impl Stage for Eval {
                     self.fixes_used = e.fixes_used;
                     self.fixes_rejected = e.fixes_rejected;
                     self.gps_rejected = e.gps_rejected;
+                    self.compass_rejected = e.compass_rejected;
+                    self.gps_reacquired = e.gps_reacquired;
+                    self.compass_reacquired = e.compass_reacquired;
                 } else {
                     self.gps_only.insert(h.seq, s);
                 }
@@ -194,6 +200,9 @@ impl Eval {
             "fixes_used": self.fixes_used,
             "fixes_rejected": self.fixes_rejected,
             "gps_rejected": self.gps_rejected,
+            "compass_rejected": self.compass_rejected,
+            "gps_reacquired": self.gps_reacquired,
+            "compass_reacquired": self.compass_reacquired,
         });
         let [p50, p99] = p50_p99_ms(&self.e2e);
         summary["latency_e2e_p50_ms"] = p50.into();

@@ -82,6 +82,9 @@ impl Fuse {
             fixes_used: fuser.counts.fixes_used,
             fixes_rejected: fuser.counts.fixes_rejected,
             gps_rejected: fuser.counts.gps_rejected,
+            compass_rejected: fuser.counts.compass_rejected,
+            gps_reacquired: fuser.counts.gps_reacquired,
+            compass_reacquired: fuser.counts.compass_reacquired,
             gps_only: gps_only || fuser.counts.fixes_used == 0,
         }
     }

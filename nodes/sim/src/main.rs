@@ -228,7 +228,7 @@ impl SimStage {
         while self.next_fcu <= upto {
             let i = self.next_fcu;
             let time = i as f64 * FCU_PERIOD.as_secs_f64();
-            let f = *self.sim.fcu(i).expect("in range");
+            let f = self.sim.fcu_reported(i).expect("in range");
             let truth = self.sim.truth(time);
             set_header(
                 out,
@@ -276,7 +276,11 @@ impl SimStage {
         while self.next_gps <= gps_upto {
             let j = self.next_gps;
             let time = j as f64 / gps_rate;
-            let (p, e) = self.sim.gps(j).expect("in range");
+            let Some((p, e)) = self.sim.gps(j) else {
+                // A scheduled GPS outage.
+                self.next_gps += 1;
+                continue;
+            };
             set_header(
                 out,
                 j as u64,
@@ -311,6 +315,12 @@ impl SimStage {
     fn publish_scan(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
         let scan = self.next_scan;
         if scan >= self.sim.scans() {
+            return Ok(());
+        }
+        if !self.sim.scan_delivered(scan) {
+            // A scheduled LiDAR outage: this scan never comes (in lockstep the
+            // missing answer paces the flight on at the timeout).
+            self.next_scan = scan + 1;
             return Ok(());
         }
         let points = self.worker.take(scan);
