@@ -22,6 +22,7 @@ pub fn read_xyz(path: &Path) -> Result<Vec<[f32; 3]>, FileError> {
 pub fn read_xyz_with_viewpoint(
     path: &Path,
 ) -> Result<(Vec<[f32; 3]>, Option<Viewpoint>), FileError> {
+    let file_bytes = check_compressed_size(path)?;
     let reader = DynReader::open(path).map_err(|e| invalid(path, e))?;
     let vp = &reader.meta().viewpoint;
     let viewpoint = Viewpoint {
@@ -54,7 +55,10 @@ pub fn read_xyz_with_viewpoint(
             _ => None,
         }
     };
-    let mut points = Vec::with_capacity(reader.meta().num_points as usize);
+    // The header's POINTS is only a claim: reserve no more than the file can hold
+    // (a point takes at least two bytes, even as text).
+    let claimed = reader.meta().num_points as usize;
+    let mut points = Vec::with_capacity(claimed.min(file_bytes as usize / 2));
     for (n, record) in reader.enumerate() {
         let record = record.map_err(|e| invalid(path, format!("point {n}: {e}")))?;
         match (value(&record, ix), value(&record, iy), value(&record, iz)) {
@@ -68,6 +72,52 @@ pub fn read_xyz_with_viewpoint(
         }
     }
     Ok((points, viewpoint))
+}
+
+/// LZF expands by at most about 100x; a binary_compressed block that claims more
+/// is damaged, and pcd-rs would allocate whatever it claims before finding out.
+const MAX_LZF_RATIO: u64 = 128;
+
+/// Checks the sizes a binary_compressed block claims against the file; returns
+/// the file's length.
+fn check_compressed_size(path: &Path) -> Result<u64, FileError> {
+    let bytes = std::fs::read(path).map_err(|e| invalid(path, e))?;
+    let len = bytes.len() as u64;
+    let header_end = bytes
+        .windows(5)
+        .position(|w| w == b"DATA ")
+        .and_then(|at| {
+            let eol = bytes[at..].iter().position(|&b| b == b'\n')?;
+            Some((at, at + eol + 1))
+        });
+    let Some((data_line, data_start)) = header_end else {
+        return Ok(len);
+    };
+    if !bytes[data_line..data_start].starts_with(b"DATA binary_compressed") {
+        return Ok(len);
+    }
+    let word = |at: usize| {
+        bytes
+            .get(at..at + 4)
+            .map(|b| u64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])))
+    };
+    let (Some(compressed), Some(uncompressed)) = (word(data_start), word(data_start + 4)) else {
+        return Err(invalid(path, "binary_compressed data block cut short (no sizes)"));
+    };
+    let available = len - data_start as u64 - 8;
+    if compressed > available {
+        return Err(invalid(
+            path,
+            format!("binary_compressed block of {compressed} bytes, but only {available} follow the header"),
+        ));
+    }
+    if uncompressed > compressed.max(1) * MAX_LZF_RATIO {
+        return Err(invalid(
+            path,
+            format!("binary_compressed block claims {uncompressed} bytes from {compressed} compressed: damaged"),
+        ));
+    }
+    Ok(len)
 }
 
 /// The sensor pose of a PCD VIEWPOINT: translation and unit quaternion (w first).
@@ -161,4 +211,28 @@ pub fn write_xyzi(
         writer.push(&record).map_err(|e| invalid(path, e))?;
     }
     writer.finish().map_err(|e| invalid(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by the `pcd` fuzz target: a binary_compressed block whose size words
+    /// claim 2.2 GB uncompressed made pcd-rs allocate them before decompressing.
+    #[test]
+    fn a_compressed_block_claiming_gigabytes_is_refused_without_allocating_them() {
+        let mut file = b"# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\n\
+SIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 10031\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n\
+POINTS 10031\nDATA binary_compressed\n"
+            .to_vec();
+        file.extend_from_slice(&40u32.to_le_bytes());
+        file.extend_from_slice(&2_214_712_884u32.to_le_bytes());
+        file.extend_from_slice(&[0x1f; 40]);
+        let path = std::env::temp_dir().join(format!("pylonloc-lzf-{}.pcd", std::process::id()));
+        std::fs::write(&path, &file).unwrap();
+        let err = read_xyz(&path).unwrap_err().to_string();
+        std::fs::remove_file(&path).unwrap();
+        assert!(err.contains("claims 2214712884 bytes from 40 compressed"), "{err}");
+        assert!(err.contains("pylonloc-lzf-"), "names the file: {err}");
+    }
 }
