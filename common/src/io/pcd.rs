@@ -83,13 +83,10 @@ const MAX_LZF_RATIO: u64 = 128;
 fn check_compressed_size(path: &Path) -> Result<u64, FileError> {
     let bytes = std::fs::read(path).map_err(|e| invalid(path, e))?;
     let len = bytes.len() as u64;
-    let header_end = bytes
-        .windows(5)
-        .position(|w| w == b"DATA ")
-        .and_then(|at| {
-            let eol = bytes[at..].iter().position(|&b| b == b'\n')?;
-            Some((at, at + eol + 1))
-        });
+    let header_end = bytes.windows(5).position(|w| w == b"DATA ").and_then(|at| {
+        let eol = bytes[at..].iter().position(|&b| b == b'\n')?;
+        Some((at, at + eol + 1))
+    });
     let Some((data_line, data_start)) = header_end else {
         return Ok(len);
     };
@@ -102,7 +99,10 @@ fn check_compressed_size(path: &Path) -> Result<u64, FileError> {
             .map(|b| u64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])))
     };
     let (Some(compressed), Some(uncompressed)) = (word(data_start), word(data_start + 4)) else {
-        return Err(invalid(path, "binary_compressed data block cut short (no sizes)"));
+        return Err(invalid(
+            path,
+            "binary_compressed data block cut short (no sizes)",
+        ));
     };
     let available = len - data_start as u64 - 8;
     if compressed > available {
@@ -232,7 +232,10 @@ POINTS 10031\nDATA binary_compressed\n"
         std::fs::write(&path, &file).unwrap();
         let err = read_xyz(&path).unwrap_err().to_string();
         std::fs::remove_file(&path).unwrap();
-        assert!(err.contains("claims 2214712884 bytes from 40 compressed"), "{err}");
+        assert!(
+            err.contains("claims 2214712884 bytes from 40 compressed"),
+            "{err}"
+        );
         assert!(err.contains("pylonloc-lzf-"), "names the file: {err}");
     }
 }
