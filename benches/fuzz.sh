@@ -22,7 +22,7 @@ while [ $# -gt 0 ]; do
 done
 data="${PYLONLOC_DATA:-../shared/data}"
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(pcd ply xyz_text scenario ouster_packets ouster_metadata pcap mavlink)
+    targets=(pcd ply xyz_text scenario launch_file ouster_packets ouster_metadata pcap mavlink)
 fi
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 cargo +nightly fuzz build -O
@@ -40,6 +40,7 @@ seed() { # target files...: seeds the corpus (outside the repository)
 seed pcd "$data"/pcl/test/bun0.pcd "$data"/pcl/test/car6.pcd "$data"/ctu_octomap/data/*.pcd models/*.pcd
 seed ply "$data"/small_gicp/data/*.ply
 seed scenario scenarios/*.toml
+seed launch_file launch.toml launch.uav.toml
 seed ouster_metadata "$data"/ouster/*.json
 seed pcap "$data"/ouster/*.pcap
 printf '1.0 2.0 3.0\n4 5 6 7 8\n' > target/fuzz-corpus/seed.xyz
