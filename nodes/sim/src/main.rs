@@ -175,9 +175,10 @@ impl Stage for SimStage {
         self.next_fcu = self.next_fcu.max((tick.seq as usize).saturating_sub(10));
         self.publish_until(t, out)?;
         let due = (t * self.sim.scenario.lidar.rate_hz).floor() as u64;
-        if self.next_scan == 0 && due > 1 {
+        if self.next_scan == 0 && due > 1 && is_restart() {
             // A restart in mid-flight: the scans of the downtime are gone, as a
             // sensor's would be; computing them now would only delay the live one.
+            // (A first start that is late catches up: the flight has every scan.)
             eprintln!("resuming the flight at scan {due} ({t:.1} s)");
             self.next_scan = due;
         }
