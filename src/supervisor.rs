@@ -88,6 +88,8 @@ struct StageProc {
     hangs: u32,
     /// When the current process last sent its statistics (its heartbeat).
     heartbeat: Option<Instant>,
+    /// The process already killed as hung, waiting to be reaped.
+    hung_pid: Option<u32>,
     /// Latest report of each process this stage has had.
     stats: BTreeMap<u32, StageStats>,
     /// The most recent process, kept after it exits so its final report stays shown.
@@ -205,6 +207,7 @@ impl Supervisor {
                 swaps: 0,
                 hangs: 0,
                 heartbeat: None,
+                hung_pid: None,
                 stats: BTreeMap::new(),
                 last_pid: None,
                 stats_reader,
@@ -337,7 +340,7 @@ impl Supervisor {
             let (Some(proc), liveness_ms) = (s.current, s.spec.liveness_ms) else {
                 continue;
             };
-            if liveness_ms == 0 || s.pending.is_some() {
+            if liveness_ms == 0 || s.pending.is_some() || s.hung_pid == Some(proc.pid) {
                 continue;
             }
             let liveness = Duration::from_millis(liveness_ms);
@@ -357,8 +360,8 @@ impl Supervisor {
             ));
             kill(proc.pid, libc::SIGKILL);
             s.hangs += 1;
-            // Once per process: its exit (reaped by its waiter) does the rest.
-            s.heartbeat = Some(now + Duration::from_secs(3600));
+            // Its exit (reaped by its waiter) restarts it.
+            s.hung_pid = Some(proc.pid);
         }
     }
 
@@ -369,9 +372,7 @@ impl Supervisor {
                 _ => None,
             }) {
                 if let Some(stats) = stats {
-                    if s.current.is_some_and(|p| p.pid == stats.pid)
-                        && s.heartbeat.is_none_or(|b| b <= Instant::now())
-                    {
+                    if s.current.is_some_and(|p| p.pid == stats.pid) {
                         s.heartbeat = Some(Instant::now());
                     }
                     s.stats.insert(stats.pid, stats);
