@@ -11,6 +11,7 @@ mod run;
 mod seq;
 mod services;
 mod stage;
+mod stale;
 mod stats;
 pub mod usage;
 
@@ -22,9 +23,10 @@ pub use env::{
 pub use error::{RuntimeError, StageError};
 pub use outputs::Outputs;
 pub use ports::FixedMessage;
-pub use reader::{remove_stale_resources, tool_node, TopicReader};
+pub use reader::{tool_node, TopicReader};
 pub use run::{run, run_main, CHECK_OK_MARKER, FINISHED_MARKER, READY_MARKER};
 pub use seq::SeqTracker;
 pub use services::{create_topic, open_event, stats_topic_name, TopicFactory};
 pub use stage::{Input, Payload, PortSpec, Stage, Tick};
+pub use stale::remove_stale_resources;
 pub use stats::Percentiles;

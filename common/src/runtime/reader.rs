@@ -3,7 +3,6 @@
 
 use std::time::Duration;
 
-use iceoryx2::node::NodeState;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 
@@ -83,20 +82,4 @@ pub fn tool_node(domain: &Domain, name: &str) -> Result<Node<Ipc>, RuntimeError>
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
         .map_err(|e| RuntimeError::ipc("create node", e))
-}
-
-/// Removes what dead processes of this domain left behind (a launcher or stage
-/// killed with SIGKILL). Returns how many dead nodes were cleaned.
-pub fn remove_stale_resources(domain: &Domain) -> usize {
-    let config = domain.iceoryx2_config();
-    let mut dead = Vec::new();
-    let _ = Node::<Ipc>::list(&config, |state| {
-        if let NodeState::Dead(view) = state {
-            dead.push(view);
-        }
-        CallbackProgression::Continue
-    });
-    dead.into_iter()
-        .filter(|view| view.clone().try_remove_stale_resources().is_ok())
-        .count()
 }
