@@ -83,16 +83,24 @@ const MAX_LZF_RATIO: u64 = 128;
 fn check_compressed_size(path: &Path) -> Result<u64, FileError> {
     let bytes = std::fs::read(path).map_err(|e| invalid(path, e))?;
     let len = bytes.len() as u64;
-    let header_end = bytes.windows(5).position(|w| w == b"DATA ").and_then(|at| {
-        let eol = bytes[at..].iter().position(|&b| b == b'\n')?;
-        Some((at, at + eol + 1))
-    });
-    let Some((data_line, data_start)) = header_end else {
+    // The data begin after the first line whose first word is DATA, as pcd-rs
+    // reads the header (a "DATA" inside another line is not it).
+    let mut at = 0;
+    let mut header_end = None;
+    for line in bytes.split(|&b| b == b'\n') {
+        let next = at + line.len() + 1;
+        let mut words = line
+            .split(|b| b.is_ascii_whitespace())
+            .filter(|w| !w.is_empty());
+        if words.next() == Some(b"DATA".as_slice()) {
+            header_end = Some((words.next() == Some(b"binary_compressed".as_slice()), next));
+            break;
+        }
+        at = next;
+    }
+    let Some((true, data_start)) = header_end else {
         return Ok(len);
     };
-    if !bytes[data_line..data_start].starts_with(b"DATA binary_compressed") {
-        return Ok(len);
-    }
     let word = |at: usize| {
         bytes
             .get(at..at + 4)
@@ -104,7 +112,7 @@ fn check_compressed_size(path: &Path) -> Result<u64, FileError> {
             "binary_compressed data block cut short (no sizes)",
         ));
     };
-    let available = len - data_start as u64 - 8;
+    let available = len.saturating_sub(data_start as u64 + 8);
     if compressed > available {
         return Err(invalid(
             path,
@@ -237,5 +245,26 @@ POINTS 10031\nDATA binary_compressed\n"
             "{err}"
         );
         assert!(err.contains("pylonloc-lzf-"), "names the file: {err}");
+    }
+
+    /// Found by the `pcd` fuzz target after the fix above: "DATA" inside an earlier
+    /// line hid the real DATA line from the size check.
+    #[test]
+    fn the_size_check_finds_the_data_line_as_the_reader_does() {
+        let mut file = b"# .PCD v0.7\nVERSION 0.7 DATA binary_compressed\nFIELDS x y z\n\
+SIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 10031\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n\
+POINTS 10031\nDATA binary_compressed\n"
+            .to_vec();
+        file.extend_from_slice(&40u32.to_le_bytes());
+        file.extend_from_slice(&4_294_963_712u32.to_le_bytes());
+        file.extend_from_slice(&[0x1f; 40]);
+        let path = std::env::temp_dir().join(format!("pylonloc-lzf2-{}.pcd", std::process::id()));
+        std::fs::write(&path, &file).unwrap();
+        let err = read_xyz(&path).unwrap_err().to_string();
+        std::fs::remove_file(&path).unwrap();
+        assert!(
+            err.contains("claims 4294963712 bytes from 40 compressed"),
+            "{err}"
+        );
     }
 }
