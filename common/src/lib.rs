@@ -14,6 +14,7 @@ pub mod noise;
 pub mod ouster;
 pub mod perception;
 pub mod pose_history;
+pub mod ros;
 pub mod runtime;
 pub mod sim;
 pub mod text_position;

@@ -215,6 +215,20 @@ impl Pipeline {
         read_seq_log(&self.path("seq.log"))
     }
 
+    /// Every field of every line the sink logged (`seq points latency_us stamp_ns x y
+    /// z yaw`).
+    pub fn sink_lines(&self) -> Vec<Vec<f64>> {
+        std::fs::read_to_string(self.path("seq.log"))
+            .unwrap_or_default()
+            .lines()
+            .map(|l| {
+                l.split_whitespace()
+                    .filter_map(|f| f.parse().ok())
+                    .collect()
+            })
+            .collect()
+    }
+
     /// `(seq, points)` of every cloud the sink logged.
     pub fn sink_clouds(&self) -> Vec<(u64, usize)> {
         std::fs::read_to_string(self.path("seq.log"))
@@ -426,15 +440,24 @@ pub fn free_udp_port() -> u16 {
 /// A Python that imports pymavlink (`PYLONLOC_PYTHON`, default `python3`), or `None`
 /// with the reason printed.
 pub fn pymavlink_python() -> Option<String> {
+    python_with(&["pymavlink"])
+}
+
+/// A Python (`PYLONLOC_PYTHON`, default `python3`) that imports every one of
+/// `modules`, or `None` with the reason printed.
+pub fn python_with(modules: &[&str]) -> Option<String> {
     let python = std::env::var("PYLONLOC_PYTHON").unwrap_or_else(|_| "python3".into());
     let ok = Command::new(&python)
-        .args(["-c", "import pymavlink"])
+        .args(["-c", &format!("import {}", modules.join(", "))])
         .output()
         .is_ok_and(|o| o.status.success());
     if ok {
         Some(python)
     } else {
-        eprintln!("skipped: {python} cannot import pymavlink (set PYLONLOC_PYTHON)");
+        eprintln!(
+            "skipped: {python} cannot import {} (set PYLONLOC_PYTHON)",
+            modules.join(", ")
+        );
         None
     }
 }

@@ -1,12 +1,16 @@
 //! Point-cloud and mesh files. Every error names the file.
 
+pub mod bag;
 pub mod cloud_file;
 pub mod image;
+pub mod log;
+pub mod mcap_file;
 pub mod mesh;
 pub mod pcap;
 pub mod pcd;
 pub mod ply;
 pub mod pylons;
+pub mod replay;
 
 use std::path::Path;
 

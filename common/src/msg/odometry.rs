@@ -36,3 +36,24 @@ pub struct Odometry {
     /// Compass heading accuracy, 1 sigma, rad.
     pub heading_sigma: f64,
 }
+
+impl Odometry {
+    /// A GPS position with its claimed accuracy, nothing else known.
+    pub fn gps_position([x, y, z]: [f64; 3], horizontal_sigma: f64, vertical_sigma: f64) -> Self {
+        Self {
+            source: OdometrySource::Gps,
+            x,
+            y,
+            z,
+            vx: f64::NAN,
+            vy: f64::NAN,
+            vz: f64::NAN,
+            roll: f64::NAN,
+            pitch: f64::NAN,
+            heading: f64::NAN,
+            horizontal_sigma,
+            vertical_sigma,
+            heading_sigma: f64::NAN,
+        }
+    }
+}

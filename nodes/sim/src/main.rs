@@ -291,21 +291,11 @@ impl SimStage {
             );
             out.send(
                 GPS,
-                Odometry {
-                    source: OdometrySource::Gps,
-                    x: p.x,
-                    y: p.y,
-                    z: p.z,
-                    vx: f64::NAN,
-                    vy: f64::NAN,
-                    vz: f64::NAN,
-                    roll: f64::NAN,
-                    pitch: f64::NAN,
-                    heading: f64::NAN,
-                    horizontal_sigma: e.claimed_sigma_m,
-                    vertical_sigma: e.claimed_sigma_m * self.sim.scenario.gps.vertical_factor,
-                    heading_sigma: f64::NAN,
-                },
+                Odometry::gps_position(
+                    [p.x, p.y, p.z],
+                    e.claimed_sigma_m,
+                    e.claimed_sigma_m * self.sim.scenario.gps.vertical_factor,
+                ),
             )?;
             self.next_gps += 1;
         }

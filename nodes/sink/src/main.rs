@@ -1,5 +1,5 @@
 //! Consumes clouds. With `seq_log` set it appends one line per cloud
-//! (`seq points latency_us`), so tests can check exactly what arrived; with
+//! (`seq points latency_us stamp_ns x y z yaw`, the pose of the header), so tests can check exactly what arrived; with
 //! `dump_dir` it also writes every cloud there as `<seq>.pcd` (binary, organised).
 
 use std::fs::File;
@@ -70,7 +70,18 @@ impl Stage for Sink {
                 .trace
                 .origin_ns()
                 .map_or(0.0, |t| monotonic_ns().saturating_sub(t) as f64 / 1e3);
-            writeln!(log, "{} {} {latency_us:.3}", input.header.seq, points.len())?;
+            let (h, p) = (&input.header, &input.header.pose);
+            writeln!(
+                log,
+                "{} {} {latency_us:.3} {} {} {} {} {}",
+                h.seq,
+                points.len(),
+                h.stamp_ns,
+                p.x,
+                p.y,
+                p.z,
+                p.yaw
+            )?;
             // A killed sink must not lose what it already logged.
             log.flush()?;
         }

@@ -1,0 +1,125 @@
+//! ROS messages to pylonloc's and back, with ROS's conventions spelled out: poses
+//! in the parent frame, twist in the child (body) frame, covariances row-major over
+//! (x, y, z, roll, pitch, yaw), a zero covariance meaning "unknown".
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+use super::msgs::{Header, NavSatFix, Odometry as RosOdometry};
+use crate::geo::LocalFrame;
+use crate::msg::{Estimate, Odometry, OdometrySource};
+
+/// sqrt of a variance, NaN when the variance is unknown (0) or invalid.
+fn sigma(variance: f64) -> f64 {
+    if variance > 0.0 && variance.is_finite() {
+        variance.sqrt()
+    } else {
+        f64::NAN
+    }
+}
+
+/// A `nav_msgs/Odometry` as the pipeline's odometry from `source`; None for a
+/// non-finite position or an orientation that is not a rotation.
+pub fn odometry(ros: &RosOdometry, source: OdometrySource) -> Option<Odometry> {
+    let [qx, qy, qz, qw] = ros.orientation;
+    let q = Quaternion::new(qw, qx, qy, qz);
+    let norm = q.norm();
+    if !(ros.position.iter().all(|v| v.is_finite()) && norm.is_finite() && norm > 0.5) {
+        return None;
+    }
+    let rotation = UnitQuaternion::from_quaternion(q);
+    let (roll, pitch, yaw) = rotation.euler_angles();
+    let v = rotation * Vector3::from(ros.linear);
+    let c = |i: usize| ros.pose_covariance.get(i).copied().unwrap_or(0.0);
+    Some(Odometry {
+        source,
+        x: ros.position[0],
+        y: ros.position[1],
+        z: ros.position[2],
+        vx: v.x,
+        vy: v.y,
+        vz: v.z,
+        roll,
+        pitch,
+        heading: yaw,
+        horizontal_sigma: sigma((c(0) + c(7)) / 2.0),
+        vertical_sigma: sigma(c(14)),
+        heading_sigma: sigma(c(35)),
+    })
+}
+
+/// A GNSS fix in the local frame as GPS odometry; None without a fix.
+pub fn gps_fix(fix: &NavSatFix, frame: &LocalFrame) -> Option<Odometry> {
+    if fix.status < 0
+        || ![fix.latitude, fix.longitude, fix.altitude]
+            .iter()
+            .all(|v| v.is_finite())
+    {
+        return None;
+    }
+    let known = fix.covariance_type > 0;
+    let c = fix.position_covariance;
+    let (h, v) = if known {
+        (sigma((c[0] + c[4]) / 2.0), sigma(c[8]))
+    } else {
+        (f64::NAN, f64::NAN)
+    };
+    Some(Odometry::gps_position(
+        frame.enu(fix.latitude, fix.longitude, fix.altitude),
+        h,
+        v,
+    ))
+}
+
+/// The fused estimate as `nav_msgs/Odometry`: pose in `header.frame_id`, the
+/// velocity turned into the body frame (as ROS wants the twist).
+pub fn estimate(est: &Estimate, header: Header) -> RosOdometry {
+    let rotation = UnitQuaternion::from_euler_angles(0.0, 0.0, est.heading);
+    let q = rotation.quaternion();
+    let v = rotation.inverse() * Vector3::new(est.vx, est.vy, est.vz);
+    RosOdometry {
+        header,
+        child_frame_id: est.child_frame_id.as_str().to_owned(),
+        position: [est.x, est.y, est.z],
+        orientation: [q.i, q.j, q.k, q.w],
+        pose_covariance: est.pose_covariance.to_vec(),
+        linear: [v.x, v.y, v.z],
+        angular: [0.0; 3],
+        twist_covariance: est.twist_covariance.to_vec(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn twist_in_the_body_frame_becomes_a_world_velocity() {
+        let yaw = std::f64::consts::FRAC_PI_2;
+        let ros = RosOdometry {
+            orientation: [0.0, 0.0, (yaw / 2.0).sin(), (yaw / 2.0).cos()],
+            linear: [1.0, 0.0, 0.0],
+            pose_covariance: vec![0.0; 36],
+            ..Default::default()
+        };
+        let o = odometry(&ros, OdometrySource::FlightController).unwrap();
+        assert!((o.heading - yaw).abs() < 1e-12);
+        assert!(o.vx.abs() < 1e-12 && (o.vy - 1.0).abs() < 1e-12);
+        assert!(o.horizontal_sigma.is_nan(), "a zero covariance is unknown");
+
+        let est = Estimate {
+            heading: yaw,
+            vy: 1.0,
+            ..Default::default()
+        };
+        let back = estimate(&est, Header::default());
+        assert!((back.linear[0] - 1.0).abs() < 1e-12 && back.linear[1].abs() < 1e-12);
+        let again = odometry(&back, OdometrySource::Unknown).unwrap();
+        assert!((again.heading - yaw).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_zero_quaternion_is_refused() {
+        let ros = RosOdometry::default();
+        assert!(odometry(&ros, OdometrySource::Gps).is_none());
+    }
+}

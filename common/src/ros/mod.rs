@@ -1,0 +1,9 @@
+//! ROS interop without a ROS installation: the wire encodings, the few message types
+//! pylonloc exchanges, and PointCloud2 decoding.
+
+pub mod convert;
+pub mod msgs;
+pub mod pointcloud2;
+pub mod wire;
+
+pub use wire::{Encoding, WireError};

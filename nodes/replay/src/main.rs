@@ -1,0 +1,302 @@
+//! A recorded flight as the pipeline's source: scans, flight-controller odometry and
+//! GPS from a ROS 1 bag, an MCAP file or a ROS 2 bag directory, published as the
+//! sensor drivers would. Paced by the recording's log times (times `rate`), or in
+//! lockstep with the pipeline as the simulator is.
+//!
+//! Stamps are moved to the pipeline clock (epoch + log-relative time / rate), so
+//! latency figures mean the same as live; a scan carries the flight controller's
+//! pose at its capture, as the ouster stage stamps it.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use pylonloc_common::geo::LocalFrame;
+use pylonloc_common::io::replay::{ReplayEvent, ReplaySource, ReplayTopics, Replayed};
+use pylonloc_common::msg::{CloudLayout, FrameId, MsgKind, Pose, Trace};
+use pylonloc_common::pose_history::PoseHistory;
+use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError, Tick};
+
+#[derive(Debug, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct Params {
+    /// The log: `.bag` (ROS 1), `.mcap`, or a ROS 2 bag directory with one `.mcap`.
+    file: String,
+    cloud_topic: String,
+    /// nav_msgs/Odometry of the flight controller (attitude and heading for the scans
+    /// and the heading filter).
+    odometry_topic: String,
+    /// nav_msgs/Odometry of GPS positions in the local frame ("" for none).
+    gps_odometry_topic: String,
+    /// sensor_msgs/NavSatFix ("" for none); needs `origin`.
+    navsat_topic: String,
+    /// Latitude, longitude (deg) and height (m) of the local frame's origin.
+    origin: Option<[f64; 3]>,
+    /// Frame id of the published scans ("" keeps the recorded one).
+    frame_id: String,
+    pacing: Pacing,
+    /// Real-time speed factor (2 = twice as fast).
+    rate: f64,
+    lockstep_timeout_ms: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Pacing {
+    Realtime,
+    Lockstep,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            file: String::new(),
+            cloud_topic: "/uav1/os_cloud_nodelet/points".into(),
+            odometry_topic: "/uav1/hw_api/odometry".into(),
+            gps_odometry_topic: String::new(),
+            navsat_topic: "/uav1/hw_api/gnss".into(),
+            origin: None,
+            frame_id: String::new(),
+            pacing: Pacing::Realtime,
+            rate: 1.0,
+            lockstep_timeout_ms: 200,
+        }
+    }
+}
+
+const SCAN: usize = 0;
+const GPS: usize = 1;
+const FCU: usize = 2;
+const PERIOD: Duration = Duration::from_millis(5);
+
+struct Replay {
+    source: ReplaySource,
+    pacing: Pacing,
+    rate: f64,
+    frame_id: Option<FrameId>,
+    lockstep_timeout: Duration,
+    /// Log time of the first message and the wall-clock moment it was replayed.
+    start: Option<(u64, Instant)>,
+    poses: PoseHistory,
+    seq: [u64; 3],
+    skipped: u64,
+    ended: bool,
+}
+
+impl Stage for Replay {
+    type Params = Params;
+    const INPUTS: &'static [PortSpec] = &[PortSpec::new("done", MsgKind::Estimate)];
+    const OUTPUTS: &'static [PortSpec] = &[
+        PortSpec::new("scan", MsgKind::Cloud),
+        PortSpec::new("gps", MsgKind::Odometry),
+        PortSpec::new("fcu", MsgKind::Odometry),
+    ];
+
+    fn new(p: Params) -> Result<Self, StageError> {
+        let invalid = |key, reason: String| StageError::InvalidParam { key, reason };
+        if p.file.is_empty() {
+            return Err(invalid("file", "no log file given".into()));
+        }
+        if !(p.rate > 0.0 && p.rate.is_finite()) {
+            return Err(invalid(
+                "rate",
+                format!("{} is not a positive factor", p.rate),
+            ));
+        }
+        let origin = match p.origin {
+            Some([lat, lon, h]) if lat.abs() <= 90.0 && lon.abs() <= 180.0 => {
+                Some(LocalFrame::new(lat, lon, h))
+            }
+            Some(o) => return Err(invalid("origin", format!("{o:?} is not lat, lon, height"))),
+            None if !p.navsat_topic.is_empty() => {
+                return Err(invalid(
+                    "origin",
+                    format!(
+                        "NavSatFix on `{}` needs the local frame's origin [lat, lon, height]",
+                        p.navsat_topic
+                    ),
+                ))
+            }
+            None => None,
+        };
+        let topics = ReplayTopics {
+            cloud: p.cloud_topic,
+            odometry: p.odometry_topic,
+            gps_odometry: p.gps_odometry_topic,
+            navsat: p.navsat_topic,
+        };
+        let source = ReplaySource::open(
+            &PathBuf::from(&p.file),
+            topics,
+            origin,
+            pylonloc_common::msg::CLOUD_CAPACITY * 64,
+        )
+        .map_err(|e| invalid("file", e.to_string()))?;
+        Ok(Self {
+            source,
+            pacing: p.pacing,
+            rate: if p.pacing == Pacing::Lockstep {
+                1.0
+            } else {
+                p.rate
+            },
+            frame_id: (!p.frame_id.is_empty()).then(|| FrameId::new(&p.frame_id)),
+            lockstep_timeout: Duration::from_millis(p.lockstep_timeout_ms.max(1)),
+            start: None,
+            poses: PoseHistory::new(400, 200_000_000),
+            seq: [0; 3],
+            skipped: 0,
+            ended: false,
+        })
+    }
+
+    fn period(&self) -> Option<Duration> {
+        (self.pacing == Pacing::Realtime).then_some(PERIOD)
+    }
+
+    fn deadline(&self, _port: usize) -> Option<Duration> {
+        Some(self.lockstep_timeout)
+    }
+
+    fn warn_when_silent(&self, _port: usize) -> bool {
+        false
+    }
+
+    /// Lockstep: the pipeline answered a scan.
+    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if self.pacing == Pacing::Lockstep && input.header.seq + 1 >= self.seq[SCAN] {
+            self.step(out)?;
+        }
+        Ok(())
+    }
+
+    /// Lockstep: nobody answered in time; go on (also starts the replay).
+    fn on_idle(&mut self, _port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if self.pacing == Pacing::Lockstep {
+            self.step(out)?;
+        }
+        Ok(())
+    }
+
+    /// Real time: everything whose log time has come.
+    fn tick(&mut self, _tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        while let Some(t) = self.source.peek_time() {
+            let (t0, wall0) = *self.start.get_or_insert((t, Instant::now()));
+            let due =
+                wall0 + Duration::from_secs_f64(t.saturating_sub(t0) as f64 / 1e9 / self.rate);
+            if due > Instant::now() {
+                return Ok(());
+            }
+            self.publish_next(out)?;
+        }
+        self.publish_next(out).map(|_| ())
+    }
+
+    fn stop(&mut self) {
+        tracing::info!(
+            "replay: {} scans, {} GPS, {} FCU messages published; {} messages skipped",
+            self.seq[SCAN],
+            self.seq[GPS],
+            self.seq[FCU],
+            self.skipped
+        );
+    }
+}
+
+impl Replay {
+    /// Lockstep: the messages up to and including the next scan.
+    fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        while !self.ended {
+            if self.publish_next(out)? == Some(SCAN) {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Publishes the next event of the log; returns the port it went to.
+    fn publish_next(&mut self, out: &mut Outputs<'_>) -> Result<Option<usize>, StageError> {
+        if self.ended {
+            return Ok(None);
+        }
+        let item = match self.source.next_event() {
+            ReplayEvent::Item(item) => item,
+            ReplayEvent::Skipped(reason) => {
+                self.skipped += 1;
+                tracing::warn!("replay: skipped {reason}");
+                return Ok(Some(usize::MAX));
+            }
+            ReplayEvent::End(error) => {
+                if let Some(e) = error {
+                    tracing::error!("replay: {e}; every message before it was replayed");
+                }
+                self.ended = true;
+                out.finish();
+                return Ok(None);
+            }
+        };
+        let (t0, _) = *self.start.get_or_insert((item.log_time_ns, Instant::now()));
+        // Capture stamps relative to the log's first message, on the pipeline clock.
+        let stamp = |recorded: u64| {
+            let rel = recorded as f64 - t0 as f64;
+            out.epoch_ns()
+                .saturating_add_signed((rel / self.rate).round() as i64)
+        };
+        let port = match item.message {
+            Replayed::Scan {
+                stamp_ns,
+                frame_id,
+                points,
+                shape,
+            } => {
+                let stamp_ns = stamp(stamp_ns);
+                let pose = self.poses.at(stamp_ns).unwrap_or_default();
+                let frame = self.frame_id.unwrap_or_else(|| FrameId::new(&frame_id));
+                self.header(out, SCAN, stamp_ns, frame, pose);
+                out.header_mut().layout = CloudLayout {
+                    width: shape.width,
+                    height: shape.height,
+                    sweep_ns: 0,
+                };
+                out.send_cloud(SCAN, &points)?;
+                SCAN
+            }
+            Replayed::Fcu { stamp_ns, odometry } => {
+                let stamp_ns = stamp(stamp_ns);
+                self.poses.push(stamp_ns, &odometry);
+                self.header(out, FCU, stamp_ns, FrameId::new("fcu"), Pose::default());
+                out.send(FCU, odometry)?;
+                FCU
+            }
+            Replayed::Gps { stamp_ns, odometry } => {
+                let stamp_ns = stamp(stamp_ns);
+                self.header(out, GPS, stamp_ns, FrameId::new("gps"), Pose::default());
+                out.send(GPS, odometry)?;
+                GPS
+            }
+        };
+        Ok(Some(port))
+    }
+
+    fn header(
+        &mut self,
+        out: &mut Outputs<'_>,
+        port: usize,
+        stamp_ns: u64,
+        frame: FrameId,
+        pose: Pose,
+    ) {
+        let h = out.header_mut();
+        h.seq = self.seq[port];
+        h.stamp_ns = stamp_ns;
+        h.frame_id = frame;
+        h.pose = pose;
+        h.layout = CloudLayout::default();
+        h.trace = Trace::default();
+        self.seq[port] += 1;
+    }
+}
+
+fn main() -> ExitCode {
+    run_main::<Replay>("replay")
+}
