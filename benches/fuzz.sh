@@ -22,7 +22,7 @@ while [ $# -gt 0 ]; do
 done
 data="${PYLONLOC_DATA:-../shared/data}"
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(pcd ply xyz_text scenario launch_file ouster_packets ouster_metadata pcap mavlink)
+    targets=(pcd ply xyz_text scenario launch_file ouster_packets ouster_metadata pcap mavlink ros_log pointcloud2)
 fi
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 cargo +nightly fuzz build -O
@@ -45,7 +45,19 @@ seed ouster_metadata "$data"/ouster/*.json
 seed pcap "$data"/ouster/*.pcap
 printf '1.0 2.0 3.0\n4 5 6 7 8\n' > target/fuzz-corpus/seed.xyz
 seed xyz_text target/fuzz-corpus/seed.xyz
-mkdir -p target/fuzz-corpus/ouster_packets target/fuzz-corpus/mavlink
+mkdir -p target/fuzz-corpus/ouster_packets target/fuzz-corpus/mavlink target/fuzz-corpus/pointcloud2
+# Logs written by rosbags (the tests' independent writer), when this Python has it.
+python="${PYLONLOC_PYTHON:-python3}"
+if "$python" -c "import rosbags, numpy" 2>/dev/null; then
+    logs=target/fuzz-corpus/logs
+    rm -rf "$logs" && mkdir -p "$logs"
+    for kind in ros1 ros1-bz2 ros1-lz4 mcap; do
+        "$python" tests/fixtures/write_log.py "$logs/$kind" "$kind" 2
+    done
+    seed ros_log "$logs"/ros1 "$logs"/ros1-bz2 "$logs"/ros1-lz4 "$logs"/mcap/*.mcap
+else
+    echo "no rosbags in $python: ros_log starts without seeds" >&2
+fi
 
 status=0
 {

@@ -8,7 +8,7 @@ use std::io::Read;
 use std::path::Path;
 use std::sync::Arc;
 
-use mcap::records::Record;
+use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use super::log::{LogError, LogMessage};
@@ -89,6 +89,16 @@ impl McapLog {
                     continue;
                 }
                 Some(Ok(LinearReadEvent::Record { data, opcode })) => {
+                    if ![op::SCHEMA, op::CHANNEL, op::MESSAGE].contains(&opcode) {
+                        continue;
+                    }
+                    if let Err(reason) = lengths_fit(opcode, data) {
+                        return Err(LogError {
+                            file: self.file.clone(),
+                            offset: self.fed,
+                            reason,
+                        });
+                    }
                     mcap::parse_record(opcode, data).map(|r| r.into_owned())
                 }
             };
@@ -131,5 +141,218 @@ impl McapLog {
                 _ => {}
             }
         }
+    }
+}
+
+/// The `mcap` crate's record parser allocates a string's declared length before it
+/// checks it against the record (a fuzzed 19 KB file asked for 2 GB): the lengths
+/// inside schema and channel records are checked here first.
+fn lengths_fit(opcode: u8, body: &[u8]) -> Result<(), String> {
+    let mut pos = match opcode {
+        op::SCHEMA => 2,
+        op::CHANNEL => 4,
+        _ => return Ok(()),
+    };
+    let mut field = |end: usize, what: &str| -> Result<usize, String> {
+        let len = body
+            .get(pos..pos + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+            .ok_or_else(|| format!("a record cut off before its {what}"))?;
+        let start = pos + 4;
+        if len > end.saturating_sub(start) {
+            return Err(format!(
+                "a {what} of {len} bytes in a record of {} bytes",
+                body.len()
+            ));
+        }
+        pos = start + len;
+        Ok(start)
+    };
+    let names = if opcode == op::SCHEMA {
+        ["schema name", "schema encoding", "schema data"]
+    } else {
+        [
+            "channel topic",
+            "channel message encoding",
+            "channel metadata",
+        ]
+    };
+    field(body.len(), names[0])?;
+    field(body.len(), names[1])?;
+    let start = field(body.len(), names[2])?;
+    if opcode == op::CHANNEL {
+        // The metadata map: its byte length, then key and value strings inside it.
+        let end = pos;
+        let mut p = start;
+        while p < end {
+            for part in ["metadata key", "metadata value"] {
+                let len = body
+                    .get(p..p + 4)
+                    .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+                    .filter(|&len| len <= end.saturating_sub(p + 4))
+                    .ok_or_else(|| format!("a channel {part} runs past its map"))?;
+                p += 4 + len;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The message types a recording holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RosType {
+    PointCloud2,
+    Odometry,
+}
+
+/// An MCAP file in the ROS 2 profile (CDR messages, `ros2msg` schemas), as
+/// `ros2 bag record -s mcap` writes it: Foxglove and `ros2 bag play` read it.
+pub struct McapRecorder {
+    file: String,
+    writer: mcap::Writer<std::io::BufWriter<File>>,
+    schemas: HashMap<RosType, u16>,
+    channels: HashMap<String, u16>,
+    sequence: u32,
+}
+
+impl McapRecorder {
+    pub fn create(path: &Path) -> Result<Self, LogError> {
+        let err = |reason: String| LogError {
+            file: path.display().to_string(),
+            offset: 0,
+            reason,
+        };
+        let file = File::create(path).map_err(|e| err(e.to_string()))?;
+        let writer = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(concat!("pylonloc ", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .create(std::io::BufWriter::new(file))
+            .map_err(|e| err(e.to_string()))?;
+        Ok(Self {
+            file: path.display().to_string(),
+            writer,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            sequence: 0,
+        })
+    }
+
+    fn error(&self, e: mcap::McapError) -> LogError {
+        LogError {
+            file: self.file.clone(),
+            offset: 0,
+            reason: e.to_string(),
+        }
+    }
+
+    fn channel(&mut self, topic: &str, ty: RosType) -> Result<u16, LogError> {
+        if let Some(&id) = self.channels.get(topic) {
+            return Ok(id);
+        }
+        let schema = match self.schemas.get(&ty) {
+            Some(&id) => id,
+            None => {
+                let (name, def) = match ty {
+                    RosType::PointCloud2 => (
+                        crate::ros::msgs::POINT_CLOUD2,
+                        crate::ros::schemas::point_cloud2(),
+                    ),
+                    RosType::Odometry => {
+                        (crate::ros::msgs::ODOMETRY, crate::ros::schemas::odometry())
+                    }
+                };
+                let id = self
+                    .writer
+                    .add_schema(name, "ros2msg", def.as_bytes())
+                    .map_err(|e| self.error(e))?;
+                self.schemas.insert(ty, id);
+                id
+            }
+        };
+        // rosbag2 expects the QoS key on every channel; empty means the defaults.
+        let metadata =
+            std::collections::BTreeMap::from([("offered_qos_profiles".to_string(), String::new())]);
+        let id = self
+            .writer
+            .add_channel(schema, topic, "cdr", &metadata)
+            .map_err(|e| self.error(e))?;
+        self.channels.insert(topic.to_owned(), id);
+        Ok(id)
+    }
+
+    /// Appends one CDR-encoded message, logged at `stamp_ns`.
+    pub fn write(
+        &mut self,
+        topic: &str,
+        ty: RosType,
+        stamp_ns: u64,
+        cdr: &[u8],
+    ) -> Result<(), LogError> {
+        let channel_id = self.channel(topic, ty)?;
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: stamp_ns,
+            publish_time: stamp_ns,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(&header, cdr)
+            .map_err(|e| self.error(e))
+    }
+
+    /// Writes the summary and the footer: without them readers must scan the file.
+    pub fn finish(&mut self) -> Result<(), LogError> {
+        self.writer.finish().map(|_| ()).map_err(|e| self.error(e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(out: &mut Vec<u8>, opcode: u8, body: &[u8]) {
+        out.push(opcode);
+        out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        out.extend_from_slice(body);
+    }
+
+    /// Fuzz finding (ros_log target): a channel record claiming a 1.98 GB topic name
+    /// made the `mcap` crate allocate it. Now it is an error naming the file.
+    #[test]
+    fn a_channel_claiming_a_huge_topic_is_refused_without_allocating_it() {
+        let mut file = mcap::MAGIC.to_vec();
+        record(&mut file, op::HEADER, &[0; 8]);
+        let mut channel = vec![1, 0, 0, 0];
+        channel.extend_from_slice(&0x7660_0000u32.to_le_bytes());
+        channel.extend_from_slice(b"/topic");
+        record(&mut file, op::CHANNEL, &channel);
+        let path = std::env::temp_dir().join(format!("pyl-huge-{}.mcap", std::process::id()));
+        std::fs::write(&path, &file).unwrap();
+
+        let mut log = McapLog::open(&path).unwrap();
+        let e = log.step().unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        assert!(e.file.ends_with(".mcap"), "{e}");
+        assert!(
+            e.reason.contains("a channel topic of 1986002944 bytes"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn metadata_entries_must_stay_inside_their_map() {
+        let mut body = vec![1, 0, 0, 0];
+        for s in [&b"/t"[..], b"cdr"] {
+            body.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            body.extend_from_slice(s);
+        }
+        body.extend_from_slice(&8u32.to_le_bytes());
+        body.extend_from_slice(&100u32.to_le_bytes());
+        body.extend_from_slice(&[0; 4]);
+        assert!(lengths_fit(op::CHANNEL, &body)
+            .unwrap_err()
+            .contains("metadata key runs past its map"));
     }
 }

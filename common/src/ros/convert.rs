@@ -88,6 +88,48 @@ pub fn estimate(est: &Estimate, header: Header) -> RosOdometry {
     }
 }
 
+/// Pipeline odometry as `nav_msgs/Odometry`: what is not known (NaN angles of a GPS
+/// fix, NaN accuracies) gets a variance of -1, ROS's mark for "not measured".
+pub fn to_ros_odometry(o: &Odometry, header: Header, child_frame_id: &str) -> RosOdometry {
+    let known = |v: f64| if v.is_finite() { v } else { 0.0 };
+    let rotation =
+        UnitQuaternion::from_euler_angles(known(o.roll), known(o.pitch), known(o.heading));
+    let q = rotation.quaternion();
+    let v = Vector3::new(known(o.vx), known(o.vy), known(o.vz));
+    let variance = |sigma: f64| {
+        if sigma.is_finite() {
+            sigma * sigma
+        } else {
+            -1.0
+        }
+    };
+    let mut pose_covariance = vec![0.0; 36];
+    let angles = if o.roll.is_finite() { 0.0 } else { -1.0 };
+    for (i, var) in [
+        variance(o.horizontal_sigma),
+        variance(o.horizontal_sigma),
+        variance(o.vertical_sigma),
+        angles,
+        angles,
+        variance(o.heading_sigma),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        pose_covariance[i * 7] = var;
+    }
+    RosOdometry {
+        header,
+        child_frame_id: child_frame_id.to_owned(),
+        position: [o.x, o.y, o.z],
+        orientation: [q.i, q.j, q.k, q.w],
+        pose_covariance,
+        linear: (rotation.inverse() * v).into(),
+        angular: [0.0; 3],
+        twist_covariance: vec![0.0; 36],
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,6 +4,7 @@
 pub mod convert;
 pub mod msgs;
 pub mod pointcloud2;
+pub mod schemas;
 pub mod wire;
 
 pub use wire::{Encoding, WireError};

@@ -49,6 +49,12 @@ impl<'a> WireReader<'a> {
                 big_endian: false,
             }),
             Encoding::Cdr => {
+                if buf.len() < 4 {
+                    return Err(WireError {
+                        offset: 0,
+                        reason: "shorter than the CDR encapsulation header".into(),
+                    });
+                }
                 let big_endian = match buf.get(..2) {
                     Some([0, 0]) => true,
                     Some([0, 1]) => false,
@@ -279,5 +285,8 @@ mod tests {
         assert_eq!(e.offset, 2);
         assert!(e.reason.contains("4294967295 elements"), "{e}");
         assert!(WireReader::new(&[0, 7, 0, 0], Encoding::Cdr).is_err());
+        // Fuzz finding: a 3-byte message passed the header check and read past its end.
+        let e = WireReader::new(&[0, 0, 0x2e], Encoding::Cdr).err().unwrap();
+        assert_eq!(e.offset, 0);
     }
 }

@@ -1,0 +1,90 @@
+//! Recording: a simulated flight's topics written to MCAP by the `record` stage and
+//! read back by Foxglove's own Python libraries (`mcap`, `mcap-ros2-support`), which
+//! decode every message from the schemas in the file.
+
+mod support;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use support::{main_launch_file, Pipeline};
+
+#[test]
+fn a_recorded_flight_reads_back_in_foxglove_s_libraries_with_the_estimates_of_the_run() {
+    let Some(python) = support::python_with(&["mcap", "mcap_ros2"]) else {
+        return;
+    };
+    let record = r#"
+[stages.record]
+executable = "record"
+inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only" }
+[stages.record.params]
+file = "{dir}/flight.mcap"
+
+[stages.eval]"#;
+    let toml = main_launch_file(&[
+        (
+            "set = []",
+            "set = [\"duration_s=5\", \"lidar.columns=512\"]",
+        ),
+        ("\n[stages.eval]", record),
+    ]);
+    let mut p = Pipeline::spawn("record", &toml, &[]);
+    let status = p.wait_exit(Duration::from_secs(300));
+    let out = p.stop_exited();
+    assert!(status.success(), "{}", out.stderr);
+    assert!(out.stderr.contains("record: "), "{}", out.stderr);
+
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/read_mcap.py");
+    let read = Command::new(python)
+        .arg(script)
+        .arg(p.path("flight.mcap"))
+        .output()
+        .unwrap();
+    assert!(
+        read.status.success(),
+        "{}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let file: serde_json::Value = serde_json::from_slice(&read.stdout).unwrap();
+    assert_eq!(file["profile"], "ros2");
+    let topic = |name: &str| &file["topics"][format!("/uav1/pylonloc/{name}")];
+    let scan = topic("scan");
+    assert_eq!(scan["type"], "sensor_msgs/msg/PointCloud2", "{file:#}");
+    assert_eq!(scan["encoding"], "cdr");
+    assert_eq!(scan["count"], 50, "5 s of scans at 10 Hz");
+    assert_eq!(scan["points"], 512 * 128);
+    assert_eq!(
+        scan["fields"],
+        serde_json::json!([["x", 0, 7], ["y", 4, 7], ["z", 8, 7], ["intensity", 12, 7]])
+    );
+    for name in ["gps", "fcu", "estimate", "gps_only"] {
+        assert_eq!(topic(name)["type"], "nav_msgs/msg/Odometry", "{name}");
+    }
+    assert_eq!(topic("gps")["count"], 50, "GPS at 10 Hz");
+
+    // The estimates in the file are the run's: the eval stage's TUM trajectory of
+    // the same run, row by row.
+    let tum = std::fs::read_to_string(p.path("out/stamped_traj_estimate.txt")).unwrap();
+    let rows: Vec<Vec<f64>> = tum
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let recorded = file["estimate"].as_array().unwrap();
+    assert!(rows.len() > 400, "{} estimates", rows.len());
+    assert_eq!(recorded.len(), rows.len());
+    for (r, e) in rows.iter().zip(recorded) {
+        let e: Vec<f64> = e
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        for (i, axis) in ["x", "y", "z"].iter().enumerate() {
+            assert!((r[1 + i] - e[1 + i]).abs() < 2e-6, "{axis}: {r:?} vs {e:?}");
+        }
+        assert!(e[5] > 0.0, "a covariance");
+    }
+}
