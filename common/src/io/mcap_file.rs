@@ -14,8 +14,12 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use super::log::{LogError, LogMessage};
 use crate::ros::{msgs::normalize_type, Encoding};
 
-/// Larger records than this are refused as corrupt rather than allocated.
-const MAX_RECORD: usize = 1 << 30;
+/// Larger records than this are refused as corrupt rather than allocated (a full
+/// 2048 x 128 Ouster PointCloud2 of 48-byte points is 12.6 MB).
+const MAX_RECORD: usize = 256 << 20;
+/// The reader asks for a whole record at once; feeding it in pieces this size
+/// keeps a corrupt record length from allocating more than the file holds.
+const READ_SIZE: usize = 4 << 20;
 
 struct Channel {
     topic: Arc<str>,
@@ -78,7 +82,7 @@ impl McapLog {
                     });
                 }
                 Some(Ok(LinearReadEvent::ReadRequest(n))) => {
-                    let buf = self.reader.insert(n);
+                    let buf = self.reader.insert(n.min(READ_SIZE));
                     let read = self.src.read(buf).map_err(|e| LogError {
                         file: self.file.clone(),
                         offset: self.fed,
@@ -316,6 +320,23 @@ mod tests {
         out.push(opcode);
         out.extend_from_slice(&(body.len() as u64).to_le_bytes());
         out.extend_from_slice(body);
+    }
+
+    /// Fuzz finding (ros_log target): a record claiming 1 GB made the reader
+    /// allocate it before reading; now the allocation follows what the file has.
+    #[test]
+    fn a_record_claiming_a_gigabyte_allocates_only_what_the_file_holds() {
+        let mut file = mcap::MAGIC.to_vec();
+        file.push(op::CHANNEL);
+        file.extend_from_slice(&(200u64 << 20).to_le_bytes());
+        file.extend_from_slice(&[0; 64]);
+        let path = std::env::temp_dir().join(format!("pyl-long-{}.mcap", std::process::id()));
+        std::fs::write(&path, &file).unwrap();
+        let mut log = McapLog::open(&path).unwrap();
+        let e = log.step().unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        assert!(e.reason.contains("cut off"), "{e}");
+        assert_eq!(e.offset, file.len() as u64);
     }
 
     /// Fuzz finding (ros_log target): a channel record claiming a 1.98 GB topic name

@@ -98,7 +98,8 @@ impl<'a> WireReader<'a> {
     fn align(&mut self, size: usize) {
         if self.cdr {
             let rel = self.pos - self.origin;
-            self.pos += (size - rel % size) % size;
+            // Never past the end: an error then names a byte of the message.
+            self.pos = (self.pos + (size - rel % size) % size).min(self.buf.len());
         }
     }
 
@@ -288,5 +289,9 @@ mod tests {
         // Fuzz finding: a 3-byte message passed the header check and read past its end.
         let e = WireReader::new(&[0, 0, 0x2e], Encoding::Cdr).err().unwrap();
         assert_eq!(e.offset, 0);
+        // Fuzz finding: alignment padding past the end gave an offset beyond it.
+        let mut r = WireReader::new(&[0, 1, 0, 0, 7], Encoding::Cdr).unwrap();
+        r.u8().unwrap();
+        assert_eq!(r.u32().unwrap_err().offset, 5);
     }
 }
