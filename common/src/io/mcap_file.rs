@@ -152,54 +152,50 @@ impl McapLog {
 /// checks it against the record (a fuzzed 19 KB file asked for 2 GB): the lengths
 /// inside schema and channel records are checked here first.
 fn lengths_fit(opcode: u8, body: &[u8]) -> Result<(), String> {
-    let mut pos = match opcode {
-        op::SCHEMA => 2,
-        op::CHANNEL => 4,
+    let (mut pos, names) = match opcode {
+        op::SCHEMA => (2, ["schema name", "schema encoding", "schema data"]),
+        op::CHANNEL => (
+            4,
+            [
+                "channel topic",
+                "channel message encoding",
+                "channel metadata",
+            ],
+        ),
         _ => return Ok(()),
     };
-    let mut field = |end: usize, what: &str| -> Result<usize, String> {
-        let len = body
-            .get(pos..pos + 4)
-            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
-            .ok_or_else(|| format!("a record cut off before its {what}"))?;
-        let start = pos + 4;
-        if len > end.saturating_sub(start) {
+    let mut start = pos;
+    for what in names {
+        let len =
+            length_at(body, pos).ok_or_else(|| format!("a record cut off before its {what}"))?;
+        start = pos + 4;
+        if len > body.len().saturating_sub(start) {
             return Err(format!(
                 "a {what} of {len} bytes in a record of {} bytes",
                 body.len()
             ));
         }
         pos = start + len;
-        Ok(start)
-    };
-    let names = if opcode == op::SCHEMA {
-        ["schema name", "schema encoding", "schema data"]
-    } else {
-        [
-            "channel topic",
-            "channel message encoding",
-            "channel metadata",
-        ]
-    };
-    field(body.len(), names[0])?;
-    field(body.len(), names[1])?;
-    let start = field(body.len(), names[2])?;
+    }
     if opcode == op::CHANNEL {
-        // The metadata map: its byte length, then key and value strings inside it.
-        let end = pos;
+        // The metadata map (the last field): key and value strings inside it.
         let mut p = start;
-        while p < end {
+        while p < pos {
             for part in ["metadata key", "metadata value"] {
-                let len = body
-                    .get(p..p + 4)
-                    .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
-                    .filter(|&len| len <= end.saturating_sub(p + 4))
+                let len = length_at(body, p)
+                    .filter(|&len| len <= pos.saturating_sub(p + 4))
                     .ok_or_else(|| format!("a channel {part} runs past its map"))?;
                 p += 4 + len;
             }
         }
     }
     Ok(())
+}
+
+/// The little-endian u32 length prefix at `at`.
+fn length_at(body: &[u8], at: usize) -> Option<usize> {
+    let b = body.get(at..at.checked_add(4)?)?;
+    Some(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
 }
 
 /// The message types a recording holds.

@@ -154,9 +154,6 @@ struct Decoder {
 impl Decoder {
     fn decode(&self, msg: &LogMessage) -> Result<Option<ReplayItem>, String> {
         let topic = &*msg.topic;
-        if topic.is_empty() {
-            return Ok(None);
-        }
         let role = |name: &str| !name.is_empty() && name == topic;
         let want = |expected: &str| -> Result<Encoding, String> {
             if &*msg.datatype != expected {

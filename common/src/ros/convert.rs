@@ -73,16 +73,15 @@ pub fn gps_fix(fix: &NavSatFix, frame: &LocalFrame) -> Option<Odometry> {
 /// The fused estimate as `nav_msgs/Odometry`: pose in `header.frame_id`, the
 /// velocity turned into the body frame (as ROS wants the twist).
 pub fn estimate(est: &Estimate, header: Header) -> RosOdometry {
-    let rotation = UnitQuaternion::from_euler_angles(0.0, 0.0, est.heading);
-    let q = rotation.quaternion();
-    let v = rotation.inverse() * Vector3::new(est.vx, est.vy, est.vz);
+    let (orientation, linear) =
+        orientation_and_body_velocity([0.0, 0.0, est.heading], [est.vx, est.vy, est.vz]);
     RosOdometry {
         header,
         child_frame_id: est.child_frame_id.as_str().to_owned(),
         position: [est.x, est.y, est.z],
-        orientation: [q.i, q.j, q.k, q.w],
+        orientation,
         pose_covariance: est.pose_covariance.to_vec(),
-        linear: [v.x, v.y, v.z],
+        linear,
         angular: [0.0; 3],
         twist_covariance: est.twist_covariance.to_vec(),
     }
@@ -92,10 +91,10 @@ pub fn estimate(est: &Estimate, header: Header) -> RosOdometry {
 /// fix, NaN accuracies) gets a variance of -1, ROS's mark for "not measured".
 pub fn to_ros_odometry(o: &Odometry, header: Header, child_frame_id: &str) -> RosOdometry {
     let known = |v: f64| if v.is_finite() { v } else { 0.0 };
-    let rotation =
-        UnitQuaternion::from_euler_angles(known(o.roll), known(o.pitch), known(o.heading));
-    let q = rotation.quaternion();
-    let v = Vector3::new(known(o.vx), known(o.vy), known(o.vz));
+    let (orientation, linear) = orientation_and_body_velocity(
+        [known(o.roll), known(o.pitch), known(o.heading)],
+        [known(o.vx), known(o.vy), known(o.vz)],
+    );
     let variance = |sigma: f64| {
         if sigma.is_finite() {
             sigma * sigma
@@ -122,12 +121,24 @@ pub fn to_ros_odometry(o: &Odometry, header: Header, child_frame_id: &str) -> Ro
         header,
         child_frame_id: child_frame_id.to_owned(),
         position: [o.x, o.y, o.z],
-        orientation: [q.i, q.j, q.k, q.w],
+        orientation,
         pose_covariance,
-        linear: (rotation.inverse() * v).into(),
+        linear,
         angular: [0.0; 3],
         twist_covariance: vec![0.0; 36],
     }
+}
+
+/// The quaternion (x, y, z, w) of roll, pitch, yaw and a world-frame velocity turned
+/// into that body frame, as a ROS twist is given.
+fn orientation_and_body_velocity(
+    [roll, pitch, yaw]: [f64; 3],
+    v: [f64; 3],
+) -> ([f64; 4], [f64; 3]) {
+    let rotation = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+    let q = rotation.quaternion();
+    let body = rotation.inverse() * Vector3::from(v);
+    ([q.i, q.j, q.k, q.w], body.into())
 }
 
 #[cfg(test)]

@@ -214,7 +214,8 @@ impl Replay {
         Ok(())
     }
 
-    /// Publishes the next event of the log; returns the port it went to.
+    /// Publishes the next event of the log; returns the port it went to (none for a
+    /// skipped message or the end).
     fn publish_next(&mut self, out: &mut Outputs<'_>) -> Result<Option<usize>, StageError> {
         if self.ended {
             return Ok(None);
@@ -224,7 +225,7 @@ impl Replay {
             ReplayEvent::Skipped(reason) => {
                 self.skipped += 1;
                 tracing::warn!("replay: skipped {reason}");
-                return Ok(Some(usize::MAX));
+                return Ok(None);
             }
             ReplayEvent::End(error) => {
                 if let Some(e) = error {
