@@ -1,10 +1,12 @@
 //! The shared-memory budget, checked before anything starts: iceoryx2 preallocates
 //! every sample, and an overcommitted /dev/shm shows up later as SIGBUS.
 
+use indexmap::IndexMap;
 use pylonloc_common::msg::MsgKind;
+use pylonloc_common::runtime::Expected;
 use pylonloc_common::topic::Qos;
 
-use crate::launch_file::LaunchFile;
+use crate::launch_file::{LaunchFile, StageSpec};
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct TopicBudget {
@@ -12,6 +14,9 @@ pub struct TopicBudget {
     pub kind: MsgKind,
     pub qos: Qos,
     pub bytes: u64,
+    /// Ports the launch file declares on the topic (the launcher's own reader included).
+    #[serde(skip)]
+    pub expected: Expected,
 }
 
 /// QoS and worst-case size of every topic of the file, the stages' statistics included.
@@ -20,17 +25,23 @@ pub fn budget(file: &LaunchFile, stats_topics: &[String]) -> Vec<TopicBudget> {
         .topics
         .values()
         .map(|t| {
-            let consumers = file
-                .stages
-                .iter()
-                .filter(|s| s.inputs.values().any(|name| *name == t.name))
-                .count();
+            let ports = |side: fn(&StageSpec) -> &IndexMap<String, String>| {
+                file.stages
+                    .iter()
+                    .map(|s| side(s).values().filter(|name| **name == t.name).count())
+                    .sum::<usize>()
+            };
+            let consumers = ports(|s| &s.inputs);
             let qos = Qos::for_kind(t.kind).with_consumers(consumers);
             TopicBudget {
                 service: t.service.clone(),
                 kind: t.kind,
                 qos,
                 bytes: qos.footprint_bytes(t.kind, t.capacity),
+                expected: Expected {
+                    publishers: ports(|s| &s.outputs),
+                    subscribers: consumers,
+                },
             }
         })
         .collect();
@@ -41,6 +52,11 @@ pub fn budget(file: &LaunchFile, stats_topics: &[String]) -> Vec<TopicBudget> {
             kind: MsgKind::StageStats,
             qos,
             bytes: qos.footprint_bytes(MsgKind::StageStats, 1),
+            // The stage, and the launcher's reader.
+            expected: Expected {
+                publishers: 1,
+                subscribers: 1,
+            },
         });
     }
     topics

@@ -31,6 +31,9 @@ const POLL: Duration = Duration::from_millis(250);
 /// building the scene) on top of its `liveness_ms`.
 const STARTUP_GRACE: Duration = Duration::from_secs(30);
 /// How long the pipeline runs on after a stage with `ends_run` finished.
+/// How long the first start waits for every stage's ports before going on anyway.
+const GATE_TIMEOUT: Duration = Duration::from_secs(10);
+const GATE_POLL: Duration = Duration::from_millis(10);
 const DRAIN: Duration = Duration::from_millis(1000);
 
 enum Event {
@@ -163,6 +166,9 @@ pub struct Supervisor {
         rt::TopicFactory,
         iceoryx2::service::port_factory::event::PortFactory<iceoryx2::prelude::ipc::Service>,
     )>,
+    /// Service name and declared ports of each of `_services`, for the start gate.
+    expected: Vec<(String, rt::Expected)>,
+    gate: rt::StartGate,
     _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
 }
 
@@ -182,6 +188,7 @@ impl Supervisor {
         }
         let node = tool_node(&domain, "pylonloc-launcher").map_err(|e| e.to_string())?;
         let mut services = Vec::new();
+        let gate = rt::StartGate::create(&node, file.stages.len()).map_err(|e| e.to_string())?;
         for topic in budget {
             services.push(
                 create_topic(&node, &topic.service, topic.kind, &topic.qos)
@@ -225,6 +232,11 @@ impl Supervisor {
             next_generation: 0,
             started: Instant::now(),
             _services: services,
+            expected: budget
+                .iter()
+                .map(|t| (t.service.clone(), t.expected))
+                .collect(),
+            gate,
             _node: node,
         })
     }
@@ -249,8 +261,12 @@ impl Supervisor {
             self.start(i);
         }
         let mut end = duration.map(|d| Instant::now() + d);
+        let gate_deadline = Instant::now() + GATE_TIMEOUT;
         loop {
             let now = Instant::now();
+            if !self.gate.is_open() {
+                self.try_open_gate(now >= gate_deadline);
+            }
             if end.is_some_and(|end| now >= end) {
                 log("the run is over");
                 break;
@@ -260,6 +276,9 @@ impl Supervisor {
                 wake = wake.min(s.restart_at.unwrap_or(wake));
             }
             wake = wake.min(end.unwrap_or(wake));
+            if !self.gate.is_open() {
+                wake = wake.min(now + GATE_POLL);
+            }
             match self.rx.recv_timeout(wake.saturating_duration_since(now)) {
                 Ok(Event::Stop(why)) => {
                     log(&format!("stopping ({why})"));
@@ -281,6 +300,35 @@ impl Supervisor {
             self.housekeeping();
         }
         self.shutdown()
+    }
+
+    /// Opens the start gate once every port the launch file declares is connected,
+    /// or at `timeout` with the topics still short of ports named.
+    fn try_open_gate(&mut self, timeout: bool) {
+        let missing = rt::StartGate::missing(
+            self.expected
+                .iter()
+                .zip(&self._services)
+                .map(|((name, expected), (factory, _))| (name.as_str(), factory, *expected)),
+        );
+        if !missing.is_empty() && !timeout {
+            return;
+        }
+        let waited = self.started.elapsed().as_millis();
+        if missing.is_empty() {
+            log(&format!(
+                "all {} stages connected after {waited} ms: starting",
+                self.stages.len()
+            ));
+        } else {
+            log(&format!(
+                "starting after {waited} ms without waiting longer for {}",
+                missing.join(", ")
+            ));
+        }
+        if let Err(e) = self.gate.open() {
+            log(&e.to_string());
+        }
     }
 
     fn handle(&mut self, event: Event) {
@@ -445,6 +493,15 @@ impl Supervisor {
             .env(rt::ENV_STATS_TOPIC, stats_topic(&self.file, spec))
             .env(rt::ENV_RESULTS, &self.out_dir)
             .env(rt::ENV_STAGE_NAMES, names.join(","))
+            .env(
+                rt::ENV_START_GATE,
+                // Only the first start waits; a restart joins a running pipeline.
+                if self.gate.is_open() || self.stages[index].restarts > 0 {
+                    ""
+                } else {
+                    "1"
+                },
+            )
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());

@@ -153,14 +153,20 @@ fn each_stage_killed_in_turn_during_a_lockstep_flight_loses_only_its_downtime() 
         .collect();
     eprintln!("{}", per_stage.join(", "));
 
-    // The estimate kept coming through every outage but fuse's own.
+    // The estimate kept coming through every perception outage. Fuse's own stops
+    // it, and so does the simulator's: it is every sensor at once, and only what was
+    // already in flight when it died can come through, so there it must resume.
     let estimate_times: Vec<Instant> = estimates.seqs().iter().map(|(t, _)| *t).collect();
-    for o in outages.iter().filter(|o| o.stage != "fuse") {
+    for o in &outages {
         let during = estimate_times
             .iter()
             .filter(|t| **t >= o.from && **t <= o.to)
             .count();
-        assert!(during > 0, "no estimate while {} was down", o.stage);
+        let after = estimate_times.iter().filter(|t| **t > o.to).count();
+        match o.stage {
+            "fuse" | "sim" => assert!(after > 0, "no estimate after {} came back", o.stage),
+            _ => assert!(during > 0, "no estimate while {} was down", o.stage),
+        }
     }
 }
 

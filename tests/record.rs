@@ -74,7 +74,7 @@ file = "{dir}/flight.mcap"
         .collect();
     let recorded = file["estimate"].as_array().unwrap();
     assert!(rows.len() > 400, "{} estimates", rows.len());
-    assert_eq!(recorded.len(), rows.len());
+    assert_eq!(recorded.len(), rows.len(), "{}", out.stderr);
     for (r, e) in rows.iter().zip(recorded) {
         let e: Vec<f64> = e
             .as_array()

@@ -10,6 +10,7 @@ pub mod pcap;
 pub mod pcd;
 pub mod ply;
 pub mod pylons;
+pub mod record_queue;
 pub mod replay;
 
 use std::path::Path;

@@ -4,6 +4,7 @@
 
 mod env;
 mod error;
+mod gate;
 mod outputs;
 mod ports;
 mod reader;
@@ -21,6 +22,7 @@ pub use env::{
     ENV_STAGE_NAMES, ENV_STATS_TOPIC, EXIT_CONFIG,
 };
 pub use error::{RuntimeError, StageError};
+pub use gate::{Expected, StartGate, ENV_START_GATE};
 pub use outputs::Outputs;
 pub use ports::FixedMessage;
 pub use reader::{tool_node, TopicReader};

@@ -8,6 +8,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
+use super::gate::{GateListener, ENV_START_GATE};
 use super::outputs::Outputs;
 use super::ports::{FixedMessage, InPort, OutPort};
 use super::seq::SeqTracker;
@@ -85,6 +86,12 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         .map_err(|e| RuntimeError::ipc("create node", e))?;
     // A crashed predecessor may still hold publisher slots until it is cleaned up.
     node.try_cleanup_dead_nodes();
+    // Before any port, so the launcher cannot see this stage connected and open the
+    // gate before it listens.
+    let gate = std::env::var(ENV_START_GATE)
+        .is_ok_and(|v| !v.is_empty())
+        .then(|| GateListener::open(&node))
+        .transpose()?;
 
     let mut inputs = Vec::new();
     let mut listeners: Vec<Listener<Ipc>> = Vec::new();
@@ -148,6 +155,12 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         env.outputs
     );
 
+    if let Some(gate) = gate {
+        if !gate.wait(&node, &env.name) {
+            stage.stop();
+            return Ok(());
+        }
+    }
     if device_guard.is_some() {
         // A device source is ready once it listens; its sensor may not be sending yet.
         state.mark_ready();
@@ -205,6 +218,13 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
             tracing::info!("stage `{}` finished its work", env.name);
             println!("{FINISHED_MARKER}");
             break;
+        }
+    }
+    if !state.finished {
+        // Asked to stop: what already arrived is still handled (a recorder's last
+        // messages), nothing that comes later.
+        for (i, input) in inputs.iter().enumerate() {
+            state.drain(&mut stage, i, input);
         }
     }
     stage.stop();

@@ -63,6 +63,28 @@ pub enum TopicFactory {
     StageStats(publish_subscribe::PortFactory<Ipc, StageStats, Header>),
 }
 
+impl TopicFactory {
+    /// Publishers and subscribers connected to the topic now.
+    pub fn connections(&self) -> (usize, usize) {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        macro_rules! count {
+            ($f:expr) => {{
+                let d = $f.dynamic_config();
+                (d.number_of_publishers(), d.number_of_subscribers())
+            }};
+        }
+        match self {
+            TopicFactory::Cloud(f) => count!(f),
+            TopicFactory::Odometry(f) => count!(f),
+            TopicFactory::Candidates(f) => count!(f),
+            TopicFactory::TowerFix(f) => count!(f),
+            TopicFactory::Estimate(f) => count!(f),
+            TopicFactory::GroundTruth(f) => count!(f),
+            TopicFactory::StageStats(f) => count!(f),
+        }
+    }
+}
+
 /// Creates (or opens) a topic's publish-subscribe and event services.
 pub fn create_topic(
     node: &Node<Ipc>,

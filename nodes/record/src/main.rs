@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use pylonloc_common::io::mcap_file::{McapRecorder, RosType};
+use pylonloc_common::io::record_queue::RecordQueue;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::ros::convert;
 use pylonloc_common::ros::msgs::{Header, PointCloud2};
@@ -22,6 +23,9 @@ struct Params {
     prefix: String,
     /// Frame id of the odometry poses.
     world_frame: String,
+    /// Encoded messages that may wait for the writer thread (MiB); beyond it
+    /// messages are dropped and counted.
+    queue_mb: usize,
 }
 
 impl Default for Params {
@@ -30,16 +34,15 @@ impl Default for Params {
             file: String::new(),
             prefix: "/uav1/pylonloc".into(),
             world_frame: "uav1/pylonloc_origin".into(),
+            queue_mb: 256,
         }
     }
 }
 
 struct Record {
-    recorder: McapRecorder,
-    topics: Vec<String>,
+    queue: Option<RecordQueue>,
     world_frame: String,
     bytes: Vec<u8>,
-    written: u64,
 }
 
 impl Stage for Record {
@@ -66,16 +69,21 @@ impl Stage for Record {
                 reason: e.to_string(),
             }
         })?;
+        if p.queue_mb == 0 {
+            return Err(StageError::InvalidParam {
+                key: "queue_mb",
+                reason: "must be at least 1".into(),
+            });
+        }
         let prefix = p.prefix.trim_end_matches('/');
+        let topics = Self::INPUTS
+            .iter()
+            .map(|s| format!("{prefix}/{}", s.name))
+            .collect();
         Ok(Self {
-            recorder,
-            topics: Self::INPUTS
-                .iter()
-                .map(|s| format!("{prefix}/{}", s.name))
-                .collect(),
+            queue: Some(RecordQueue::start(recorder, topics, p.queue_mb << 20)),
             world_frame: p.world_frame,
             bytes: Vec::new(),
-            written: 0,
         })
     }
 
@@ -128,17 +136,21 @@ impl Stage for Record {
                 )))
             }
         };
-        self.recorder
-            .write(&self.topics[input.port], ty, h.stamp_ns, &cdr)
-            .map_err(|e| StageError::BadInput(e.to_string()))?;
-        self.written += 1;
-        Ok(())
+        let queue = self.queue.as_mut().expect("until stop");
+        queue
+            .push(input.port, ty, h.stamp_ns, cdr)
+            .map_err(|e| StageError::BadInput(e.to_string()))
     }
 
     fn stop(&mut self) {
-        match self.recorder.finish() {
-            Ok(()) => tracing::info!("record: {} messages written", self.written),
-            Err(e) => tracing::error!("record: {e}"),
+        match self.queue.take().map(RecordQueue::finish) {
+            Some(Ok(s)) => tracing::info!(
+                "record: {} messages written, {} dropped",
+                s.written,
+                s.dropped
+            ),
+            Some(Err(e)) => tracing::error!("record: {e}"),
+            None => {}
         }
     }
 }
