@@ -1,6 +1,7 @@
 //! Recording: a simulated flight's topics written to MCAP by the `record` stage and
 //! read back by Foxglove's own Python libraries (`mcap`, `mcap-ros2-support`), which
-//! decode every message from the schemas in the file.
+//! decode every message from the schemas in the file, and by `rosbags`, which
+//! decodes them with its own ROS 2 type definitions.
 
 mod support;
 
@@ -11,8 +12,8 @@ use std::time::Duration;
 use support::{main_launch_file, Pipeline};
 
 #[test]
-fn a_recorded_flight_reads_back_in_foxglove_s_libraries_with_the_estimates_of_the_run() {
-    let Some(python) = support::python_with(&["mcap", "mcap_ros2"]) else {
+fn a_recorded_flight_reads_back_in_mcap_and_rosbags_with_the_estimates_of_the_run() {
+    let Some(python) = support::python_with(&["mcap", "mcap_ros2", "rosbags"]) else {
         return;
     };
     let record = r#"
@@ -87,4 +88,17 @@ file = "{dir}/flight.mcap"
         }
         assert!(e[5] > 0.0, "a covariance");
     }
+
+    // rosbags, with its own message definitions, reads the same file the same way.
+    let rb = &file["rosbags"];
+    for (name, t) in file["topics"].as_object().unwrap() {
+        assert_eq!(rb["topics"][name]["type"], t["type"], "{name}");
+        assert_eq!(rb["topics"][name]["count"], t["count"], "{name}");
+    }
+    assert_eq!(rb["topics"]["/uav1/pylonloc/scan"]["points"], 512 * 128);
+    assert_eq!(
+        rb["topics"]["/uav1/pylonloc/scan"]["data_bytes"],
+        512 * 128 * 16
+    );
+    assert_eq!(rb["estimate"], file["estimate"]);
 }
