@@ -19,6 +19,9 @@ const WARM_UP_S: f64 = 60.0;
 struct StageSample {
     name: String,
     rss_mib: f64,
+    /// Private memory (`RssAnon`): what a leak grows. The rest of the resident
+    /// size is mostly pages of the preallocated iceoryx2 pools, resident once touched.
+    heap_mib: f64,
     p99_ms: f64,
     gaps: u64,
     published: u64,
@@ -98,6 +101,7 @@ fn main() {
                 StageSample {
                     name: s["name"].as_str().unwrap().to_owned(),
                     rss_mib: st["rss_kb"].as_f64().unwrap_or(0.0) / 1024.0,
+                    heap_mib: s["pid"].as_u64().map_or(0.0, rss_anon_mib),
                     p99_ms: st["latency_p99_us"].as_f64().unwrap_or(0.0) / 1e3,
                     gaps: s["totals"]["gaps"].as_u64().unwrap_or(0),
                     published: s["totals"]["published"].as_u64().unwrap_or(0),
@@ -114,6 +118,18 @@ fn main() {
     report(&out, minutes, &samples, exit.success());
 }
 
+/// `RssAnon` of a process, MiB (0 when it has gone).
+fn rss_anon_mib(pid: u64) -> f64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("RssAnon:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
 /// Bytes of this domain's files in /dev/shm.
 fn shm_used_mib(domain: &str) -> f64 {
     let prefix = format!("pyl_{domain}_");
@@ -127,14 +143,23 @@ fn shm_used_mib(domain: &str) -> f64 {
         .sum()
 }
 
+fn verdict(met: bool) -> &'static str {
+    if met {
+        "met"
+    } else {
+        "NOT met"
+    }
+}
+
 fn report(out: &Path, minutes: f64, samples: &[Sample], ok: bool) {
-    let mut csv = String::from("t_s,stage,rss_mib,latency_p99_ms,gaps,published,shm_mib\n");
+    let mut csv =
+        String::from("t_s,stage,rss_mib,heap_mib,latency_p99_ms,gaps,published,shm_mib\n");
     for s in samples {
         for x in &s.stages {
             let _ = writeln!(
                 csv,
-                "{:.1},{},{:.2},{:.3},{},{},{:.1}",
-                s.t, x.name, x.rss_mib, x.p99_ms, x.gaps, x.published, s.shm_mib
+                "{:.1},{},{:.2},{:.2},{:.3},{},{},{:.1}",
+                s.t, x.name, x.rss_mib, x.heap_mib, x.p99_ms, x.gaps, x.published, s.shm_mib
             );
         }
     }
@@ -147,11 +172,15 @@ fn report(out: &Path, minutes: f64, samples: &[Sample], ok: bool) {
     let warm: Vec<&Sample> = samples.iter().filter(|s| s.t >= warm_up).collect();
     let mut md = format!(
         "# Soak: {minutes} min real time, 10 Hz, 262,144-point scans ({} samples, the run {})\n\n\
-         | stage | published | gaps | RSS after warm-up MiB | RSS at the end MiB | growth | latency p99 first / last ms |\n\
+         Heap is the process's private resident memory (`RssAnon`), where a leak shows; \
+         RSS also counts the pages of the shared-memory pools a stage has touched, which \
+         grows (in whole samples) when a burst first uses more of the preallocated pool.\n\n\
+         | stage | published | gaps during the run | heap after warm-up / at the end MiB | heap growth | RSS after warm-up / at the end MiB | latency p99 first / last ms |\n\
          |---|---|---|---|---|---|---|\n",
         samples.len(),
         if ok { "ended cleanly" } else { "FAILED" }
     );
+    let (mut worst_growth, mut gaps) = (f64::NEG_INFINITY, 0);
     let mut rss: Vec<Track> = Vec::new();
     let mut latency: Vec<Track> = Vec::new();
     for (i, name) in names.iter().enumerate() {
@@ -161,18 +190,23 @@ fn report(out: &Path, minutes: f64, samples: &[Sample], ok: bool) {
                 .filter_map(|s| s.stages.get(i).map(|x| (s.t, f(x))))
                 .collect()
         };
-        rss.push((name.clone(), track(|x| x.rss_mib)));
+        rss.push((name.clone(), track(|x| x.heap_mib)));
         latency.push((name.clone(), track(|x| x.p99_ms)));
         let first = warm.first().and_then(|s| s.stages.get(i));
         if let (Some(a), Some(b)) = (first, warm.last().and_then(|s| s.stages.get(i))) {
+            let growth = 100.0 * (b.heap_mib - a.heap_mib) / a.heap_mib.max(1e-9);
+            worst_growth = worst_growth.max(growth);
+            gaps += b.gaps - a.gaps;
             let _ = writeln!(
                 md,
-                "| {name} | {} | {} | {:.1} | {:.1} | {:+.1} % | {:.2} / {:.2} |",
+                "| {name} | {} | {} | {:.1} / {:.1} | {:+.1} % | {:.1} / {:.1} | {:.2} / {:.2} |",
                 b.published,
-                b.gaps,
+                b.gaps - a.gaps,
+                a.heap_mib,
+                b.heap_mib,
+                growth,
                 a.rss_mib,
                 b.rss_mib,
-                100.0 * (b.rss_mib - a.rss_mib) / a.rss_mib.max(1e-9),
                 a.p99_ms,
                 b.p99_ms
             );
@@ -184,14 +218,35 @@ fn report(out: &Path, minutes: f64, samples: &[Sample], ok: bool) {
             "\n/dev/shm of the domain: {:.1} MiB after warm-up, {:.1} MiB at the end.",
             a.shm_mib, b.shm_mib
         );
+        let _ = writeln!(
+            md,
+            "\nGoals: sequence gaps after warm-up {gaps} (goal 0): {}; largest heap growth \
+             {worst_growth:+.1} % (goal < 5 %): {}; /dev/shm growth {:+.1} MiB (goal 0): {}.",
+            verdict(gaps == 0),
+            verdict(worst_growth < 5.0),
+            b.shm_mib - a.shm_mib,
+            verdict(b.shm_mib <= a.shm_mib)
+        );
     }
     let _ = writeln!(
         md,
         "\nPlots: rss.png, latency.png; every sample in samples.csv."
     );
-    let colors = [plot::FUSED, plot::GPS, plot::FIX, plot::TOWER, plot::TRUTH];
+    let colors = [
+        plot::FUSED,
+        plot::GPS,
+        plot::FIX,
+        plot::TOWER,
+        plot::TRUTH,
+        plot::VIOLET,
+    ];
     for (file, title, label, tracks) in [
-        ("rss.png", "Resident memory per stage", "RSS, MiB", &rss),
+        (
+            "rss.png",
+            "Private memory (RssAnon) per stage",
+            "heap, MiB",
+            &rss,
+        ),
         (
             "latency.png",
             "Latency p99 per stage (capture to done)",

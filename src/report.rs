@@ -189,6 +189,16 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
         f("fix_error_m"),
         f("fix_heading_error_deg"),
     );
+    let nees = |k: &str, field: &str| s[k][field].as_f64().unwrap_or(f64::NAN);
+    let _ = writeln!(
+        md,
+        "\nCovariance consistency (horizontal NEES; a consistent filter has mean 2 and 95 % \
+         of samples below 5.99): fused mean {:.2}, {:.1} % below; GPS-only mean {:.2}, {:.1} % below.",
+        nees("consistency_fused", "mean_nees"),
+        100.0 * nees("consistency_fused", "within_95"),
+        nees("consistency_gps", "mean_nees"),
+        100.0 * nees("consistency_gps", "within_95"),
+    );
     let _ = writeln!(md, "\n| latency | p50 ms | p99 ms |\n|---|---|---|");
     let _ = writeln!(
         md,

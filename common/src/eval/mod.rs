@@ -6,4 +6,5 @@ pub mod flight;
 pub mod metrics;
 pub mod plot;
 pub mod rpe;
+pub mod spill;
 pub mod tum;

@@ -66,6 +66,7 @@ pub const GPS: RGBColor = RGBColor(230, 120, 20);
 pub const FUSED: RGBColor = RGBColor(30, 90, 200);
 pub const FIX: RGBColor = RGBColor(40, 160, 60);
 pub const TOWER: RGBColor = RGBColor(200, 30, 30);
+pub const VIOLET: RGBColor = RGBColor(150, 60, 180);
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 

@@ -22,17 +22,35 @@ impl Stamped {
 }
 
 pub fn write(path: &Path, poses: &[Stamped]) -> std::io::Result<()> {
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(f, "# timestamp tx ty tz qx qy qz qw")?;
+    let mut w = TumWriter::create(path)?;
     for s in poses {
+        w.push(s)?;
+    }
+    w.flush()
+}
+
+/// A TUM file written row by row as the poses come.
+pub struct TumWriter(std::io::BufWriter<std::fs::File>);
+
+impl TumWriter {
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+        writeln!(f, "# timestamp tx ty tz qx qy qz qw")?;
+        Ok(Self(f))
+    }
+
+    pub fn push(&mut self, s: &Stamped) -> std::io::Result<()> {
         let q = nalgebra::UnitQuaternion::from_euler_angles(s.rpy[0], s.rpy[1], s.rpy[2]);
         writeln!(
-            f,
+            self.0,
             "{:.9} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}",
             s.t, s.p[0], s.p[1], s.p[2], q.i, q.j, q.k, q.w
-        )?;
+        )
     }
-    f.flush()
+
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()
+    }
 }
 
 /// The rows of `width` numbers of a text trajectory (blank and `#` lines skipped);

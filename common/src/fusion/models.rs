@@ -23,8 +23,12 @@ pub struct FusionParams {
     pub gps_sigma_floor_m: f64,
     /// Flight-controller velocity noise, m/s.
     pub velocity_sigma_mps: f64,
-    /// Tower-fix covariance times this.
+    /// Tower-fix position covariance times this: ICP's own covariance only sees the
+    /// point residuals, not the model's mismatch, whose error persists from scan to
+    /// scan (launch.toml calibrates it against the flight's NEES).
     pub fix_cov_scale: f64,
+    /// Tower-fix heading variance times this (overconfident by another factor).
+    pub fix_heading_var_scale: f64,
     /// White angular acceleration driving the heading rate, rad/s².
     pub yaw_accel_sigma: f64,
     /// Compass bias (EMI, lag) as a Gauss-Markov process, rad and s.
@@ -52,6 +56,7 @@ impl Default for FusionParams {
             gps_sigma_floor_m: 0.3,
             velocity_sigma_mps: 0.1,
             fix_cov_scale: 1.0,
+            fix_heading_var_scale: 1.0,
             yaw_accel_sigma: 2.0,
             compass_bias_sigma: 25f64.to_radians(),
             compass_bias_tau_s: 20.0,
@@ -288,7 +293,7 @@ impl HeadingFilter {
             z = wrap(heading + k * ambiguity);
         }
         let h = mat(1, 3, &[1.0, 0.0, 0.0]);
-        let r = mat(1, 1, &[var * p.fix_cov_scale]);
+        let r = mat(1, 1, &[var * p.fix_heading_var_scale]);
         let gate = if p.gate_sigma <= 0.0 {
             f64::INFINITY
         } else {

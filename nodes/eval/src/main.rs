@@ -6,8 +6,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use pylonloc_common::eval::flight::{FixSample, Flight};
-use pylonloc_common::eval::tum::{self, Stamped};
+use pylonloc_common::eval::flight::{FixSample, Flight, Paired};
+use pylonloc_common::eval::metrics::{nees_2d, Consistency};
+use pylonloc_common::eval::spill::{row_stamped, stamped_row, Spill};
+use pylonloc_common::eval::tum::{Stamped, TumWriter};
 use pylonloc_common::msg::{FixStatus, Header, MsgKind};
 use pylonloc_common::runtime::{
     run_main, Input, Outputs, Payload, Percentiles, PortSpec, Stage, StageError, ENV_RESULTS,
@@ -21,13 +23,86 @@ struct Params {
     out: PathBuf,
 }
 
+/// How far apart (in sequence numbers, 10 ms each) an estimate and the truth sample
+/// of the same instant may arrive and still be paired.
+const WINDOW: u64 = 1000;
+
+/// One estimate's trajectory: its TUM file as it comes, and its pairs with the
+/// truth (and its horizontal covariance) on disk until the end, so the stage's
+/// memory does not grow with the flight.
+struct Track {
+    tum: TumWriter,
+    /// Estimate (7), truth (7), covariance xx, xy, yy.
+    pairs: Spill<17>,
+    /// Poses (and covariances) whose truth sample has not come yet.
+    waiting: BTreeMap<u64, (Stamped, [f64; 3])>,
+}
+
+impl Track {
+    fn create(dir: &std::path::Path, name: &str) -> std::io::Result<Self> {
+        Ok(Self {
+            tum: TumWriter::create(&dir.join(format!("stamped_{name}.txt")))?,
+            pairs: Spill::create(&dir.join(format!(".eval-{name}.pairs")))?,
+            waiting: BTreeMap::new(),
+        })
+    }
+
+    fn pair(&mut self, e: &Stamped, cov: [f64; 3], t: &Stamped) -> std::io::Result<()> {
+        let (e, t) = (stamped_row(e), stamped_row(t));
+        self.pairs.push(std::array::from_fn(|i| match i {
+            0..7 => e[i],
+            7..14 => t[i - 7],
+            _ => cov[i - 14],
+        }))
+    }
+
+    /// The pairs in time order, and how consistent the covariance was with them.
+    fn finish(mut self) -> std::io::Result<(Vec<Paired>, Consistency)> {
+        self.tum.flush()?;
+        let mut rows = self.pairs.read_all()?;
+        rows.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        let nees: Vec<f64> = rows
+            .iter()
+            .map(|r| nees_2d([r[1] - r[8], r[2] - r[9]], [r[14], r[15], r[16]]))
+            .collect();
+        let pairs = rows
+            .iter()
+            .map(|r| (row_stamped(&r[..7]), row_stamped(&r[7..14])))
+            .collect();
+        Ok((pairs, Consistency::of(&nees)))
+    }
+}
+
+struct Files {
+    fused: Track,
+    gps_only: Track,
+    truth_tum: TumWriter,
+    truth: Spill<7>,
+    /// Pose, tower id, tower position.
+    fixes: Spill<11>,
+}
+
+impl Files {
+    fn create(dir: &std::path::Path) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        Ok(Self {
+            fused: Track::create(dir, "traj_estimate")?,
+            gps_only: Track::create(dir, "gps_only")?,
+            truth_tum: TumWriter::create(&dir.join("stamped_groundtruth.txt"))?,
+            truth: Spill::create(&dir.join(".eval-truth.poses"))?,
+            fixes: Spill::create(&dir.join(".eval-fixes.poses"))?,
+        })
+    }
+}
+
 #[derive(Default)]
 struct Eval {
     out: PathBuf,
-    estimate: BTreeMap<u64, Stamped>,
-    gps_only: BTreeMap<u64, Stamped>,
-    truth: BTreeMap<u64, Stamped>,
-    fixes: Vec<FixSample>,
+    /// Opened with the first message, so a configuration check writes nothing.
+    files: Option<Files>,
+    /// The latest truth samples, for estimates still to come.
+    recent_truth: BTreeMap<u64, Stamped>,
+    truth_span: Option<(f64, f64)>,
     fix_status: BTreeMap<&'static str, u32>,
     fixes_used: u32,
     fixes_rejected: u32,
@@ -44,6 +119,12 @@ fn at(h: &Header, p: [f64; 3], rpy: [f64; 3]) -> Stamped {
         t: h.stamp_ns as f64 * 1e-9,
         p,
         rpy,
+    }
+}
+
+fn forget_before<T>(map: &mut BTreeMap<u64, T>, seq: u64) {
+    while map.first_key_value().is_some_and(|(k, _)| *k < seq) {
+        map.pop_first();
     }
 }
 
@@ -87,24 +168,55 @@ impl Stage for Eval {
 
     fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
         let h = input.header;
+        let dir = self.out.display().to_string();
+        let written = |e: std::io::Error| StageError::BadInput(format!("writing into {dir}: {e}"));
         match (input.port, input.payload) {
             (0 | 1, Payload::Estimate(e)) => {
                 let s = at(h, [e.x, e.y, e.z], [0.0, 0.0, e.heading]);
+                let c = &e.pose_covariance;
+                let cov = [c[0], c[1], c[7]];
                 if input.port == 0 {
-                    self.estimate.insert(h.seq, s);
                     self.fixes_used = e.fixes_used;
                     self.fixes_rejected = e.fixes_rejected;
                     self.gps_rejected = e.gps_rejected;
                     self.compass_rejected = e.compass_rejected;
                     self.gps_reacquired = e.gps_reacquired;
                     self.compass_reacquired = e.compass_reacquired;
+                }
+                let truth = self.recent_truth.get(&h.seq).copied();
+                let files = self.files().map_err(written)?;
+                let track = if input.port == 0 {
+                    &mut files.fused
                 } else {
-                    self.gps_only.insert(h.seq, s);
+                    &mut files.gps_only
+                };
+                track.tum.push(&s).map_err(written)?;
+                match truth {
+                    Some(t) => track.pair(&s, cov, &t).map_err(written)?,
+                    None => {
+                        track.waiting.insert(h.seq, (s, cov));
+                    }
                 }
             }
             (2, Payload::GroundTruth(g)) => {
-                self.truth
-                    .insert(h.seq, at(h, [g.x, g.y, g.z], [g.roll, g.pitch, g.yaw]));
+                let t = at(h, [g.x, g.y, g.z], [g.roll, g.pitch, g.yaw]);
+                self.truth_span = Some(
+                    self.truth_span
+                        .map_or((t.t, t.t), |(a, b)| (a.min(t.t), b.max(t.t))),
+                );
+                self.recent_truth.insert(h.seq, t);
+                let old = h.seq.saturating_sub(WINDOW);
+                forget_before(&mut self.recent_truth, old);
+                let files = self.files().map_err(written)?;
+                files.truth_tum.push(&t).map_err(written)?;
+                files.truth.push(stamped_row(&t)).map_err(written)?;
+                for track in [&mut files.fused, &mut files.gps_only] {
+                    if let Some((e, cov)) = track.waiting.remove(&h.seq) {
+                        track.pair(&e, cov, &t).map_err(written)?;
+                    }
+                    // Older poses will not see their truth sample any more.
+                    forget_before(&mut track.waiting, old);
+                }
             }
             (3, Payload::Estimate(_)) => {
                 let entries = h.trace.entries();
@@ -127,11 +239,26 @@ impl Stage for Eval {
                 };
                 *self.fix_status.entry(status).or_default() += 1;
                 if f.status == FixStatus::Valid {
-                    self.fixes.push(FixSample {
-                        pose: at(h, [f.x, f.y, f.z], [0.0, 0.0, f.yaw]),
-                        tower_id: f.tower_id,
-                        tower: f.tower_position,
-                    });
+                    let pose = stamped_row(&at(h, [f.x, f.y, f.z], [0.0, 0.0, f.yaw]));
+                    let [tx, ty, tz] = f.tower_position;
+                    let row = [
+                        pose[0],
+                        pose[1],
+                        pose[2],
+                        pose[3],
+                        pose[4],
+                        pose[5],
+                        pose[6],
+                        f.tower_id as f64,
+                        tx,
+                        ty,
+                        tz,
+                    ];
+                    self.files()
+                        .map_err(written)?
+                        .fixes
+                        .push(row)
+                        .map_err(written)?;
                 }
             }
             _ => return Err(StageError::BadInput("unexpected message kind".into())),
@@ -150,37 +277,46 @@ impl Stage for Eval {
 }
 
 impl Eval {
-    fn pairs(&self, est: &BTreeMap<u64, Stamped>) -> Vec<(Stamped, Stamped)> {
-        est.iter()
-            .filter_map(|(seq, e)| self.truth.get(seq).map(|t| (*e, *t)))
-            .collect()
+    fn files(&mut self) -> std::io::Result<&mut Files> {
+        if self.files.is_none() {
+            self.files = Some(Files::create(&self.out)?);
+        }
+        Ok(self.files.as_mut().expect("just created"))
     }
 
     fn write(&mut self) -> std::io::Result<()> {
-        std::fs::create_dir_all(&self.out)?;
-        let values = |m: &BTreeMap<u64, Stamped>| m.values().copied().collect::<Vec<_>>();
-        tum::write(
-            &self.out.join("stamped_groundtruth.txt"),
-            &values(&self.truth),
-        )?;
-        tum::write(
-            &self.out.join("stamped_traj_estimate.txt"),
-            &values(&self.estimate),
-        )?;
-        tum::write(
-            &self.out.join("stamped_gps_only.txt"),
-            &values(&self.gps_only),
-        )?;
+        self.files()?;
+        let mut files = self.files.take().expect("created above");
+        files.truth_tum.flush()?;
+        let mut truth: Vec<Stamped> = files
+            .truth
+            .read_all()?
+            .iter()
+            .map(|r| row_stamped(r))
+            .collect();
+        truth.sort_by(|a, b| a.t.total_cmp(&b.t));
+        let fixes = files
+            .fixes
+            .read_all()?
+            .iter()
+            .map(|r| FixSample {
+                pose: row_stamped(&r[..7]),
+                tower_id: r[7] as u32,
+                tower: [r[8], r[9], r[10]],
+            })
+            .collect();
+        let (fused, fused_consistency) = files.fused.finish()?;
+        let (gps_only, gps_consistency) = files.gps_only.finish()?;
         let flight = Flight {
-            truth: values(&self.truth),
-            fused: self.pairs(&self.estimate),
-            gps_only: self.pairs(&self.gps_only),
-            fixes: std::mem::take(&mut self.fixes),
+            truth,
+            fused,
+            gps_only,
+            fixes,
         };
         let errors = flight.errors();
         let (fused, gps) = (&errors.fused, &errors.gps_only);
-        let duration = match (self.truth.values().next(), self.truth.values().last()) {
-            (Some(a), Some(b)) if b.t > a.t => b.t - a.t,
+        let duration = match self.truth_span {
+            Some((a, b)) if b > a => b - a,
             _ => f64::NAN,
         };
         let mut summary = serde_json::json!({
@@ -203,6 +339,8 @@ impl Eval {
             "compass_rejected": self.compass_rejected,
             "gps_reacquired": self.gps_reacquired,
             "compass_reacquired": self.compass_reacquired,
+            "consistency_fused": fused_consistency,
+            "consistency_gps": gps_consistency,
         });
         let [p50, p99] = p50_p99_ms(&self.e2e);
         summary["latency_e2e_p50_ms"] = p50.into();
