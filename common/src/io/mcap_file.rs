@@ -318,6 +318,15 @@ mod tests {
         out.extend_from_slice(body);
     }
 
+    /// The error of the first step through `file`, written to a temporary file.
+    fn first_error(name: &str, file: &[u8]) -> LogError {
+        let path = std::env::temp_dir().join(format!("pyl-{name}-{}.mcap", std::process::id()));
+        std::fs::write(&path, file).unwrap();
+        let e = McapLog::open(&path).unwrap().step().unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        e
+    }
+
     /// Fuzz finding (ros_log target): a record claiming 1 GB made the reader
     /// allocate it before reading; now the allocation follows what the file has.
     #[test]
@@ -326,11 +335,7 @@ mod tests {
         file.push(op::CHANNEL);
         file.extend_from_slice(&(200u64 << 20).to_le_bytes());
         file.extend_from_slice(&[0; 64]);
-        let path = std::env::temp_dir().join(format!("pyl-long-{}.mcap", std::process::id()));
-        std::fs::write(&path, &file).unwrap();
-        let mut log = McapLog::open(&path).unwrap();
-        let e = log.step().unwrap_err();
-        std::fs::remove_file(&path).unwrap();
+        let e = first_error("long", &file);
         assert!(e.reason.contains("cut off"), "{e}");
         assert_eq!(e.offset, file.len() as u64);
     }
@@ -345,12 +350,7 @@ mod tests {
         channel.extend_from_slice(&0x7660_0000u32.to_le_bytes());
         channel.extend_from_slice(b"/topic");
         record(&mut file, op::CHANNEL, &channel);
-        let path = std::env::temp_dir().join(format!("pyl-huge-{}.mcap", std::process::id()));
-        std::fs::write(&path, &file).unwrap();
-
-        let mut log = McapLog::open(&path).unwrap();
-        let e = log.step().unwrap_err();
-        std::fs::remove_file(&path).unwrap();
+        let e = first_error("huge", &file);
         assert!(e.file.ends_with(".mcap"), "{e}");
         assert!(
             e.reason.contains("a channel topic of 1986002944 bytes"),
