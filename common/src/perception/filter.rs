@@ -2,7 +2,7 @@
 //! non-finite points dropped), untilt, voxel grid, ground removal.
 
 use super::crop::{remove_body_into, BodyBox};
-use super::ground::{remove_ground_into, GroundParams};
+use super::ground::{remove_ground_with, GroundParams, GroundScratch};
 use super::level::Untilt;
 use super::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
 use crate::msg::PointXYZI;
@@ -34,6 +34,26 @@ pub struct FilterScratch {
     cropped: Vec<PointXYZI>,
     voxels: Vec<PointXYZI>,
     grid: VoxelScratch,
+    ground: GroundScratch,
+}
+
+impl FilterScratch {
+    /// Allocates and touches every buffer for scans of up to `points` points: a
+    /// stage takes its memory at start, so its heap stays flat and no scan pays
+    /// for page faults, however the scans grow during a flight.
+    pub fn with_capacity(points: usize, params: &FilterParams) -> Self {
+        let touched = |n| {
+            let mut v = vec![PointXYZI::default(); n];
+            v.clear();
+            v
+        };
+        Self {
+            cropped: touched(points),
+            voxels: touched(points),
+            grid: VoxelScratch::with_capacity(points),
+            ground: GroundScratch::with_capacity(points, params.ground.max_planes),
+        }
+    }
 }
 
 /// Filters one scan (sensor frame, tilted by `roll`/`pitch`) into `out`, in the
@@ -70,9 +90,8 @@ pub fn filter_scan(
         out.clear();
         out.extend_from_slice(&scratch.voxels);
     } else {
-        report.ground_planes = remove_ground_into(&scratch.voxels, &params.ground, out)
-            .planes
-            .len();
+        remove_ground_with(&scratch.voxels, &params.ground, &mut scratch.ground, out);
+        report.ground_planes = scratch.ground.planes.len();
     }
     report.after_ground = out.len();
     report

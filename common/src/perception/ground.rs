@@ -103,6 +103,20 @@ impl Plane {
     }
 }
 
+/// Buffers of one plane fit, kept from call to call.
+#[derive(Debug, Default)]
+pub struct PlaneScratch {
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    zs: Vec<f32>,
+    /// Indices of the inliers of the last plane found.
+    pub inliers: Vec<u32>,
+    refined: Vec<u32>,
+}
+
+/// Hypotheses are scored on a subsample of this many points; the winner on all.
+const SUBSAMPLE: usize = 4096;
+
 /// RANSAC for one plane (PCL's SACSegmentation with refinement). With `max_tilt`
 /// (rad), only near-horizontal hypotheses count. Returns the plane and its inliers.
 pub fn fit_plane(
@@ -112,24 +126,48 @@ pub fn fit_plane(
     max_tilt: Option<f32>,
     rng: &mut Rng,
 ) -> Option<(Plane, Vec<u32>)> {
+    let mut scratch = PlaneScratch::default();
+    let plane = fit_plane_with(points, inlier_m, iterations, max_tilt, rng, &mut scratch)?;
+    Some((plane, scratch.inliers))
+}
+
+/// As [`fit_plane`], leaving the inliers in `scratch.inliers`.
+pub fn fit_plane_with(
+    points: &[PointXYZI],
+    inlier_m: f32,
+    iterations: u32,
+    max_tilt: Option<f32>,
+    rng: &mut Rng,
+    scratch: &mut PlaneScratch,
+) -> Option<Plane> {
     let n = points.len();
     if n < 3 {
         return None;
     }
-    // Hypotheses are scored on a subsample; the winner is re-scored on everything.
     // The subsample is laid out as three coordinate arrays so that scoring one
     // hypothesis is a straight loop the compiler vectorises.
-    let picks: Vec<u32> = if n > 4096 {
-        (0..4096)
-            .map(|_| (rng.next_u64() % n as u64) as u32)
-            .collect()
+    let PlaneScratch {
+        xs,
+        ys,
+        zs,
+        inliers,
+        refined,
+    } = scratch;
+    xs.clear();
+    ys.clear();
+    zs.clear();
+    let mut take = |p: &PointXYZI| {
+        xs.push(p.x);
+        ys.push(p.y);
+        zs.push(p.z);
+    };
+    if n > SUBSAMPLE {
+        for _ in 0..SUBSAMPLE {
+            take(&points[(rng.next_u64() % n as u64) as usize]);
+        }
     } else {
-        (0..n as u32).collect()
-    };
-    let column = |f: fn(&PointXYZI) -> f32| -> Vec<f32> {
-        picks.iter().map(|&i| f(&points[i as usize])).collect()
-    };
-    let (xs, ys, zs) = (column(|p| p.x), column(|p| p.y), column(|p| p.z));
+        points.iter().for_each(take);
+    }
     let cos_max = max_tilt.map(|t| t.cos());
     let mut best: Option<(Plane, usize)> = None;
     let (mut valid, mut tries) = (0, 0);
@@ -151,8 +189,8 @@ pub fn fit_plane(
         let (a, b, c, d) = (plane.normal.x, plane.normal.y, plane.normal.z, plane.d);
         let score = xs
             .iter()
-            .zip(&ys)
-            .zip(&zs)
+            .zip(ys.iter())
+            .zip(zs.iter())
             .map(|((x, y), z)| u32::from((a * x + b * y + c * z + d).abs() <= inlier_m))
             .sum::<u32>() as usize;
         if best.is_none_or(|(_, s)| score > s) {
@@ -160,29 +198,29 @@ pub fn fit_plane(
         }
     }
     let (plane, _) = best?;
-    let inliers_of = |plane: &Plane| {
-        (0..n as u32)
-            .filter(|&i| plane.distance(&points[i as usize]) <= inlier_m)
-            .collect::<Vec<u32>>()
+    let inliers_of = |plane: &Plane, into: &mut Vec<u32>| {
+        into.clear();
+        into.extend((0..n as u32).filter(|&i| plane.distance(&points[i as usize]) <= inlier_m));
     };
-    let inliers = inliers_of(&plane);
+    inliers_of(&plane, inliers);
     // Refine on the inliers, keep the refinement only if it still satisfies the tilt limit.
-    let refined = Plane::fit(points, &inliers).map(|mut p| {
+    let refined_plane = Plane::fit(points, inliers).map(|mut p| {
         if p.normal.z < 0.0 {
             p.normal = -p.normal;
             p.d = -p.d;
         }
         p
     });
-    match refined {
+    match refined_plane {
         Some(r) if cos_max.is_none_or(|c| r.normal.z >= c) => {
-            let refined_inliers = inliers_of(&r);
-            if refined_inliers.len() >= inliers.len() {
-                return Some((r, refined_inliers));
+            inliers_of(&r, refined);
+            if refined.len() >= inliers.len() {
+                std::mem::swap(inliers, refined);
+                return Some(r);
             }
-            Some((plane, inliers))
+            Some(plane)
         }
-        _ => Some((plane, inliers)),
+        _ => Some(plane),
     }
 }
 
@@ -203,6 +241,37 @@ pub struct GroundReport {
     pub removed: usize,
 }
 
+/// Buffers of ground removal, kept from scan to scan.
+#[derive(Debug, Default)]
+pub struct GroundScratch {
+    kept: Vec<PointXYZI>,
+    is_inlier: Vec<bool>,
+    plane: PlaneScratch,
+    /// The planes removed by the last call.
+    pub planes: Vec<Plane>,
+}
+
+impl GroundScratch {
+    /// Allocates (and touches) the buffers for clouds of up to `points` points.
+    pub fn with_capacity(points: usize, max_planes: u32) -> Self {
+        let mut s = Self::default();
+        s.kept.resize(points, PointXYZI::default());
+        s.kept.clear();
+        s.is_inlier.resize(points, false);
+        s.is_inlier.clear();
+        for v in [&mut s.plane.xs, &mut s.plane.ys, &mut s.plane.zs] {
+            v.resize(SUBSAMPLE, 0.0);
+            v.clear();
+        }
+        for v in [&mut s.plane.inliers, &mut s.plane.refined] {
+            v.resize(points, 0);
+            v.clear();
+        }
+        s.planes.reserve(max_planes as usize);
+        s
+    }
+}
+
 /// Removes ground planes one after the other until too few points remain, the best
 /// plane is too small to be ground, or no horizontal plane is found repeatedly.
 pub fn remove_ground_into(
@@ -210,44 +279,63 @@ pub fn remove_ground_into(
     params: &GroundParams,
     out: &mut Vec<PointXYZI>,
 ) -> GroundReport {
+    let mut scratch = GroundScratch::default();
+    let removed = remove_ground_with(points, params, &mut scratch, out);
+    GroundReport {
+        planes: scratch.planes,
+        removed,
+    }
+}
+
+/// As [`remove_ground_into`], reusing `scratch`; returns the number of points
+/// removed and leaves the planes in `scratch.planes`.
+pub fn remove_ground_with(
+    points: &[PointXYZI],
+    params: &GroundParams,
+    scratch: &mut GroundScratch,
+    out: &mut Vec<PointXYZI>,
+) -> usize {
     out.clear();
     out.extend_from_slice(points);
-    let mut report = GroundReport::default();
+    scratch.planes.clear();
     let total = points.len();
     let mut rng = Rng::new(params.seed);
-    let mut rejected = 0;
-    let mut scratch = Vec::with_capacity(points.len());
-    while (report.planes.len() as u32) < params.max_planes
+    let (mut rejected, mut removed) = (0, 0);
+    while (scratch.planes.len() as u32) < params.max_planes
         && out.len() as f32 > params.stop_fraction * total as f32
     {
-        match fit_plane(
+        match fit_plane_with(
             out,
             params.inlier_m,
             params.iterations,
             Some(params.max_tilt_deg.to_radians()),
             &mut rng,
+            &mut scratch.plane,
         ) {
             // Ground is the lowest surface: a horizontal plane with much below it is a
             // roof, a car top or a cross-arm, and it stops the search.
-            Some((plane, inliers))
-                if inliers.len() as f32 >= params.min_plane_fraction * total as f32
+            Some(plane)
+                if scratch.plane.inliers.len() as f32
+                    >= params.min_plane_fraction * total as f32
                     && below(out, &plane, 2.0 * params.inlier_m) as f32
                         <= params.max_below_fraction * out.len() as f32 =>
             {
-                let mut is_inlier = vec![false; out.len()];
-                for &i in &inliers {
-                    is_inlier[i as usize] = true;
+                let inliers = &scratch.plane.inliers;
+                scratch.is_inlier.clear();
+                scratch.is_inlier.resize(out.len(), false);
+                for &i in inliers {
+                    scratch.is_inlier[i as usize] = true;
                 }
-                scratch.clear();
-                scratch.extend(
+                scratch.kept.clear();
+                scratch.kept.extend(
                     out.iter()
-                        .zip(&is_inlier)
+                        .zip(&scratch.is_inlier)
                         .filter(|(_, &g)| !g)
                         .map(|(p, _)| *p),
                 );
-                std::mem::swap(out, &mut scratch);
-                report.removed += inliers.len();
-                report.planes.push(plane);
+                std::mem::swap(out, &mut scratch.kept);
+                removed += inliers.len();
+                scratch.planes.push(plane);
                 rejected = 0;
             }
             Some(_) => break,
@@ -259,16 +347,15 @@ pub fn remove_ground_into(
             }
         }
     }
-    report
+    removed
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_flat_scene_loses_its_ground_and_keeps_its_pole() {
-        let mut rng = Rng::new(3);
+    fn flat_scene(seed: u64) -> Vec<PointXYZI> {
+        let mut rng = Rng::new(seed);
         let mut pts: Vec<PointXYZI> = (0..20_000)
             .map(|_| {
                 PointXYZI::new(
@@ -289,6 +376,12 @@ mod tests {
             )
         }));
         pts.extend((0..300).map(|i| PointXYZI::new(3.0, 3.0, i as f32 * 0.03 - 1.5, 0.0)));
+        pts
+    }
+
+    #[test]
+    fn a_flat_scene_loses_its_ground_and_keeps_its_pole() {
+        let pts = flat_scene(3);
         let mut out = Vec::new();
         let report = remove_ground_into(&pts, &GroundParams::default(), &mut out);
         assert_eq!(report.planes.len(), 1, "{report:?}");
@@ -306,5 +399,24 @@ mod tests {
         let wall = out.iter().filter(|p| p.x == 10.0).count();
         assert!(wall > 7_000, "wall kept: {wall}");
         assert!(out.len() < 9_000);
+    }
+
+    #[test]
+    fn a_reused_scratch_gives_what_a_fresh_one_gives() {
+        let params = GroundParams::default();
+        let mut scratch = GroundScratch::with_capacity(10_000, params.max_planes);
+        let mut out = Vec::new();
+        for seed in [3, 4, 5] {
+            let pts = flat_scene(seed);
+            let removed = remove_ground_with(&pts, &params, &mut scratch, &mut out);
+            let mut fresh = Vec::new();
+            let report = remove_ground_into(&pts, &params, &mut fresh);
+            assert_eq!(
+                (out.as_slice(), removed),
+                (fresh.as_slice(), report.removed)
+            );
+            assert_eq!(scratch.planes, report.planes);
+            assert!(removed > 15_000, "seed {seed}: {removed}");
+        }
     }
 }

@@ -69,6 +69,30 @@ pub struct VoxelScratch {
     used: Vec<u32>,
 }
 
+impl VoxelScratch {
+    /// Allocates (and touches) the buffers for clouds of up to `points` points, so
+    /// that a stage pays for its memory at start and never in the steady state.
+    pub fn with_capacity(points: usize) -> Self {
+        let mut s = Self::default();
+        s.reserve(points);
+        s.accs.resize(points, Acc::default());
+        s.accs.clear();
+        s.used.resize(points, 0);
+        s.used.clear();
+        s
+    }
+
+    fn reserve(&mut self, points: usize) {
+        let slots = (points + 1).next_power_of_two().max(16);
+        if self.keys.len() < slots {
+            self.keys = vec![EMPTY; slots];
+            // Any value: a slot's index is read only where its key is set. Not 0,
+            // which the allocator would hand out as untouched zero pages.
+            self.slot_of = vec![u32::MAX; slots];
+        }
+    }
+}
+
 const EMPTY: u64 = u64::MAX;
 /// Voxel indices within +-2^20 of the origin pack into 21 bits per axis (at a
 /// 0.25 m leaf, 262 km around the sensor); anything farther takes the exact path.
@@ -132,13 +156,12 @@ pub fn voxel_downsample_into(
 /// kept) when a voxel index does not fit in 21 bits.
 fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch) -> bool {
     // Always more slots than points, so probing ends; no larger, since every probe
-    // is a likely cache miss and a smaller table misses less.
+    // is a likely cache miss and a smaller table misses less. A larger table from
+    // an earlier scan is kept and only its first `capacity` slots used, so scans
+    // that straddle a power of two do not reallocate it back and forth.
     let capacity = (points.len() + 1).next_power_of_two().max(16);
-    if s.keys.len() != capacity {
-        s.keys = vec![EMPTY; capacity];
-        s.slot_of = vec![0; capacity];
-    }
-    let mask = s.keys.len() - 1;
+    s.reserve(capacity - 1);
+    let mask = capacity - 1;
     let mut fits = true;
     // Consecutive returns of a scan line often share a voxel: try the last one first.
     let (mut last_key, mut last_slot) = (EMPTY, 0usize);
@@ -220,5 +243,29 @@ mod tests {
             }
         )
         .is_empty());
+    }
+
+    #[test]
+    fn a_reused_scratch_gives_what_a_fresh_one_gives() {
+        // A large scan leaves a large table behind; smaller scans use part of it.
+        let cloud = |n: usize, seed: u64| -> Vec<PointXYZI> {
+            let mut rng = crate::noise::Rng::new(seed);
+            (0..n)
+                .map(|_| {
+                    let mut v = || rng.uniform() as f32 * 20.0 - 10.0;
+                    let (x, y, z) = (v(), v(), v());
+                    PointXYZI::new(x, y, z, 0.0)
+                })
+                .collect()
+        };
+        let params = VoxelParams::default();
+        let mut scratch = VoxelScratch::with_capacity(70_000);
+        let mut out = Vec::new();
+        for (n, seed) in [(70_000, 1), (3_000, 2), (40_000, 3), (65_537, 4), (5, 5)] {
+            let pts = cloud(n, seed);
+            voxel_downsample_into(&pts, &params, &mut scratch, &mut out);
+            assert_eq!(out, voxel_downsample(&pts, &params), "{n} points");
+            assert!(!out.is_empty());
+        }
     }
 }

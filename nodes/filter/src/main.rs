@@ -25,10 +25,12 @@ impl Stage for Filter {
                 reason: format!("leaf_m = {} must be > 0", params.voxel.leaf_m),
             });
         }
+        // A scan's full size, allocated now: the heap stays flat over a flight.
+        let capacity = pylonloc_common::msg::CLOUD_CAPACITY;
         Ok(Self {
+            scratch: FilterScratch::with_capacity(capacity, &params),
+            out: vec![PointXYZI::default(); capacity],
             params,
-            scratch: FilterScratch::default(),
-            out: Vec::with_capacity(pylonloc_common::msg::CLOUD_CAPACITY),
         })
     }
 
