@@ -374,10 +374,11 @@ impl LoopState<'_> {
     /// Handles every message waiting on `port`; returns how many there were.
     fn drain<S: Stage>(&mut self, stage: &mut S, port: usize, input: &InPort) -> u64 {
         let before = self.stats.received;
+        let used = stage.uses_input(port);
         loop {
             let received = input.receive(|header, payload| {
                 self.stats.received += 1;
-                if !self.trackers[port].accept(header.seq) {
+                if !used || !self.trackers[port].accept(header.seq) {
                     return;
                 }
                 let received_ns = monotonic_ns();
@@ -516,7 +517,10 @@ impl LoopState<'_> {
 
     fn missed_deadline<S: Stage>(&mut self, stage: &mut S, port: usize, node: &Node<Ipc>) {
         self.stats.deadline_misses += 1;
-        if !std::mem::replace(&mut self.silent[port], true) && stage.warn_when_silent(port) {
+        if !std::mem::replace(&mut self.silent[port], true)
+            && stage.warn_when_silent(port)
+            && stage.uses_input(port)
+        {
             tracing::warn!(
                 "input `{}` silent for more than {} ms; still serving",
                 self.env.inputs[port],

@@ -80,6 +80,14 @@ pub trait Stage: Sized {
         true
     }
 
+    /// Whether this configuration of the stage reads input `port` at all (a
+    /// real-time simulator ignores the pipeline's answers). Messages on an unused
+    /// input are discarded unseen: no sequence tracking, no `process`, no warnings.
+    fn uses_input(&self, port: usize) -> bool {
+        let _ = port;
+        true
+    }
+
     /// Called once after the last message, before the process exits.
     fn stop(&mut self) {}
 }

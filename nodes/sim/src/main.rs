@@ -131,6 +131,11 @@ impl Stage for SimStage {
         false
     }
 
+    /// Only lockstep pacing waits for the pipeline's answers.
+    fn uses_input(&self, _port: usize) -> bool {
+        self.pacing == Pacing::Lockstep
+    }
+
     /// Lockstep: the pipeline answered a scan.
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
         if self.pacing != Pacing::Lockstep {
