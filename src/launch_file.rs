@@ -402,8 +402,19 @@ impl LaunchFile {
     }
 }
 
-/// Sets `key` (which must exist in `params`) to `value`, typed like the existing value.
+/// Sets `key` (which must exist in `params`; `a.b` reaches into the table `a`) to
+/// `value`, typed like the existing value.
 pub fn set_param(params: &mut toml::Table, key: &str, value: &str) -> Result<(), String> {
+    let (tables, key) = key.rsplit_once('.').unwrap_or(("", key));
+    let mut params = params;
+    for t in tables.split('.').filter(|t| !t.is_empty()) {
+        let known: Vec<_> = params.keys().cloned().collect();
+        params = params
+            .get_mut(t)
+            .ok_or_else(|| format!("unknown parameter `{t}` (parameters in the file: {known:?})"))?
+            .as_table_mut()
+            .ok_or_else(|| format!("`{t}` is not a table"))?;
+    }
     let known: Vec<_> = params.keys().cloned().collect();
     let current = params
         .get(key)
@@ -504,6 +515,20 @@ inputs = { in = "scan" }
             .to_string();
         assert!(msg.starts_with("t.toml:16:17:"), "{msg}");
         assert!(msg.contains("scna"), "{msg}");
+    }
+
+    #[test]
+    fn an_override_reaches_into_nested_tables() {
+        let mut t: toml::Table = toml::from_str("[filter]\nscale = 1.0\nname = \"a\"").unwrap();
+        set_param(&mut t, "filter.scale", "40").unwrap();
+        assert_eq!(t["filter"]["scale"].as_float(), Some(40.0));
+        let e = set_param(&mut t, "filtre.scale", "1").unwrap_err();
+        assert!(e.contains("filtre") && e.contains("filter"), "{e}");
+        let e = set_param(&mut t, "filter.name.x", "1").unwrap_err();
+        assert!(e.contains("`name` is not a table"), "{e}");
+        assert!(set_param(&mut t, "filter.scael", "1")
+            .unwrap_err()
+            .contains("scael"));
     }
 
     #[test]
