@@ -67,12 +67,7 @@ file = "{dir}/flight.mcap"
 
     // The estimates in the file are the run's: the eval stage's TUM trajectory of
     // the same run, row by row.
-    let tum = std::fs::read_to_string(p.path("out/stamped_traj_estimate.txt")).unwrap();
-    let rows: Vec<Vec<f64>> = tum
-        .lines()
-        .filter(|l| !l.starts_with('#'))
-        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
-        .collect();
+    let rows = pylonloc_common::eval::tum::read(&p.path("out/stamped_traj_estimate.txt")).unwrap();
     let recorded = file["estimate"].as_array().unwrap();
     assert!(rows.len() > 400, "{} estimates", rows.len());
     assert_eq!(recorded.len(), rows.len(), "{}", out.stderr);
@@ -84,7 +79,7 @@ file = "{dir}/flight.mcap"
             .map(|v| v.as_f64().unwrap())
             .collect();
         for (i, axis) in ["x", "y", "z"].iter().enumerate() {
-            assert!((r[1 + i] - e[1 + i]).abs() < 2e-6, "{axis}: {r:?} vs {e:?}");
+            assert!((r.p[i] - e[1 + i]).abs() < 2e-6, "{axis}: {r:?} vs {e:?}");
         }
         assert!(e[5] > 0.0, "a covariance");
     }
