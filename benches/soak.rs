@@ -24,6 +24,8 @@ struct StageSample {
     heap_mib: f64,
     p99_ms: f64,
     gaps: u64,
+    /// A source's late clock periods; caught up unless gaps show downstream.
+    late_ticks: u64,
     published: u64,
 }
 
@@ -104,6 +106,7 @@ fn main() {
                     heap_mib: s["pid"].as_u64().map_or(0.0, rss_anon_mib),
                     p99_ms: st["latency_p99_us"].as_f64().unwrap_or(0.0) / 1e3,
                     gaps: s["totals"]["gaps"].as_u64().unwrap_or(0),
+                    late_ticks: s["totals"]["late_ticks"].as_u64().unwrap_or(0),
                     published: s["totals"]["published"].as_u64().unwrap_or(0),
                 }
             })
@@ -152,14 +155,23 @@ fn verdict(met: bool) -> &'static str {
 }
 
 fn report(out: &Path, minutes: f64, samples: &[Sample], ok: bool) {
-    let mut csv =
-        String::from("t_s,stage,rss_mib,heap_mib,latency_p99_ms,gaps,published,shm_mib\n");
+    let mut csv = String::from(
+        "t_s,stage,rss_mib,heap_mib,latency_p99_ms,gaps,late_ticks,published,shm_mib\n",
+    );
     for s in samples {
         for x in &s.stages {
             let _ = writeln!(
                 csv,
-                "{:.1},{},{:.2},{:.2},{:.3},{},{},{:.1}",
-                s.t, x.name, x.rss_mib, x.heap_mib, x.p99_ms, x.gaps, x.published, s.shm_mib
+                "{:.1},{},{:.2},{:.2},{:.3},{},{},{},{:.1}",
+                s.t,
+                x.name,
+                x.rss_mib,
+                x.heap_mib,
+                x.p99_ms,
+                x.gaps,
+                x.late_ticks,
+                x.published,
+                s.shm_mib
             );
         }
     }
@@ -169,18 +181,27 @@ fn report(out: &Path, minutes: f64, samples: &[Sample], ok: bool) {
         .map(|s| s.stages.iter().map(|x| x.name.clone()).collect())
         .unwrap_or_default();
     let warm_up = WARM_UP_S.min(0.2 * minutes * 60.0);
-    let warm: Vec<&Sample> = samples.iter().filter(|s| s.t >= warm_up).collect();
+    // From the end of the warm-up to the last sample with every stage alive: once
+    // the flight ends, stages exit one by one and their last figures are the stop's.
+    let warm: Vec<&Sample> = samples
+        .iter()
+        .filter(|s| s.t >= warm_up)
+        .take_while(|s| s.stages.iter().all(|x| x.heap_mib > 0.0))
+        .collect();
     let mut md = format!(
         "# Soak: {minutes} min real time, 10 Hz, 262,144-point scans ({} samples, the run {})\n\n\
          Heap is the process's private resident memory (`RssAnon`), where a leak shows; \
          RSS also counts the pages of the shared-memory pools a stage has touched, which \
          grows (in whole samples) when a burst first uses more of the preallocated pool.\n\n\
-         | stage | published | gaps during the run | heap after warm-up / at the end MiB | heap growth | RSS after warm-up / at the end MiB | latency p99 first / last ms |\n\
-         |---|---|---|---|---|---|---|\n",
+         Gaps are sequence numbers missing on a stage's inputs after warm-up; late ticks \
+         are a source's clock periods it woke up late for (it publishes their samples \
+         late, so only gaps downstream would show a loss).\n\n\
+         | stage | published | gaps after warm-up | late ticks | heap after warm-up / at the end MiB | heap growth | RSS after warm-up / at the end MiB | RSS growth | latency p99 first / last ms |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
         samples.len(),
         if ok { "ended cleanly" } else { "FAILED" }
     );
-    let (mut worst_growth, mut gaps) = (f64::NEG_INFINITY, 0);
+    let (mut worst_heap, mut worst_rss, mut gaps) = (f64::NEG_INFINITY, f64::NEG_INFINITY, 0);
     let mut rss: Vec<Track> = Vec::new();
     let mut latency: Vec<Track> = Vec::new();
     for (i, name) in names.iter().enumerate() {
@@ -194,17 +215,19 @@ fn report(out: &Path, minutes: f64, samples: &[Sample], ok: bool) {
         latency.push((name.clone(), track(|x| x.p99_ms)));
         let first = warm.first().and_then(|s| s.stages.get(i));
         if let (Some(a), Some(b)) = (first, warm.last().and_then(|s| s.stages.get(i))) {
-            let growth = 100.0 * (b.heap_mib - a.heap_mib) / a.heap_mib.max(1e-9);
-            worst_growth = worst_growth.max(growth);
+            let growth = |a: f64, b: f64| 100.0 * (b - a) / a.max(1e-9);
+            let (heap, rss) = (growth(a.heap_mib, b.heap_mib), growth(a.rss_mib, b.rss_mib));
+            worst_heap = worst_heap.max(heap);
+            worst_rss = worst_rss.max(rss);
             gaps += b.gaps - a.gaps;
             let _ = writeln!(
                 md,
-                "| {name} | {} | {} | {:.1} / {:.1} | {:+.1} % | {:.1} / {:.1} | {:.2} / {:.2} |",
+                "| {name} | {} | {} | {} | {:.1} / {:.1} | {heap:+.1} % | {:.1} / {:.1} | {rss:+.1} % | {:.2} / {:.2} |",
                 b.published,
                 b.gaps - a.gaps,
+                b.late_ticks - a.late_ticks,
                 a.heap_mib,
                 b.heap_mib,
-                growth,
                 a.rss_mib,
                 b.rss_mib,
                 a.p99_ms,
@@ -220,10 +243,12 @@ fn report(out: &Path, minutes: f64, samples: &[Sample], ok: bool) {
         );
         let _ = writeln!(
             md,
-            "\nGoals: sequence gaps after warm-up {gaps} (goal 0): {}; largest heap growth \
-             {worst_growth:+.1} % (goal < 5 %): {}; /dev/shm growth {:+.1} MiB (goal 0): {}.",
+            "\nGoals: sequence gaps after warm-up {gaps} (goal 0): {}; largest RSS growth \
+             {worst_rss:+.1} % (goal < 5 %): {}; largest heap growth {worst_heap:+.1} % \
+             (the stricter leak check, goal < 5 %): {}; /dev/shm growth {:+.1} MiB (goal 0): {}.",
             verdict(gaps == 0),
-            verdict(worst_growth < 5.0),
+            verdict(worst_rss < 5.0),
+            verdict(worst_heap < 5.0),
             b.shm_mib - a.shm_mib,
             verdict(b.shm_mib <= a.shm_mib)
         );

@@ -78,6 +78,9 @@ pub struct Totals {
     pub received: u64,
     pub published: u64,
     pub gaps: u64,
+    /// A source's late clock periods (see `StageStats::late_ticks`).
+    #[serde(default)]
+    pub late_ticks: u64,
     pub duplicates: u64,
     pub errors: u64,
     pub deadline_misses: u64,

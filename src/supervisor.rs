@@ -118,6 +118,7 @@ impl StageProc {
             t.received += s.received;
             t.published += s.published;
             t.gaps += s.gaps;
+            t.late_ticks += s.late_ticks;
             t.duplicates += s.duplicates;
             t.errors += s.errors;
             t.deadline_misses += s.deadline_misses;

@@ -16,6 +16,10 @@ pub struct StageStats {
     pub duplicates: u64,
     /// Sequence numbers skipped on the inputs: scans lost upstream or overwritten in a full queue.
     pub gaps: u64,
+    /// A source's clock periods that passed without their own tick (a late wake-up,
+    /// or a restart's downtime): late, and lost only if the stage does not catch
+    /// them up, which the inputs downstream show as gaps.
+    pub late_ticks: u64,
     pub published: u64,
     /// Calls of the stage that returned an error (bad input, oversized cloud ...).
     pub errors: u64,
