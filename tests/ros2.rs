@@ -28,6 +28,7 @@ inputs = {{ estimate = "estimate" }}
 [stages.ros2.params]
 topic = "/uav7/pylonloc/odom"
 frame_id = "uav7/pylonloc_origin"
+child_frame_id = "uav7/fcu"
 domain_id = {dds_domain}
 
 [stages.eval]"#
@@ -96,7 +97,7 @@ domain_id = {dds_domain}
     for (r, m) in kept.into_iter().zip(&received) {
         assert!((r.t - stamp(m)).abs() < 1e-6, "{r:?} vs {m}");
         assert_eq!(m["frame_id"], "uav7/pylonloc_origin");
-        assert_eq!(m["child_frame_id"], "uav1/fcu");
+        assert_eq!(m["child_frame_id"], "uav7/fcu");
         for i in 0..3 {
             let v = m["position"][i].as_f64().unwrap();
             assert!((r.p[i] - v).abs() < 2e-6, "{r:?} vs {m}");

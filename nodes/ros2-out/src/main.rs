@@ -22,8 +22,11 @@ use ros2_client::{
 struct Params {
     /// Absolute ROS 2 topic name.
     topic: String,
-    /// Frame of the pose (`header.frame_id`); the child frame is the estimate's.
+    /// Frame of the pose (`header.frame_id`).
     frame_id: String,
+    /// Frame of the body (`child_frame_id`); empty: the estimate's own (fuse's
+    /// `child_frame_id`).
+    child_frame_id: String,
     /// Name and namespace of the ROS 2 node.
     node: String,
     namespace: String,
@@ -38,6 +41,7 @@ impl Default for Params {
         Self {
             topic: "/uav1/pylonloc/odom".into(),
             frame_id: "uav1/pylonloc_origin".into(),
+            child_frame_id: String::new(),
             node: "pylonloc".into(),
             namespace: "/uav1".into(),
             domain_id: -1,
@@ -64,6 +68,7 @@ impl serde::Serialize for Cdr {
 
 struct Ros2 {
     frame_id: String,
+    child_frame_id: String,
     publisher: Publisher<Cdr>,
     dropped: u64,
     // Kept alive: dropping the node or context would end the DDS participant.
@@ -149,6 +154,7 @@ impl Stage for Ros2 {
         );
         Ok(Self {
             frame_id: p.frame_id,
+            child_frame_id: p.child_frame_id,
             publisher,
             dropped: 0,
             _node: node,
@@ -167,7 +173,11 @@ impl Stage for Ros2 {
             stamp_ns: input.header.stamp_ns,
             frame_id: self.frame_id.clone(),
         };
-        let mut cdr = convert::estimate(e, header).encode();
+        let mut odom = convert::estimate(e, header);
+        if !self.child_frame_id.is_empty() {
+            odom.child_frame_id.clone_from(&self.child_frame_id);
+        }
+        let mut cdr = odom.encode();
         // The writer adds its own encapsulation header.
         cdr.drain(..4);
         if let Err(err) = self.publisher.publish(Cdr(cdr)) {
