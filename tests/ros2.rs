@@ -10,6 +10,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+use nalgebra::{Quaternion, UnitQuaternion};
 use pylonloc_common::eval::tum::{self, Stamped};
 use support::{main_launch_file, Pipeline, PYLONLOC};
 
@@ -20,26 +21,16 @@ fn cyclone_dds_receives_the_fused_estimate_of_a_flight_as_nav_msgs_odometry() {
     };
     // A DDS domain of this test's own, as the iceoryx2 domain is.
     let dds_domain = 1 + std::process::id() % 200;
-    let ros2 = format!(
-        r#"
-[stages.ros2]
-executable = "ros2-out"
-inputs = {{ estimate = "estimate" }}
-[stages.ros2.params]
-topic = "/uav7/pylonloc/odom"
-frame_id = "uav7/pylonloc_origin"
-child_frame_id = "uav7/fcu"
-domain_id = {dds_domain}
-
-[stages.eval]"#
-    );
-    let toml = main_launch_file(&[
-        (
+    let toml = with_ros2(
+        &format!(
+            "topic = \"/uav7/pylonloc/odom\"\nframe_id = \"uav7/pylonloc_origin\"\n\
+             child_frame_id = \"uav7/fcu\"\ndomain_id = {dds_domain}"
+        ),
+        &[(
             "set = []",
             "set = [\"duration_s=5\", \"lidar.columns=512\"]",
-        ),
-        ("\n[stages.eval]", &ros2),
-    ]);
+        )],
+    );
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/dds_odom.py");
     let mut subscriber = Command::new(python)
         .arg(script)
@@ -122,11 +113,7 @@ fn a_bad_ros2_parameter_is_refused_with_its_line_before_anything_starts() {
         ("domain_id = 999", "999 is not a DDS domain (0..=232)"),
         ("topic = \"odom\"", "`odom` is not an absolute topic name"),
     ] {
-        let block = format!(
-            "\n[stages.ros2]\nexecutable = \"ros2-out\"\ninputs = {{ estimate = \"estimate\" }}\n\
-             [stages.ros2.params]\n{params}\n\n[stages.eval]"
-        );
-        let toml = main_launch_file(&[("\n[stages.eval]", &block)]);
+        let toml = with_ros2(params, &[]);
         let line = toml.lines().position(|l| l == params).unwrap() + 1;
         let file = dir.path().join("bad.toml");
         std::fs::write(&file, &toml).unwrap();
@@ -149,8 +136,20 @@ fn a_bad_ros2_parameter_is_refused_with_its_line_before_anything_starts() {
     }
 }
 
+/// The main job's launch file with a `ros2` stage of these parameters on the
+/// fused estimate, and `replace` applied.
+fn with_ros2(params: &str, replace: &[(&str, &str)]) -> String {
+    let block = format!(
+        "\n[stages.ros2]\nexecutable = \"ros2-out\"\ninputs = {{ estimate = \"estimate\" }}\n\
+         [stages.ros2.params]\n{params}\n\n[stages.eval]"
+    );
+    let mut all = vec![("\n[stages.eval]", block.as_str())];
+    all.extend_from_slice(replace);
+    main_launch_file(&all)
+}
+
 /// Yaw of a quaternion `[x, y, z, w]`.
 fn yaw(q: &[f64]) -> f64 {
-    let (x, y, z, w) = (q[0], q[1], q[2], q[3]);
-    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+    let q = UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]));
+    q.euler_angles().2
 }

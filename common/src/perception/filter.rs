@@ -4,6 +4,7 @@
 use super::crop::{remove_body_into, BodyBox};
 use super::ground::{remove_ground_with, GroundParams, GroundScratch};
 use super::level::Untilt;
+use super::preallocated;
 use super::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
 use crate::msg::PointXYZI;
 
@@ -42,14 +43,9 @@ impl FilterScratch {
     /// stage takes its memory at start, so its heap stays flat and no scan pays
     /// for page faults, however the scans grow during a flight.
     pub fn with_capacity(points: usize, params: &FilterParams) -> Self {
-        let touched = |n| {
-            let mut v = vec![PointXYZI::default(); n];
-            v.clear();
-            v
-        };
         Self {
-            cropped: touched(points),
-            voxels: touched(points),
+            cropped: preallocated(points, PointXYZI::default()),
+            voxels: preallocated(points, PointXYZI::default()),
             grid: VoxelScratch::with_capacity(points),
             ground: GroundScratch::with_capacity(points, params.ground.max_planes),
         }

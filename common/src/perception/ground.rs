@@ -4,6 +4,7 @@
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
+use super::preallocated;
 use crate::msg::PointXYZI;
 use crate::noise::Rng;
 
@@ -254,21 +255,18 @@ pub struct GroundScratch {
 impl GroundScratch {
     /// Allocates (and touches) the buffers for clouds of up to `points` points.
     pub fn with_capacity(points: usize, max_planes: u32) -> Self {
-        let mut s = Self::default();
-        s.kept.resize(points, PointXYZI::default());
-        s.kept.clear();
-        s.is_inlier.resize(points, false);
-        s.is_inlier.clear();
-        for v in [&mut s.plane.xs, &mut s.plane.ys, &mut s.plane.zs] {
-            v.resize(SUBSAMPLE, 0.0);
-            v.clear();
+        Self {
+            kept: preallocated(points, PointXYZI::default()),
+            is_inlier: preallocated(points, false),
+            plane: PlaneScratch {
+                xs: preallocated(SUBSAMPLE, 0.0),
+                ys: preallocated(SUBSAMPLE, 0.0),
+                zs: preallocated(SUBSAMPLE, 0.0),
+                inliers: preallocated(points, 0),
+                refined: preallocated(points, 0),
+            },
+            planes: Vec::with_capacity(max_planes as usize),
         }
-        for v in [&mut s.plane.inliers, &mut s.plane.refined] {
-            v.resize(points, 0);
-            v.clear();
-        }
-        s.planes.reserve(max_planes as usize);
-        s
     }
 }
 

@@ -17,3 +17,12 @@ pub mod timing;
 pub mod tower_localizer;
 pub mod tower_map;
 pub mod voxel;
+
+/// An empty vector with room for `len` elements whose pages are already written:
+/// a stage that builds its buffers with this at start pays no allocation and no
+/// page fault per scan, and its heap does not grow during a flight.
+pub fn preallocated<T: Clone>(len: usize, fill: T) -> Vec<T> {
+    let mut v = vec![fill; len];
+    v.clear();
+    v
+}

@@ -4,6 +4,7 @@
 
 use std::collections::HashMap;
 
+use super::preallocated;
 use crate::msg::PointXYZI;
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -73,17 +74,16 @@ impl VoxelScratch {
     /// Allocates (and touches) the buffers for clouds of up to `points` points, so
     /// that a stage pays for its memory at start and never in the steady state.
     pub fn with_capacity(points: usize) -> Self {
-        let mut s = Self::default();
-        s.reserve(points);
-        s.accs.resize(points, Acc::default());
-        s.accs.clear();
-        s.used.resize(points, 0);
-        s.used.clear();
+        let mut s = Self {
+            accs: preallocated(points, Acc::default()),
+            used: preallocated(points, 0),
+            ..Self::default()
+        };
+        s.reserve(slots_for(points));
         s
     }
 
-    fn reserve(&mut self, points: usize) {
-        let slots = (points + 1).next_power_of_two().max(16);
+    fn reserve(&mut self, slots: usize) {
         if self.keys.len() < slots {
             self.keys = vec![EMPTY; slots];
             // Any value: a slot's index is read only where its key is set. Not 0,
@@ -91,6 +91,13 @@ impl VoxelScratch {
             self.slot_of = vec![u32::MAX; slots];
         }
     }
+}
+
+/// Table slots for `points` points: always more slots than points, so probing
+/// ends; no more than needed, since every probe is a likely cache miss and a
+/// smaller table misses less.
+fn slots_for(points: usize) -> usize {
+    (points + 1).next_power_of_two().max(16)
 }
 
 const EMPTY: u64 = u64::MAX;
@@ -155,13 +162,11 @@ pub fn voxel_downsample_into(
 /// One pass over the points into the packed-key table; `false` (and nothing
 /// kept) when a voxel index does not fit in 21 bits.
 fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch) -> bool {
-    // Always more slots than points, so probing ends; no larger, since every probe
-    // is a likely cache miss and a smaller table misses less. A larger table from
-    // an earlier scan is kept and only its first `capacity` slots used, so scans
-    // that straddle a power of two do not reallocate it back and forth.
-    let capacity = (points.len() + 1).next_power_of_two().max(16);
-    s.reserve(capacity - 1);
-    let mask = capacity - 1;
+    // A larger table from an earlier scan is kept and only its first slots used, so
+    // scans that straddle a power of two do not reallocate it back and forth.
+    let slots = slots_for(points.len());
+    s.reserve(slots);
+    let mask = slots - 1;
     let mut fits = true;
     // Consecutive returns of a scan line often share a voxel: try the last one first.
     let (mut last_key, mut last_slot) = (EMPTY, 0usize);

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use pylonloc_common::msg::{CloudLayout, FrameId, MsgKind, PointXYZI};
 use pylonloc_common::perception::filter::{filter_scan, FilterParams, FilterScratch};
+use pylonloc_common::perception::preallocated;
 use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError};
 
 struct Filter {
@@ -29,7 +30,7 @@ impl Stage for Filter {
         let capacity = pylonloc_common::msg::CLOUD_CAPACITY;
         Ok(Self {
             scratch: FilterScratch::with_capacity(capacity, &params),
-            out: vec![PointXYZI::default(); capacity],
+            out: preallocated(capacity, PointXYZI::default()),
             params,
         })
     }

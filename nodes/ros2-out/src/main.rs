@@ -50,16 +50,21 @@ impl Default for Params {
     }
 }
 
-/// Already-encoded CDR, handed to the DDS writer as it is: the same encoder
-/// (`ros::msgs`) serves the MCAP recorder and this stage. A tuple of bytes is
-/// written by the CDR serializer byte for byte, with no length and no padding.
+/// An encoded CDR message (`ros::msgs`, the encoder the MCAP recorder uses too),
+/// handed to the DDS writer as it is. The writer adds its own encapsulation
+/// header, so the message's is skipped; a tuple of bytes is written by the CDR
+/// serializer byte for byte, with no length and no padding.
 struct Cdr(Vec<u8>);
+
+/// The 4-byte CDR encapsulation header that `encode` writes first.
+const ENCAPSULATION: usize = 4;
 
 impl serde::Serialize for Cdr {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeTuple;
-        let mut t = s.serialize_tuple(self.0.len())?;
-        for b in &self.0 {
+        let body = &self.0[ENCAPSULATION..];
+        let mut t = s.serialize_tuple(body.len())?;
+        for b in body {
             t.serialize_element(b)?;
         }
         t.end()
@@ -177,10 +182,7 @@ impl Stage for Ros2 {
         if !self.child_frame_id.is_empty() {
             odom.child_frame_id.clone_from(&self.child_frame_id);
         }
-        let mut cdr = odom.encode();
-        // The writer adds its own encapsulation header.
-        cdr.drain(..4);
-        if let Err(err) = self.publisher.publish(Cdr(cdr)) {
+        if let Err(err) = self.publisher.publish(Cdr(odom.encode())) {
             self.dropped += 1;
             return Err(StageError::Send {
                 port: "ros2",

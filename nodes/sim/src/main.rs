@@ -136,11 +136,8 @@ impl Stage for SimStage {
         self.pacing == Pacing::Lockstep
     }
 
-    /// Lockstep: the pipeline answered a scan.
+    /// Lockstep: the pipeline answered a scan (the only pacing that reads `done`).
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        if self.pacing != Pacing::Lockstep {
-            return Ok(());
-        }
         let answered = input.header.seq;
         if answered + 1 > self.next_scan {
             // An answer to a scan this process never sent: it was restarted, and the
