@@ -45,8 +45,11 @@ const ESTIMATE: usize = 0;
 const GPS_ONLY: usize = 1;
 const SCAN_DONE: usize = 2;
 
-fn seconds(h: &Header) -> f64 {
-    h.stamp_ns as f64 * 1e-9
+/// Filter time: seconds since the pipeline epoch. Relative, not Unix time, so that a
+/// flight replayed under another epoch sees the very same time differences (Unix
+/// seconds as f64 would round them differently) and keeps full precision.
+fn seconds(h: &Header, epoch_ns: u64) -> f64 {
+    h.stamp_ns.wrapping_sub(epoch_ns) as i64 as f64 * 1e-9
 }
 
 impl Fuse {
@@ -138,7 +141,7 @@ impl Stage for Fuse {
     }
 
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let t = seconds(input.header);
+        let t = seconds(input.header, out.epoch_ns());
         match (input.port, input.payload) {
             (0, Payload::Odometry(g)) => self.gps(t, g),
             (1, Payload::Odometry(f)) => {

@@ -224,83 +224,96 @@ impl SimStage {
         out.epoch_ns() + (time_s * 1e9).round() as u64
     }
 
-    /// FCU, ground-truth and GPS samples up to flight time `t`.
+    /// FCU, ground-truth and GPS samples up to flight time `t`, in the order of their
+    /// stamps, a GPS fix before the FCU sample of the same instant. One order for
+    /// every run is what makes a lockstep flight (and its replay) repeat bit for bit:
+    /// fuse then handles them in that order whatever its wake-ups.
     fn publish_until(&mut self, t: f64, out: &mut Outputs<'_>) -> Result<(), StageError> {
         let upto =
             ((t / FCU_PERIOD.as_secs_f64()).floor() as usize).min(self.sim.fcu_samples() - 1);
-        while self.next_fcu <= upto {
-            let i = self.next_fcu;
-            let time = i as f64 * FCU_PERIOD.as_secs_f64();
-            let f = self.sim.fcu_reported(i).expect("in range");
-            let truth = self.sim.truth(time);
-            set_header(
-                out,
-                i as u64,
-                Self::stamp(out, time),
-                FrameId::new("uav1/fcu"),
-                Pose::default(),
-            );
-            out.send(
-                FCU,
-                Odometry {
-                    source: OdometrySource::FlightController,
-                    x: f.position.x,
-                    y: f.position.y,
-                    z: f.position.z,
-                    vx: f.velocity.x,
-                    vy: f.velocity.y,
-                    vz: f.velocity.z,
-                    roll: f.roll,
-                    pitch: f.pitch,
-                    heading: f.heading,
-                    horizontal_sigma: f64::NAN,
-                    vertical_sigma: f64::NAN,
-                    heading_sigma: self.sim.scenario.compass.white_sigma_deg.to_radians(),
-                },
-            )?;
-            out.send(
-                TRUTH,
-                GroundTruth {
-                    x: truth.position.x,
-                    y: truth.position.y,
-                    z: truth.position.z,
-                    vx: truth.velocity.x,
-                    vy: truth.velocity.y,
-                    vz: truth.velocity.z,
-                    roll: truth.roll,
-                    pitch: truth.pitch,
-                    yaw: truth.yaw,
-                },
-            )?;
-            self.next_fcu += 1;
-        }
         let gps_rate = self.sim.scenario.gps.rate_hz;
         let gps_upto = ((t * gps_rate).floor() as usize).min(self.sim.gps_fixes() - 1);
-        while self.next_gps <= gps_upto {
-            let j = self.next_gps;
-            let time = j as f64 / gps_rate;
-            let Some((p, e)) = self.sim.gps(j) else {
-                // A scheduled GPS outage.
-                self.next_gps += 1;
-                continue;
-            };
-            set_header(
-                out,
-                j as u64,
-                Self::stamp(out, time),
-                FrameId::new("uav1/gps"),
-                Pose::default(),
-            );
-            out.send(
-                GPS,
-                Odometry::gps_position(
-                    [p.x, p.y, p.z],
-                    e.claimed_sigma_m,
-                    e.claimed_sigma_m * self.sim.scenario.gps.vertical_factor,
-                ),
-            )?;
-            self.next_gps += 1;
+        loop {
+            let fcu = (self.next_fcu <= upto)
+                .then(|| Self::stamp(out, self.next_fcu as f64 * FCU_PERIOD.as_secs_f64()));
+            let gps = (self.next_gps <= gps_upto)
+                .then(|| Self::stamp(out, self.next_gps as f64 / gps_rate));
+            match (gps, fcu) {
+                (Some(g), f) if f.is_none_or(|f| g <= f) => self.publish_gps(g, out)?,
+                (_, Some(f)) => self.publish_fcu(f, out)?,
+                _ => return Ok(()),
+            }
         }
+    }
+
+    fn publish_fcu(&mut self, stamp_ns: u64, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let i = self.next_fcu;
+        let time = i as f64 * FCU_PERIOD.as_secs_f64();
+        let f = self.sim.fcu_reported(i).expect("in range");
+        let truth = self.sim.truth(time);
+        set_header(
+            out,
+            i as u64,
+            stamp_ns,
+            FrameId::new("uav1/fcu"),
+            Pose::default(),
+        );
+        out.send(
+            FCU,
+            Odometry {
+                source: OdometrySource::FlightController,
+                x: f.position.x,
+                y: f.position.y,
+                z: f.position.z,
+                vx: f.velocity.x,
+                vy: f.velocity.y,
+                vz: f.velocity.z,
+                roll: f.roll,
+                pitch: f.pitch,
+                heading: f.heading,
+                horizontal_sigma: f64::NAN,
+                vertical_sigma: f64::NAN,
+                heading_sigma: self.sim.scenario.compass.white_sigma_deg.to_radians(),
+            },
+        )?;
+        out.send(
+            TRUTH,
+            GroundTruth {
+                x: truth.position.x,
+                y: truth.position.y,
+                z: truth.position.z,
+                vx: truth.velocity.x,
+                vy: truth.velocity.y,
+                vz: truth.velocity.z,
+                roll: truth.roll,
+                pitch: truth.pitch,
+                yaw: truth.yaw,
+            },
+        )?;
+        self.next_fcu += 1;
+        Ok(())
+    }
+
+    fn publish_gps(&mut self, stamp_ns: u64, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let j = self.next_gps;
+        let Some((p, e)) = self.sim.gps(j) else {
+            // A scheduled GPS outage.
+            self.next_gps += 1;
+            return Ok(());
+        };
+        set_header(
+            out,
+            j as u64,
+            stamp_ns,
+            FrameId::new("uav1/gps"),
+            Pose::default(),
+        );
+        let vertical = e.claimed_sigma_m * self.sim.scenario.gps.vertical_factor;
+        out.send(
+            GPS,
+            Odometry::gps_position([p.x, p.y, p.z], e.claimed_sigma_m, vertical),
+        )?;
+        self.next_gps += 1;
         Ok(())
     }
 
