@@ -167,6 +167,12 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
     }
     let period = stage.period();
     let mut clock = period.map(|p| SourceClock::new(env.epoch_ns, p));
+    // What the WaitSet reported for each input in one wake-up. The inputs are handled
+    // after it, all of them in port order, not in the order the WaitSet lists them:
+    // messages published in one order then reach the stage in that order in every
+    // run, as long as each input's come in stamp order (a lockstep flight repeats
+    // bit for bit).
+    let mut fired = vec![Fired::Nothing; guards.len()];
     loop {
         if !env.spin.is_zero() {
             state.spin(&mut stage, &inputs, clock.as_ref());
@@ -176,13 +182,9 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
             |id| {
                 for (i, guard) in guards.iter().enumerate() {
                     if id.has_event_from(guard) {
-                        let _ = listeners[i].try_wait(|_| {});
-                        state.drain(&mut stage, i, &inputs[i]);
-                    } else if id.has_missed_deadline(guard)
-                        // A restarted publisher's history comes without a notification.
-                        && state.drain(&mut stage, i, &inputs[i]) == 0
-                    {
-                        state.missed_deadline(&mut stage, i, &node);
+                        fired[i] = Fired::Event;
+                    } else if id.has_missed_deadline(guard) && fired[i] == Fired::Nothing {
+                        fired[i] = Fired::Deadline;
                     }
                 }
                 if device_guard.as_ref().is_some_and(|g| id.has_event_from(g)) {
@@ -201,6 +203,33 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
             },
             timeout,
         );
+        if fired.iter().any(|f| *f != Fired::Nothing) {
+            // Notifications first: a message notified after this is seen next time.
+            for listener in &listeners {
+                let _ = listener.try_wait(|_| {});
+            }
+            // One message at a time, always from the first input that has one, every
+            // input and not only those that fired: of two messages published one
+            // after the other to inputs 0 and 1, the one on input 0 comes first,
+            // however the wake-ups fall. (fuse: GPS, FCU, then tower fixes.)
+            'next: loop {
+                for (i, input) in inputs.iter().enumerate() {
+                    if state.drain(&mut stage, i, input, 1) > 0 {
+                        // Something arrived: no missed deadline on this input.
+                        fired[i] = Fired::Event;
+                        continue 'next;
+                    }
+                }
+                break;
+            }
+            for (i, fired) in fired.iter_mut().enumerate() {
+                // A restarted publisher's history comes without a notification (and
+                // was taken above).
+                if std::mem::replace(fired, Fired::Nothing) == Fired::Deadline {
+                    state.missed_deadline(&mut stage, i, &node);
+                }
+            }
+        }
         match result {
             Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => break,
             Ok(_) => {}
@@ -224,7 +253,7 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         // Asked to stop: what already arrived is still handled (a recorder's last
         // messages), nothing that comes later.
         for (i, input) in inputs.iter().enumerate() {
-            state.drain(&mut stage, i, input);
+            state.drain(&mut stage, i, input, usize::MAX);
         }
     }
     stage.stop();
@@ -239,6 +268,13 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         state.stats.errors
     );
     Ok(())
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fired {
+    Nothing,
+    Event,
+    Deadline,
 }
 
 /// Retries a port creation while a dead predecessor's resources are cleaned up
@@ -372,7 +408,8 @@ impl LoopState<'_> {
     }
 
     /// Handles every message waiting on `port`; returns how many there were.
-    fn drain<S: Stage>(&mut self, stage: &mut S, port: usize, input: &InPort) -> u64 {
+    /// Handles up to `max` messages waiting on `port`; returns how many there were.
+    fn drain<S: Stage>(&mut self, stage: &mut S, port: usize, input: &InPort, max: usize) -> u64 {
         let before = self.stats.received;
         let used = stage.uses_input(port);
         loop {
@@ -400,8 +437,8 @@ impl LoopState<'_> {
                 }
             });
             match received {
-                Ok(Some(())) => {}
-                Ok(None) => break,
+                Ok(Some(())) if self.stats.received - before < max as u64 => {}
+                Ok(Some(())) | Ok(None) => break,
                 Err(e) => {
                     tracing::warn!("receive on `{}`: {e}", self.env.inputs[port]);
                     break;
@@ -443,7 +480,7 @@ impl LoopState<'_> {
             let mut any = false;
             for (i, input) in inputs.iter().enumerate() {
                 if input.has_samples() {
-                    self.drain(stage, i, input);
+                    self.drain(stage, i, input, usize::MAX);
                     any = true;
                 }
             }
