@@ -19,7 +19,7 @@ fn a_recorded_flight_reads_back_in_mcap_and_rosbags_with_the_estimates_of_the_ru
     let record = r#"
 [stages.record]
 executable = "record"
-inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only" }
+inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only", clusters = "clusters", fix = "fix" }
 [stages.record.params]
 file = "{dir}/flight.mcap"
 
@@ -29,6 +29,9 @@ file = "{dir}/flight.mcap"
             "set = []",
             "set = [\"duration_s=5\", \"lidar.columns=512\"]",
         ),
+        // The sim waits for the last answer, so every estimate is out before the
+        // run ends, on a loaded machine too.
+        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 3000"),
         ("\n[stages.eval]", record),
     ]);
     let mut p = Pipeline::spawn("record", &toml, &[]);
@@ -63,6 +66,34 @@ file = "{dir}/flight.mcap"
     for name in ["gps", "fcu", "estimate", "gps_only"] {
         assert_eq!(topic(name)["type"], "nav_msgs/msg/Odometry", "{name}");
     }
+    assert_eq!(topic("clusters")["type"], "sensor_msgs/msg/PointCloud2");
+    assert_eq!(
+        topic("fix")["type"],
+        "geometry_msgs/msg/PoseWithCovarianceStamped"
+    );
+    // Beside every topic its native form (what a bit-for-bit replay reads), which
+    // ROS tools read as plain labelled bytes: one per message, a fix's even when it
+    // is no fix.
+    for name in [
+        "scan", "gps", "fcu", "estimate", "gps_only", "clusters", "fix",
+    ] {
+        let native = topic(&format!("{name}/native"));
+        assert_eq!(native["type"], "std_msgs/msg/UInt8MultiArray", "{name}");
+        assert_eq!(native["label"], "pylonloc-native-1", "{name}");
+        assert!(native["bytes"].as_u64().unwrap() > 50, "{name}: {native}");
+    }
+    assert_eq!(topic("scan/native")["count"], topic("scan")["count"]);
+    assert_eq!(
+        topic("estimate/native")["count"],
+        topic("estimate")["count"]
+    );
+    assert_eq!(topic("fix/native")["count"], 50, "one fix message per scan");
+    let fixes = file["fixes"].as_array().unwrap();
+    assert!(
+        fixes.len() >= 10 && fixes.len() as u64 == topic("fix")["count"].as_u64().unwrap(),
+        "{} fixes",
+        fixes.len()
+    );
     assert_eq!(topic("gps")["count"], 50, "GPS at 10 Hz");
 
     // The estimates in the file are the run's: the eval stage's TUM trajectory of
@@ -82,6 +113,19 @@ file = "{dir}/flight.mcap"
             assert!((r.p[i] - e[1 + i]).abs() < 2e-6, "{axis}: {r:?} vs {e:?}");
         }
         assert!(e[5] > 0.0, "a covariance");
+    }
+
+    // Valid fixes are poses within metres of the fused estimate at their capture,
+    // with the fit's covariance.
+    for f in fixes {
+        let t = f[0].as_f64().unwrap() / 1e9;
+        let near = rows
+            .iter()
+            .min_by(|a, b| (a.t - t).abs().total_cmp(&(b.t - t).abs()))
+            .unwrap();
+        let d = (f[1].as_f64().unwrap() - near.p[0]).hypot(f[2].as_f64().unwrap() - near.p[1]);
+        assert!(d < 3.0, "fix {f} is {d} m from the estimate {near:?}");
+        assert!(f[4].as_f64().unwrap() > 0.0, "variance of x: {f}");
     }
 
     // rosbags, with its own message definitions, reads the same file the same way.

@@ -203,6 +203,25 @@ fn length_at(body: &[u8], at: usize) -> Option<usize> {
 pub enum RosType {
     PointCloud2,
     Odometry,
+    PoseWithCovarianceStamped,
+    /// std_msgs/UInt8MultiArray: pylonloc's native form of a message (`io::native`).
+    UInt8MultiArray,
+}
+
+impl RosType {
+    /// The type name and its `ros2msg` definition.
+    fn schema(self) -> (&'static str, String) {
+        use crate::ros::{msgs, schemas};
+        match self {
+            Self::PointCloud2 => (msgs::POINT_CLOUD2, schemas::point_cloud2()),
+            Self::Odometry => (msgs::ODOMETRY, schemas::odometry()),
+            Self::PoseWithCovarianceStamped => (
+                msgs::POSE_WITH_COVARIANCE_STAMPED,
+                schemas::pose_with_covariance_stamped(),
+            ),
+            Self::UInt8MultiArray => (msgs::UINT8_MULTI_ARRAY, schemas::uint8_multi_array()),
+        }
+    }
 }
 
 /// An MCAP file in the ROS 2 profile (CDR messages, `ros2msg` schemas), as
@@ -253,15 +272,7 @@ impl McapRecorder {
         let schema = match self.schemas.get(&ty) {
             Some(&id) => id,
             None => {
-                let (name, def) = match ty {
-                    RosType::PointCloud2 => (
-                        crate::ros::msgs::POINT_CLOUD2,
-                        crate::ros::schemas::point_cloud2(),
-                    ),
-                    RosType::Odometry => {
-                        (crate::ros::msgs::ODOMETRY, crate::ros::schemas::odometry())
-                    }
-                };
+                let (name, def) = ty.schema();
                 let id = self
                     .writer
                     .add_schema(name, "ros2msg", def.as_bytes())

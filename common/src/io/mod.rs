@@ -6,6 +6,7 @@ pub mod image;
 pub mod log;
 pub mod mcap_file;
 pub mod mesh;
+pub mod native;
 pub mod pcap;
 pub mod pcd;
 pub mod ply;

@@ -2,16 +2,22 @@
 //! decoded into scans, flight-controller odometry and GPS, in file order. A reader
 //! thread decodes ahead (decompression and PointCloud2 decoding overlap with the
 //! pipeline), bounded so a long log is never held in memory.
+//!
+//! A log that pylonloc recorded also has every message's exact form beside its ROS
+//! form (`io::native`): then a message comes with the header it had in the live run,
+//! and odometry as it was, not as ROS conventions round it.
 
+use std::collections::HashMap;
 use std::path::Path;
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::thread::JoinHandle;
 
 use super::log::{self, LogError, LogMessage};
+use super::native::{self, NativePayload, NativeRecord};
 use crate::geo::LocalFrame;
-use crate::msg::{Odometry, OdometrySource, PointXYZI};
+use crate::msg::{Header, Odometry, OdometrySource, PointXYZI};
 use crate::ros::convert;
-use crate::ros::msgs::{self, NavSatFix, Odometry as RosOdometry, PointCloud2};
+use crate::ros::msgs::{self, LabelledBytes, NavSatFix, Odometry as RosOdometry, PointCloud2};
 use crate::ros::pointcloud2::{decode_points, CloudShape};
 use crate::ros::Encoding;
 
@@ -28,6 +34,14 @@ pub struct ReplayTopics {
     pub navsat: String,
 }
 
+/// A message's header as the recording pipeline had it (from the native form).
+#[derive(Debug, Clone, Copy)]
+pub struct Recorded {
+    /// The recording pipeline's epoch.
+    pub epoch_ns: u64,
+    pub header: Header,
+}
+
 #[derive(Debug)]
 pub enum Replayed {
     Scan {
@@ -35,14 +49,17 @@ pub enum Replayed {
         frame_id: String,
         points: Vec<PointXYZI>,
         shape: CloudShape,
+        native: Option<Box<Recorded>>,
     },
     Fcu {
         stamp_ns: u64,
         odometry: Odometry,
+        native: Option<Box<Recorded>>,
     },
     Gps {
         stamp_ns: u64,
         odometry: Odometry,
+        native: Option<Box<Recorded>>,
     },
 }
 
@@ -83,10 +100,11 @@ impl ReplaySource {
     ) -> Result<Self, LogError> {
         let mut reader = log::open(path)?;
         let (tx, rx) = sync_channel(AHEAD);
-        let decoder = Decoder {
+        let mut decoder = Decoder {
             topics,
             origin,
             capacity,
+            natives: HashMap::new(),
         };
         let handle = std::thread::Builder::new()
             .name("replay-reader".into())
@@ -149,10 +167,53 @@ struct Decoder {
     topics: ReplayTopics,
     origin: Option<LocalFrame>,
     capacity: usize,
+    /// The last native form seen per replayed topic, until its ROS form comes.
+    natives: HashMap<String, NativeRecord>,
 }
 
 impl Decoder {
-    fn decode(&self, msg: &LogMessage) -> Result<Option<ReplayItem>, String> {
+    /// A native form for one of the replayed topics is kept for its ROS form, which
+    /// the recorder writes right after it.
+    fn native(&mut self, msg: &LogMessage) -> Result<bool, String> {
+        let Some(of) = msg.topic.strip_suffix(native::TOPIC_SUFFIX) else {
+            return Ok(false);
+        };
+        let t = &self.topics;
+        let replayed = [&t.cloud, &t.odometry, &t.gps_odometry];
+        if of.is_empty() || !replayed.iter().any(|r| r.as_str() == of) {
+            return Ok(false);
+        }
+        if &*msg.datatype != msgs::UINT8_MULTI_ARRAY {
+            return Ok(false);
+        }
+        let encoding = msg
+            .encoding
+            .ok_or("its message encoding is neither ros1 nor cdr")?;
+        let bytes = LabelledBytes::decode(&msg.data, encoding).map_err(|e| e.to_string())?;
+        if bytes.label != native::LABEL {
+            return Err(format!(
+                "labelled `{}`, not `{}`: written by another version of pylonloc, replayed from its ROS form only",
+                bytes.label,
+                native::LABEL
+            ));
+        }
+        let record = NativeRecord::decode(bytes.data).map_err(|e| e.to_string())?;
+        self.natives.insert(of.to_owned(), record);
+        Ok(true)
+    }
+
+    /// The native form of the message on `topic` stamped `stamp_ns`, if the recorder
+    /// wrote one.
+    fn take_native(&mut self, topic: &str, stamp_ns: u64) -> Option<NativeRecord> {
+        self.natives
+            .remove(topic)
+            .filter(|r| r.header.stamp_ns == stamp_ns)
+    }
+
+    fn decode(&mut self, msg: &LogMessage) -> Result<Option<ReplayItem>, String> {
+        if self.native(msg)? {
+            return Ok(None);
+        }
         let topic = &*msg.topic;
         let role = |name: &str| !name.is_empty() && name == topic;
         let want = |expected: &str| -> Result<Encoding, String> {
@@ -168,11 +229,26 @@ impl Decoder {
             let mut points = Vec::new();
             let shape =
                 decode_points(&cloud, self.capacity, &mut points).map_err(|e| e.to_string())?;
+            let native = self
+                .take_native(topic, cloud.header.stamp_ns)
+                .filter(|r| {
+                    r.payload
+                        == NativePayload::Cloud {
+                            points: points.len() as u32,
+                        }
+                })
+                .map(|r| {
+                    Box::new(Recorded {
+                        epoch_ns: r.epoch_ns,
+                        header: r.header,
+                    })
+                });
             Replayed::Scan {
                 stamp_ns: cloud.header.stamp_ns,
                 frame_id: cloud.header.frame_id,
                 points,
                 shape,
+                native,
             }
         } else if role(&self.topics.odometry) || role(&self.topics.gps_odometry) {
             let ros =
@@ -183,13 +259,31 @@ impl Decoder {
             } else {
                 OdometrySource::Gps
             };
-            let odometry = convert::odometry(&ros, source)
-                .ok_or("a non-finite position or an orientation that is no rotation")?;
             let stamp_ns = ros.header.stamp_ns;
+            let (odometry, native) = match self.take_native(topic, stamp_ns) {
+                Some(NativeRecord {
+                    epoch_ns,
+                    header,
+                    payload: NativePayload::Odometry(o),
+                }) => (o, Some(Box::new(Recorded { epoch_ns, header }))),
+                _ => (
+                    convert::odometry(&ros, source)
+                        .ok_or("a non-finite position or an orientation that is no rotation")?,
+                    None,
+                ),
+            };
             if fcu {
-                Replayed::Fcu { stamp_ns, odometry }
+                Replayed::Fcu {
+                    stamp_ns,
+                    odometry,
+                    native,
+                }
             } else {
-                Replayed::Gps { stamp_ns, odometry }
+                Replayed::Gps {
+                    stamp_ns,
+                    odometry,
+                    native,
+                }
             }
         } else if role(&self.topics.navsat) {
             let fix = NavSatFix::decode(&msg.data, want(msgs::NAV_SAT_FIX)?)
@@ -202,6 +296,7 @@ impl Decoder {
                 Some(odometry) => Replayed::Gps {
                     stamp_ns: fix.header.stamp_ns,
                     odometry,
+                    native: None,
                 },
                 // No fix is not a damaged message: the receiver said so.
                 None => return Ok(None),

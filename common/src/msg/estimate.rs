@@ -4,7 +4,7 @@ use super::FrameId;
 
 /// The fused state for the flight controller, with nav_msgs/Odometry semantics:
 /// the pose is in `header.frame_id`, the twist in `child_frame_id`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("pylonloc::Estimate")]
 #[repr(C)]
 pub struct Estimate {
@@ -17,10 +17,10 @@ pub struct Estimate {
     pub vy: f64,
     pub vz: f64,
     /// Row-major 6x6 covariance of (x, y, z, roll, pitch, yaw), as in ROS.
-    #[serde(serialize_with = "as_seq")]
+    #[serde(serialize_with = "as_seq", deserialize_with = "from_seq")]
     pub pose_covariance: [f64; 36],
     /// Row-major 6x6 covariance of (vx, vy, vz, wx, wy, wz).
-    #[serde(serialize_with = "as_seq")]
+    #[serde(serialize_with = "as_seq", deserialize_with = "from_seq")]
     pub twist_covariance: [f64; 36],
     /// Tower fixes fused so far, and rejected by the innovation gate.
     pub fixes_used: u32,
@@ -62,4 +62,11 @@ impl Default for Estimate {
 /// serde derives arrays only up to 32 elements.
 fn as_seq<S: serde::Serializer>(v: &[f64; 36], s: S) -> Result<S::Ok, S::Error> {
     s.collect_seq(v.iter())
+}
+
+fn from_seq<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 36], D::Error> {
+    let v: Vec<f64> = serde::Deserialize::deserialize(d)?;
+    let n = v.len();
+    v.try_into()
+        .map_err(|_| serde::de::Error::invalid_length(n, &"a 6x6 covariance (36 numbers)"))
 }

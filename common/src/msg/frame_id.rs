@@ -39,6 +39,19 @@ impl serde::Serialize for FrameId {
     }
 }
 
+impl<'de> serde::Deserialize<'de> for FrameId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name: std::borrow::Cow<'de, str> = serde::Deserialize::deserialize(d)?;
+        if name.len() > Self::CAPACITY {
+            return Err(serde::de::Error::invalid_length(
+                name.len(),
+                &"a frame id of at most 32 bytes",
+            ));
+        }
+        Ok(Self::new(&name))
+    }
+}
+
 impl fmt::Debug for FrameId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{:?}", self.as_str())

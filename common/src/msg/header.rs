@@ -7,7 +7,7 @@ pub const TRACE_CAPACITY: usize = 8;
 
 /// The user header every topic carries, clouds and small messages alike, so that
 /// any stage can copy it forward and `pylonloc echo` can print any topic.
-#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("pylonloc::Header")]
 #[repr(C)]
 pub struct Header {
@@ -28,7 +28,9 @@ pub struct Header {
 /// Organised clouds are `height` rows (beams) of `width` columns, row-major, with
 /// NaN for missing returns, as ouster-ros publishes them. Column c was captured at
 /// `stamp_ns + c * sweep_ns / width`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("pylonloc::CloudLayout")]
 #[repr(C)]
 pub struct CloudLayout {
@@ -49,7 +51,9 @@ impl CloudLayout {
 }
 
 /// Position (m, world frame) and attitude (rad, intrinsic roll-pitch-yaw).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("pylonloc::Pose")]
 #[repr(C)]
 pub struct Pose {
@@ -81,7 +85,9 @@ impl Pose {
 }
 
 /// One stage's passage, on CLOCK_MONOTONIC (shared by all processes of the machine).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("pylonloc::TraceEntry")]
 #[repr(C)]
 pub struct TraceEntry {
@@ -92,7 +98,9 @@ pub struct TraceEntry {
     pub done_ns: u64,
 }
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("pylonloc::Trace")]
 #[repr(C)]
 pub struct Trace {

@@ -1,7 +1,9 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Where an odometry message came from.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("pylonloc::OdometrySource")]
 #[repr(C)]
 pub enum OdometrySource {
@@ -15,7 +17,9 @@ pub enum OdometrySource {
 
 /// GPS or flight-controller odometry in the local world frame (ENU, m; yaw from
 /// east, counter-clockwise, rad). The capture time is in the header.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("pylonloc::Odometry")]
 #[repr(C)]
 pub struct Odometry {

@@ -1,7 +1,9 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Whether a tower fix message carries a fix.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("pylonloc::FixStatus")]
 #[repr(C)]
 #[serde(rename_all = "snake_case")]
@@ -20,7 +22,9 @@ pub enum FixStatus {
 /// The icp stage sends at least one per scan: scans without a valid fix send one
 /// whose `status` says why, so that downstream stages know the scan is done; only
 /// `status == Valid` messages carry a position.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("pylonloc::TowerFix")]
 #[repr(C)]
 pub struct TowerFix {

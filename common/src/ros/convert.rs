@@ -4,9 +4,9 @@
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use super::msgs::{Header, NavSatFix, Odometry as RosOdometry};
+use super::msgs::{Header, NavSatFix, Odometry as RosOdometry, PoseWithCovarianceStamped};
 use crate::geo::LocalFrame;
-use crate::msg::{Estimate, Odometry, OdometrySource};
+use crate::msg::{Estimate, FixStatus, Odometry, OdometrySource, TowerFix};
 
 /// sqrt of a variance, NaN when the variance is unknown (0) or invalid.
 fn sigma(variance: f64) -> f64 {
@@ -89,6 +89,33 @@ pub fn estimate(est: &Estimate, header: Header) -> RosOdometry {
 
 /// Pipeline odometry as `nav_msgs/Odometry`: what is not known (NaN angles of a GPS
 /// fix, NaN accuracies) gets a variance of -1, ROS's mark for "not measured".
+/// A valid tower fix as a pose: x, y, z and yaw with their covariance (x/y/yaw block),
+/// -1 on the diagonal of what the fit does not estimate (z, roll, pitch). A fix that
+/// is no fix (no tower, rejected) has no pose.
+pub fn tower_fix(fix: &TowerFix, header: Header) -> Option<PoseWithCovarianceStamped> {
+    if fix.status != FixStatus::Valid {
+        return None;
+    }
+    let (orientation, _) = orientation_and_body_velocity([0.0, 0.0, fix.yaw], [0.0; 3]);
+    let mut covariance = [0.0; 36];
+    // (x, y, yaw) are rows/columns 0, 1 and 5 of ROS's 6x6.
+    let at = [0, 1, 5];
+    for (r, &i) in at.iter().enumerate() {
+        for (c, &j) in at.iter().enumerate() {
+            covariance[i * 6 + j] = fix.covariance[r * 3 + c];
+        }
+    }
+    for i in [2, 3, 4] {
+        covariance[i * 7] = -1.0;
+    }
+    Some(PoseWithCovarianceStamped {
+        header,
+        position: [fix.x, fix.y, fix.z],
+        orientation,
+        covariance,
+    })
+}
+
 pub fn to_ros_odometry(o: &Odometry, header: Header, child_frame_id: &str) -> RosOdometry {
     let known = |v: f64| if v.is_finite() { v } else { 0.0 };
     let (orientation, linear) = orientation_and_body_velocity(

@@ -6,6 +6,8 @@ use super::wire::{CdrWriter, Encoding, WireError, WireReader};
 pub const POINT_CLOUD2: &str = "sensor_msgs/msg/PointCloud2";
 pub const ODOMETRY: &str = "nav_msgs/msg/Odometry";
 pub const NAV_SAT_FIX: &str = "sensor_msgs/msg/NavSatFix";
+pub const POSE_WITH_COVARIANCE_STAMPED: &str = "geometry_msgs/msg/PoseWithCovarianceStamped";
+pub const UINT8_MULTI_ARRAY: &str = "std_msgs/msg/UInt8MultiArray";
 
 /// `sensor_msgs/PointCloud2` in ROS 1 spelling, `sensor_msgs/msg/PointCloud2` in ROS 2:
 /// the same type.
@@ -209,6 +211,79 @@ impl NavSatFix {
     }
 }
 
+/// geometry_msgs/PoseWithCovarianceStamped: a tower fix as ROS tools show it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseWithCovarianceStamped {
+    pub header: Header,
+    pub position: [f64; 3],
+    pub orientation: [f64; 4],
+    pub covariance: [f64; 36],
+}
+
+impl PoseWithCovarianceStamped {
+    pub fn decode(buf: &[u8], encoding: Encoding) -> Result<Self, WireError> {
+        let mut r = WireReader::new(buf, encoding)?;
+        Ok(Self {
+            header: Header::read(&mut r, encoding)?,
+            position: r.f64s()?,
+            orientation: r.f64s()?,
+            covariance: r.f64s()?,
+        })
+    }
+
+    pub fn encode(&self) -> Vec<u8> {
+        let mut w = CdrWriter::new();
+        self.header.write(&mut w);
+        w.f64s(&self.position);
+        w.f64s(&self.orientation);
+        w.f64s(&self.covariance);
+        w.into_bytes()
+    }
+}
+
+/// std_msgs/UInt8MultiArray with one dimension, whose label names what the bytes
+/// are: how pylonloc's own encoding of a message travels in a ROS 2 recording
+/// (every ROS tool can read and play it, and passes it on untouched).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledBytes<'a> {
+    pub label: String,
+    pub data: &'a [u8],
+}
+
+impl<'a> LabelledBytes<'a> {
+    pub fn decode(buf: &'a [u8], encoding: Encoding) -> Result<Self, WireError> {
+        let mut r = WireReader::new(buf, encoding)?;
+        let dims = r.len(12)?;
+        let mut label = String::new();
+        for i in 0..dims {
+            let name = r.string()?;
+            let _size = r.u32()?;
+            let _stride = r.u32()?;
+            if i == 0 {
+                label = name;
+            }
+        }
+        let _data_offset = r.u32()?;
+        let len = r.len(1)?;
+        Ok(Self {
+            label,
+            data: r.bytes(len)?,
+        })
+    }
+
+    pub fn encode(&self) -> Vec<u8> {
+        let mut w = CdrWriter::new();
+        let len = self.data.len() as u32;
+        w.u32(1);
+        w.string(&self.label);
+        w.u32(len);
+        w.u32(len);
+        w.u32(0);
+        w.byte_seq(self.data.len(), |b| b.extend_from_slice(self.data));
+        w.into_bytes()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -239,5 +314,30 @@ mod tests {
             Odometry::decode(&odom.encode(), Encoding::Cdr).unwrap(),
             odom
         );
+    }
+
+    #[test]
+    fn pose_with_covariance_and_labelled_bytes_survive_a_cdr_round_trip() {
+        let pose = PoseWithCovarianceStamped {
+            header: Header {
+                stamp_ns: 1_700_000_000_000_000_001,
+                frame_id: "uav1/pylonloc_origin".into(),
+            },
+            position: [1.0, 2.0, 3.0],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+            covariance: std::array::from_fn(|i| i as f64),
+        };
+        let cdr = pose.encode();
+        assert_eq!(
+            PoseWithCovarianceStamped::decode(&cdr, Encoding::Cdr).unwrap(),
+            pose
+        );
+        // Odd lengths: the array's padding must not leak into the bytes.
+        let bytes = LabelledBytes {
+            label: "pylonloc-native-1".into(),
+            data: &[1, 2, 3, 4, 5],
+        };
+        let cdr = bytes.encode();
+        assert_eq!(LabelledBytes::decode(&cdr, Encoding::Cdr).unwrap(), bytes);
     }
 }

@@ -34,6 +34,50 @@ pub fn point_cloud2() -> String {
     )
 }
 
+const POSE_WITH_COVARIANCE: [(&str, &str); 4] = [
+    (
+        "geometry_msgs/PoseWithCovariance",
+        "geometry_msgs/Pose pose\nfloat64[36] covariance\n",
+    ),
+    (
+        "geometry_msgs/Pose",
+        "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
+    ),
+    ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
+    (
+        "geometry_msgs/Quaternion",
+        "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+    ),
+];
+
+pub fn pose_with_covariance_stamped() -> String {
+    let mut deps = vec![
+        ("std_msgs/Header", HEADER),
+        ("builtin_interfaces/Time", TIME),
+    ];
+    deps.extend(POSE_WITH_COVARIANCE);
+    with_deps(
+        "std_msgs/Header header\ngeometry_msgs/PoseWithCovariance pose\n",
+        &deps,
+    )
+}
+
+pub fn uint8_multi_array() -> String {
+    with_deps(
+        "std_msgs/MultiArrayLayout layout\nuint8[] data\n",
+        &[
+            (
+                "std_msgs/MultiArrayLayout",
+                "std_msgs/MultiArrayDimension[] dim\nuint32 data_offset\n",
+            ),
+            (
+                "std_msgs/MultiArrayDimension",
+                "string label\nuint32 size\nuint32 stride\n",
+            ),
+        ],
+    )
+}
+
 pub fn odometry() -> String {
     with_deps(
         "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n\
@@ -41,19 +85,10 @@ pub fn odometry() -> String {
         &[
             ("std_msgs/Header", HEADER),
             ("builtin_interfaces/Time", TIME),
-            (
-                "geometry_msgs/PoseWithCovariance",
-                "geometry_msgs/Pose pose\nfloat64[36] covariance\n",
-            ),
-            (
-                "geometry_msgs/Pose",
-                "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
-            ),
-            ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
-            (
-                "geometry_msgs/Quaternion",
-                "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
-            ),
+            POSE_WITH_COVARIANCE[0],
+            POSE_WITH_COVARIANCE[1],
+            POSE_WITH_COVARIANCE[2],
+            POSE_WITH_COVARIANCE[3],
             (
                 "geometry_msgs/TwistWithCovariance",
                 "geometry_msgs/Twist twist\nfloat64[36] covariance\n",

@@ -1,16 +1,21 @@
-//! Records pipeline topics to an MCAP file in the ROS 2 profile: clouds as
-//! sensor_msgs/PointCloud2 (x, y, z, intensity), odometry and estimates as
-//! nav_msgs/Odometry. Foxglove opens the file, `ros2 bag play` plays it, and the
-//! `replay` stage reads it back. Topic names in the file are `<prefix>/<port>`.
+//! Records pipeline topics to an MCAP file in the ROS 2 profile: clouds (scans,
+//! clusters) as sensor_msgs/PointCloud2 (x, y, z, intensity), odometry and estimates
+//! as nav_msgs/Odometry, valid tower fixes as geometry_msgs/PoseWithCovarianceStamped.
+//! Foxglove opens the file, `ros2 bag play` plays it, and the `replay` stage reads it
+//! back. Topic names in the file are `<prefix>/<port>`; beside each, unless `native =
+//! false`, `<prefix>/<port>/native` has every message in pylonloc's exact form
+//! (`io::native`), from which a replay publishes what the live run published, bit
+//! for bit.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use pylonloc_common::io::mcap_file::{McapRecorder, RosType};
+use pylonloc_common::io::native::{self, NativePayload, NativeRecord};
 use pylonloc_common::io::record_queue::RecordQueue;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::ros::convert;
-use pylonloc_common::ros::msgs::{Header, PointCloud2};
+use pylonloc_common::ros::msgs::{Header, LabelledBytes, PointCloud2};
 use pylonloc_common::ros::pointcloud2::{xyzi_bytes, xyzi_fields};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
@@ -26,6 +31,8 @@ struct Params {
     /// Encoded messages that may wait for the writer thread (MiB); beyond it
     /// messages are dropped and counted.
     queue_mb: usize,
+    /// Also write every message in pylonloc's exact form (for bit-for-bit replay).
+    native: bool,
 }
 
 impl Default for Params {
@@ -35,6 +42,7 @@ impl Default for Params {
             prefix: "/uav1/pylonloc".into(),
             world_frame: "uav1/pylonloc_origin".into(),
             queue_mb: 256,
+            native: true,
         }
     }
 }
@@ -42,7 +50,13 @@ impl Default for Params {
 struct Record {
     queue: Option<RecordQueue>,
     world_frame: String,
+    native: bool,
     bytes: Vec<u8>,
+}
+
+/// Topic index of a port's native form: after every port's ROS topic.
+const fn native_topic(port: usize) -> usize {
+    Record::INPUTS.len() + port
 }
 
 impl Stage for Record {
@@ -53,6 +67,8 @@ impl Stage for Record {
         PortSpec::new("fcu", MsgKind::Odometry),
         PortSpec::new("estimate", MsgKind::Estimate),
         PortSpec::new("gps_only", MsgKind::Estimate),
+        PortSpec::new("clusters", MsgKind::Cloud),
+        PortSpec::new("fix", MsgKind::TowerFix),
     ];
     const OUTPUTS: &'static [PortSpec] = &[];
 
@@ -76,13 +92,16 @@ impl Stage for Record {
             });
         }
         let prefix = p.prefix.trim_end_matches('/');
-        let topics = Self::INPUTS
+        let ros: Vec<String> = Self::INPUTS
             .iter()
             .map(|s| format!("{prefix}/{}", s.name))
             .collect();
+        let natives = ros.iter().map(|t| format!("{t}{}", native::TOPIC_SUFFIX));
+        let topics = ros.iter().cloned().chain(natives).collect();
         Ok(Self {
             queue: Some(RecordQueue::start(recorder, topics, p.queue_mb << 20)),
             world_frame: p.world_frame,
+            native: p.native,
             bytes: Vec::new(),
         })
     }
@@ -91,8 +110,49 @@ impl Stage for Record {
         false
     }
 
-    fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
+    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
         let h = input.header;
+        let queue = self.queue.as_mut().expect("until stop");
+        let dropped =
+            |e: pylonloc_common::io::record_queue::Dropped| StageError::BadInput(e.to_string());
+        if self.native {
+            // First, so that a replay has it when the ROS form arrives.
+            let payload = match input.payload {
+                Payload::Cloud(points) => NativePayload::Cloud {
+                    points: points.len() as u32,
+                },
+                Payload::Odometry(o) => NativePayload::Odometry(*o),
+                Payload::Estimate(e) => NativePayload::Estimate(Box::new(*e)),
+                Payload::TowerFix(f) => NativePayload::TowerFix(*f),
+                other => {
+                    return Err(StageError::BadInput(format!(
+                        "{} cannot be recorded",
+                        other.kind()
+                    )))
+                }
+            };
+            let record = NativeRecord {
+                epoch_ns: out.epoch_ns(),
+                header: *h,
+                payload,
+            };
+            let bytes = record
+                .encode()
+                .map_err(|e| StageError::BadInput(e.to_string()))?;
+            let cdr = LabelledBytes {
+                label: native::LABEL.into(),
+                data: &bytes,
+            }
+            .encode();
+            queue
+                .push(
+                    native_topic(input.port),
+                    RosType::UInt8MultiArray,
+                    h.stamp_ns,
+                    cdr,
+                )
+                .map_err(dropped)?;
+        }
         let header = |frame: &str| Header {
             stamp_ns: h.stamp_ns,
             frame_id: frame.to_owned(),
@@ -129,6 +189,11 @@ impl Stage for Record {
                 RosType::Odometry,
                 convert::estimate(e, header(&self.world_frame)).encode(),
             ),
+            Payload::TowerFix(f) => match convert::tower_fix(f, header(&self.world_frame)) {
+                Some(pose) => (RosType::PoseWithCovarianceStamped, pose.encode()),
+                // No tower, or rejected: only the native form says so.
+                None => return Ok(()),
+            },
             other => {
                 return Err(StageError::BadInput(format!(
                     "{} cannot be recorded",
@@ -136,10 +201,7 @@ impl Stage for Record {
                 )))
             }
         };
-        let queue = self.queue.as_mut().expect("until stop");
-        queue
-            .push(input.port, ty, h.stamp_ns, cdr)
-            .map_err(|e| StageError::BadInput(e.to_string()))
+        queue.push(input.port, ty, h.stamp_ns, cdr).map_err(dropped)
     }
 
     fn stop(&mut self) {

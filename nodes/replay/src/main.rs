@@ -1,19 +1,27 @@
 //! A recorded flight as the pipeline's source: scans, flight-controller odometry and
 //! GPS from a ROS 1 bag, an MCAP file or a ROS 2 bag directory, published as the
 //! sensor drivers would. Paced by the recording's log times (times `rate`), or in
-//! lockstep with the pipeline as the simulator is.
+//! lockstep with the pipeline as the simulator is: each scan is released with the
+//! FCU and GPS samples stamped before the next scan, in stamp order (GPS first at
+//! equal stamps), whatever order the recorder wrote them in.
 //!
 //! Stamps are moved to the pipeline clock (epoch + log-relative time / rate), so
 //! latency figures mean the same as live; a scan carries the flight controller's
-//! pose at its capture, as the ouster stage stamps it.
+//! pose at its capture, as the ouster stage stamps it. A log pylonloc recorded has
+//! every message's exact header (and odometry) beside its ROS form: then what is
+//! published is what the live run published, stamps moved from its epoch to this
+//! one, so a lockstep replay repeats the live run's estimates bit for bit.
 
+use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use pylonloc_common::geo::LocalFrame;
-use pylonloc_common::io::replay::{ReplayEvent, ReplaySource, ReplayTopics, Replayed};
-use pylonloc_common::msg::{CloudLayout, FrameId, MsgKind, Pose, Trace};
+use pylonloc_common::io::replay::{
+    Recorded, ReplayEvent, ReplayItem, ReplaySource, ReplayTopics, Replayed,
+};
+use pylonloc_common::msg::{CloudLayout, FrameId, Header, MsgKind, Pose, Trace};
 use pylonloc_common::pose_history::PoseHistory;
 use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError, Tick};
 
@@ -80,7 +88,21 @@ struct Replay {
     poses: PoseHistory,
     seq: [u64; 3],
     skipped: u64,
+    /// Header seq of the last scan published: the answer that releases the next.
+    released: Option<u64>,
+    /// The log has no more messages.
+    source_ended: bool,
     ended: bool,
+    /// Lockstep: scans read ahead, and the other messages not yet released.
+    scans: VecDeque<Pending>,
+    samples: Vec<Pending>,
+}
+
+/// A message read from the log, with its stamp on the pipeline clock.
+struct Pending {
+    stamp_ns: u64,
+    port: usize,
+    item: ReplayItem,
 }
 
 impl Stage for Replay {
@@ -146,7 +168,11 @@ impl Stage for Replay {
             poses: PoseHistory::new(400, 200_000_000),
             seq: [0; 3],
             skipped: 0,
+            released: None,
+            source_ended: false,
             ended: false,
+            scans: VecDeque::new(),
+            samples: Vec::new(),
         })
     }
 
@@ -164,7 +190,8 @@ impl Stage for Replay {
 
     /// Lockstep: the pipeline answered a scan.
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        if self.pacing == Pacing::Lockstep && input.header.seq + 1 >= self.seq[SCAN] {
+        let answered = input.header.seq;
+        if self.pacing == Pacing::Lockstep && self.released.is_none_or(|s| answered >= s) {
             self.step(out)?;
         }
         Ok(())
@@ -178,18 +205,25 @@ impl Stage for Replay {
         Ok(())
     }
 
-    /// Real time: everything whose log time has come.
+    /// Real time: everything whose log time has come, in log order.
     fn tick(&mut self, _tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        while let Some(t) = self.source.peek_time() {
-            let (t0, wall0) = *self.start.get_or_insert((t, Instant::now()));
-            let due =
-                wall0 + Duration::from_secs_f64(t.saturating_sub(t0) as f64 / 1e9 / self.rate);
-            if due > Instant::now() {
-                return Ok(());
+        loop {
+            if let Some(t) = self.source.peek_time() {
+                let (t0, wall0) = *self.start.get_or_insert((t, Instant::now()));
+                let rel_s = t.saturating_sub(t0) as f64 / 1e9;
+                if wall0 + Duration::from_secs_f64(rel_s / self.rate) > Instant::now() {
+                    return Ok(());
+                }
             }
-            self.publish_next(out)?;
+            match self.read(out) {
+                Some(p) => self.publish(out, p)?,
+                None if self.source_ended => {
+                    self.end(out);
+                    return Ok(());
+                }
+                None => {}
+            }
         }
-        self.publish_next(out).map(|_| ())
     }
 
     fn stop(&mut self) {
@@ -204,79 +238,144 @@ impl Stage for Replay {
 }
 
 impl Replay {
-    /// Lockstep: the messages up to and including the next scan.
+    /// Lockstep: the next scan, after the samples stamped before the scan that
+    /// follows it (as the simulator releases them).
     fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        while !self.ended {
-            if self.publish_next(out)? == Some(SCAN) {
-                break;
+        // Two scans ahead: a recorder may write a period's last samples after the
+        // next scan, never after the one after it.
+        while self.scans.len() < 3 && !self.source_ended {
+            if let Some(p) = self.read(out) {
+                if p.port == SCAN {
+                    self.scans.push_back(p);
+                } else {
+                    self.samples.push(p);
+                }
             }
         }
-        Ok(())
+        let Some(scan) = self.scans.pop_front() else {
+            let rest = std::mem::take(&mut self.samples);
+            self.release(out, rest)?;
+            self.end(out);
+            return Ok(());
+        };
+        let until = self.scans.front().map_or(u64::MAX, |s| s.stamp_ns);
+        let (due, later) = std::mem::take(&mut self.samples)
+            .into_iter()
+            .partition(|p| p.stamp_ns < until);
+        self.samples = later;
+        self.release(out, due)?;
+        self.publish(out, scan)
     }
 
-    /// Publishes the next event of the log; returns the port it went to (none for a
-    /// skipped message or the end).
-    fn publish_next(&mut self, out: &mut Outputs<'_>) -> Result<Option<usize>, StageError> {
-        if self.ended {
-            return Ok(None);
+    /// Samples in stamp order, GPS before FCU at the same stamp.
+    fn release(&mut self, out: &mut Outputs<'_>, mut due: Vec<Pending>) -> Result<(), StageError> {
+        due.sort_by_key(|p| (p.stamp_ns, p.port));
+        due.into_iter().try_for_each(|p| self.publish(out, p))
+    }
+
+    fn end(&mut self, out: &mut Outputs<'_>) {
+        if !self.ended {
+            self.ended = true;
+            out.finish();
+        }
+    }
+
+    /// The next message of the log with its stamp on the pipeline clock; None for
+    /// a skipped message or the end (then `source_ended`).
+    fn read(&mut self, out: &Outputs<'_>) -> Option<Pending> {
+        if self.source_ended {
+            return None;
         }
         let item = match self.source.next_event() {
             ReplayEvent::Item(item) => item,
             ReplayEvent::Skipped(reason) => {
                 self.skipped += 1;
                 tracing::warn!("replay: skipped {reason}");
-                return Ok(None);
+                return None;
             }
             ReplayEvent::End(error) => {
                 if let Some(e) = error {
                     tracing::error!("replay: {e}; every message before it was replayed");
                 }
-                self.ended = true;
-                out.finish();
-                return Ok(None);
+                self.source_ended = true;
+                return None;
             }
         };
         let (t0, _) = *self.start.get_or_insert((item.log_time_ns, Instant::now()));
-        // Capture stamps relative to the log's first message, on the pipeline clock.
-        let stamp = |recorded: u64| {
-            let rel = recorded as f64 - t0 as f64;
-            out.epoch_ns()
-                .saturating_add_signed((rel / self.rate).round() as i64)
-        };
-        let port = match item.message {
+        let (port, recorded, native) = match &item.message {
             Replayed::Scan {
-                stamp_ns,
+                stamp_ns, native, ..
+            } => (SCAN, *stamp_ns, native),
+            Replayed::Gps {
+                stamp_ns, native, ..
+            } => (GPS, *stamp_ns, native),
+            Replayed::Fcu {
+                stamp_ns, native, ..
+            } => (FCU, *stamp_ns, native),
+        };
+        // Relative to the recording's epoch when it is known, else to the log's
+        // first message; in integers, so that at rate 1 the shift is exact.
+        let origin = native.as_ref().map_or(t0, |n| n.epoch_ns);
+        let rel = recorded.wrapping_sub(origin) as i64;
+        let scaled = if self.rate == 1.0 {
+            rel
+        } else {
+            (rel as f64 / self.rate).round() as i64
+        };
+        Some(Pending {
+            stamp_ns: out.epoch_ns().saturating_add_signed(scaled),
+            port,
+            item,
+        })
+    }
+
+    fn publish(&mut self, out: &mut Outputs<'_>, p: Pending) -> Result<(), StageError> {
+        let stamp_ns = p.stamp_ns;
+        match p.item.message {
+            Replayed::Scan {
                 frame_id,
                 points,
                 shape,
+                native,
+                ..
             } => {
-                let stamp_ns = stamp(stamp_ns);
-                let pose = self.poses.at(stamp_ns).unwrap_or_default();
                 let frame = self.frame_id.unwrap_or_else(|| FrameId::new(&frame_id));
-                self.header(out, SCAN, stamp_ns, frame, pose);
-                out.header_mut().layout = CloudLayout {
-                    width: shape.width,
-                    height: shape.height,
-                    sweep_ns: 0,
-                };
+                match native {
+                    Some(n) => self.recorded_header(out, SCAN, stamp_ns, *n, Some(frame)),
+                    None => {
+                        let pose = self.poses.at(stamp_ns).unwrap_or_default();
+                        self.header(out, SCAN, stamp_ns, frame, pose);
+                        out.header_mut().layout = CloudLayout {
+                            width: shape.width,
+                            height: shape.height,
+                            sweep_ns: 0,
+                        };
+                    }
+                }
+                self.released = Some(out.header_mut().seq);
                 out.send_cloud(SCAN, &points)?;
-                SCAN
             }
-            Replayed::Fcu { stamp_ns, odometry } => {
-                let stamp_ns = stamp(stamp_ns);
+            Replayed::Fcu {
+                odometry, native, ..
+            } => {
                 self.poses.push(stamp_ns, &odometry);
-                self.header(out, FCU, stamp_ns, FrameId::new("fcu"), Pose::default());
+                match native {
+                    Some(n) => self.recorded_header(out, FCU, stamp_ns, *n, None),
+                    None => self.header(out, FCU, stamp_ns, FrameId::new("fcu"), Pose::default()),
+                }
                 out.send(FCU, odometry)?;
-                FCU
             }
-            Replayed::Gps { stamp_ns, odometry } => {
-                let stamp_ns = stamp(stamp_ns);
-                self.header(out, GPS, stamp_ns, FrameId::new("gps"), Pose::default());
+            Replayed::Gps {
+                odometry, native, ..
+            } => {
+                match native {
+                    Some(n) => self.recorded_header(out, GPS, stamp_ns, *n, None),
+                    None => self.header(out, GPS, stamp_ns, FrameId::new("gps"), Pose::default()),
+                }
                 out.send(GPS, odometry)?;
-                GPS
             }
-        };
-        Ok(Some(port))
+        }
+        Ok(())
     }
 
     fn header(
@@ -294,6 +393,26 @@ impl Replay {
         h.pose = pose;
         h.layout = CloudLayout::default();
         h.trace = Trace::default();
+        self.seq[port] += 1;
+    }
+
+    /// The live run's header (sequence, pose, layout), on this pipeline's clock;
+    /// `frame` as the parameters say for scans.
+    fn recorded_header(
+        &mut self,
+        out: &mut Outputs<'_>,
+        port: usize,
+        stamp_ns: u64,
+        n: Recorded,
+        frame: Option<FrameId>,
+    ) {
+        let h: &mut Header = out.header_mut();
+        *h = Header {
+            stamp_ns,
+            frame_id: frame.unwrap_or(n.header.frame_id),
+            trace: Trace::default(),
+            ..n.header
+        };
         self.seq[port] += 1;
     }
 }

@@ -1,0 +1,127 @@
+//! A simulated flight recorded to MCAP by the `record` stage and replayed from that
+//! file in lockstep by the `replay` stage gives the live run's estimates, GPS-only
+//! baseline and tower fixes bit for bit (every field, every f64 bit, NaN included),
+//! stamps moved from one pipeline epoch to the other.
+
+mod support;
+
+use std::path::Path;
+use std::time::Duration;
+
+use pylonloc_common::io::log;
+use pylonloc_common::io::native::{self, NativeRecord};
+use pylonloc_common::msg::Trace;
+use pylonloc_common::ros::msgs::LabelledBytes;
+use support::{main_launch_file, Pipeline};
+
+/// The native records of `topic` in an MCAP file, in file order.
+fn native_records(path: &Path, topic: &str) -> Vec<NativeRecord> {
+    let native_topic = format!("{topic}{}", native::TOPIC_SUFFIX);
+    log::open(path)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| *m.topic == *native_topic)
+        .map(|m| {
+            let bytes = LabelledBytes::decode(&m.data, m.encoding.unwrap()).unwrap();
+            assert_eq!(bytes.label, native::LABEL);
+            NativeRecord::decode(bytes.data).unwrap()
+        })
+        .collect()
+}
+
+/// A record's bytes as they must repeat: stamp relative to its run's epoch, and no
+/// trace (CLOCK_MONOTONIC times of this machine).
+fn comparable(r: &NativeRecord) -> Vec<u8> {
+    let mut r = r.clone();
+    r.header.stamp_ns = r.stamp_on(0);
+    r.epoch_ns = 0;
+    r.header.trace = Trace::default();
+    r.encode().unwrap()
+}
+
+const RECORD: &str = r#"
+[stages.record]
+executable = "record"
+inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only", clusters = "clusters", fix = "fix" }
+[stages.record.params]
+file = "{dir}/flight.mcap"
+"#;
+
+#[test]
+fn a_recorded_flight_replayed_in_lockstep_repeats_the_live_estimates_bit_for_bit() {
+    // A generous lockstep timeout: a scan released before the pipeline answered the
+    // last one would change the order fuse sees, on a loaded machine.
+    let live = main_launch_file(&[
+        (
+            "set = []",
+            "set = [\"duration_s=6\", \"lidar.columns=512\"]",
+        ),
+        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 3000"),
+        ("\n[stages.eval]", &format!("{RECORD}\n[stages.eval]")),
+    ]);
+    let mut p = Pipeline::spawn("lockstep-live", &live, &[]);
+    let status = p.wait_exit(Duration::from_secs(300));
+    let out = p.stop_exited();
+    assert!(status.success(), "{}", out.stderr);
+    let recording = p.path("flight.mcap");
+
+    // The same pipeline with the replay in the simulator's place; no ground truth,
+    // so no eval.
+    let sim = live.find("[stages.sim]").unwrap();
+    let filter = live.find("[stages.filter]").unwrap();
+    let eval = live.find("[stages.eval]").unwrap();
+    let replay = format!(
+        r#"[stages.replay]
+executable = "replay"
+inputs = {{ done = "scan_done" }}
+outputs = {{ scan = "scan", gps = "gps", fcu = "fcu" }}
+ends_run = true
+[stages.replay.params]
+file = {recording:?}
+cloud_topic = "/uav1/pylonloc/scan"
+odometry_topic = "/uav1/pylonloc/fcu"
+gps_odometry_topic = "/uav1/pylonloc/gps"
+navsat_topic = ""
+pacing = "lockstep"
+lockstep_timeout_ms = 3000
+
+"#
+    );
+    let replayed = format!("{}{replay}{}", &live[..sim], &live[filter..eval]);
+    let mut r = Pipeline::spawn("lockstep-replay", &replayed, &[]);
+    let status = r.wait_exit(Duration::from_secs(300));
+    let out = r.stop_exited();
+    assert!(status.success(), "{}", out.stderr);
+    assert!(out.stderr.contains("0 messages skipped"), "{}", out.stderr);
+
+    let again = r.path("flight.mcap");
+    for (topic, at_least) in [("estimate", 500), ("gps_only", 500), ("fix", 50)] {
+        let topic = format!("/uav1/pylonloc/{topic}");
+        let a = native_records(&recording, &topic);
+        let b = native_records(&again, &topic);
+        assert!(a.len() >= at_least, "{topic}: {} live", a.len());
+        assert_eq!(a.len(), b.len(), "{topic}: live vs replayed count");
+        for (i, (a, b)) in a.iter().zip(&b).enumerate() {
+            assert!(
+                comparable(a) == comparable(b),
+                "{topic}: message {i} differs:\nlive     {a:?}\nreplayed {b:?}"
+            );
+        }
+    }
+    // The comparison is not trivially true: the flight had valid fixes, and they
+    // moved the estimate away from the GPS-only one.
+    let fixes = native_records(&recording, "/uav1/pylonloc/fix");
+    assert!(
+        fixes.iter().any(|f| matches!(
+            f.payload,
+            native::NativePayload::TowerFix(t) if t.status == pylonloc_common::msg::FixStatus::Valid
+        )),
+        "no valid fix in the flight"
+    );
+    let estimates = native_records(&recording, "/uav1/pylonloc/estimate");
+    let gps_only = native_records(&recording, "/uav1/pylonloc/gps_only");
+    assert_ne!(
+        comparable(estimates.last().unwrap()),
+        comparable(gps_only.last().unwrap())
+    );
+}
