@@ -22,7 +22,7 @@ while [ $# -gt 0 ]; do
 done
 data="${PYLONLOC_DATA:-../shared/data}"
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(pcd ply xyz_text scenario launch_file ouster_packets ouster_metadata pcap mavlink ros_log pointcloud2)
+    targets=(pcd ply las xyz_text scenario launch_file ouster_packets ouster_metadata pcap mavlink ros_log pointcloud2)
 fi
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 cargo +nightly fuzz build -O
@@ -57,6 +57,16 @@ if "$python" -c "import rosbags, numpy" 2>/dev/null; then
     seed ros_log "$logs"/ros1 "$logs"/ros1-bz2 "$logs"/ros1-lz4 "$logs"/mcap/*.mcap
 else
     echo "no rosbags in $python: ros_log starts without seeds" >&2
+fi
+# LAS 1.2 and 1.4 models written by laspy, when this Python has it.
+if "$python" -c "import laspy, numpy" 2>/dev/null; then
+    for v in "1.2 3" "1.4 6"; do
+        set -- $v
+        "$python" tests/fixtures/write_las.py "target/fuzz-corpus/seed-$2.las" /dev/null "$1" "$2"
+    done
+    seed las target/fuzz-corpus/seed-3.las target/fuzz-corpus/seed-6.las
+else
+    echo "no laspy in $python: las starts without seeds" >&2
 fi
 
 status=0

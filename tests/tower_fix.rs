@@ -388,3 +388,59 @@ fn the_perception_stages_as_processes_publish_tower_fixes_on_the_truth() {
     assert!(median < 0.5, "median fix error {median:.2} m: {errors:?}");
     assert!(p.wait_exit(std::time::Duration::from_secs(120)).success());
 }
+
+/// CloudCompare also exports LAS: a model written by laspy (an independent
+/// implementation) in LAS 1.2 and 1.4 reads as the very points laspy reads back, and
+/// `pylonloc model info` measures it; a cut-off file is named, not a panic.
+#[test]
+fn a_las_model_written_by_laspy_reads_as_its_points_and_a_cut_one_is_named() {
+    let Some(python) = support::python_with(&["laspy", "numpy"]) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    let script = repo("tests/fixtures/write_las.py");
+    for (version, format) in [("1.2", "3"), ("1.4", "6")] {
+        let (las, xyz) = (p(&format!("m{format}.las")), p(&format!("m{format}.xyz")));
+        let out = Command::new(&python)
+            .arg(&script)
+            .args([&las, &xyz, version, format])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let read = |f: &str| {
+            pylonloc_common::io::cloud_file::read(Path::new(f))
+                .unwrap()
+                .points
+        };
+        let (from_las, from_text) = (read(&las), read(&xyz));
+        assert_eq!(from_las.len(), 4 * 120 + 5 * 50, "LAS {version}");
+        assert_eq!(from_las.len(), from_text.len());
+        for (a, b) in from_las.iter().zip(&from_text) {
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() < 1e-5, "LAS {version}: {a:?} vs {b:?}");
+            }
+        }
+        let info = stdout_json(&pylonloc(&["model", "info", &las]));
+        let extent: Vec<f64> = (0..3)
+            .map(|k| info["extent"][k].as_f64().unwrap())
+            .collect();
+        assert!(
+            (extent[0] - 6.0).abs() < 0.01
+                && (extent[1] - 6.0).abs() < 0.01
+                && (extent[2] - 20.0).abs() < 0.01,
+            "LAS {version}: {info}"
+        );
+    }
+    let whole = std::fs::read(p("m3.las")).unwrap();
+    std::fs::write(p("cut.las"), &whole[..whole.len() / 2]).unwrap();
+    let out = pylonloc(&["model", "info", &p("cut.las")]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("cut.las"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -1,5 +1,6 @@
 //! A point cloud from whatever file a user has: PCD (ascii, binary,
-//! binary_compressed), PLY (ascii, binary) or plain x y z text.
+//! binary_compressed), PLY (ascii, binary), LAS (ASPRS 1.0-1.4, as CloudCompare
+//! exports it; the `las` crate) or plain x y z text.
 
 use std::path::Path;
 
@@ -24,15 +25,46 @@ pub fn read(path: &Path) -> Result<CloudFile, FileError> {
             points: super::ply::read(path)?.vertices,
             viewpoint: None,
         }),
+        "las" => Ok(CloudFile {
+            points: read_las(path)?,
+            viewpoint: None,
+        }),
         "xyz" | "txt" | "asc" => Ok(CloudFile {
             points: read_xyz_text(path)?,
             viewpoint: None,
         }),
         other => Err(FileError::new(
             path,
-            format!("unknown point-cloud format `.{other}` (expected .pcd, .ply or .xyz)"),
+            format!("unknown point-cloud format `.{other}` (expected .pcd, .ply, .las or .xyz)"),
         )),
     }
+}
+
+/// LAS points in the file's own coordinates (scale and offset applied). A tower
+/// model is small and local, so f32 keeps millimetres; a georeferenced file (UTM
+/// offsets of 10^5-10^6 m) would lose them and is refused with the reason.
+fn read_las(path: &Path) -> Result<Vec<[f32; 3]>, FileError> {
+    let mut reader = las::Reader::from_path(path).map_err(|e| FileError::new(path, e))?;
+    let bounds = reader.header().bounds();
+    let far = [bounds.min.x, bounds.min.y, bounds.max.x, bounds.max.y]
+        .iter()
+        .map(|v| v.abs())
+        .fold(0.0, f64::max);
+    if far > 100_000.0 {
+        return Err(FileError::new(
+            path,
+            format!(
+                "points up to {far:.0} m from the origin (georeferenced?): move the model's origin to its base first"
+            ),
+        ));
+    }
+    // The count is the header's word: a damaged one must not reserve gigabytes.
+    let mut points = Vec::with_capacity(reader.header().number_of_points().min(1 << 22) as usize);
+    for (i, point) in reader.points().enumerate() {
+        let p = point.map_err(|e| FileError::new(path, format!("point {i}: {e}")))?;
+        points.push([p.x as f32, p.y as f32, p.z as f32]);
+    }
+    Ok(points)
 }
 
 /// CloudCompare's ASCII export: x y z first on each line, then anything.

@@ -1,0 +1,14 @@
+//! Any bytes as a .las file: an error naming the file, or points; never a panic.
+#![no_main]
+
+mod file;
+
+use libfuzzer_sys::fuzz_target;
+use pylonloc_common::io::cloud_file;
+
+fuzz_target!(|data: &[u8]| {
+    let input = file::write(data, "las");
+    if let Err(e) = cloud_file::read(&input.path) {
+        assert!(e.to_string().contains("input.las"), "{e}");
+    }
+});
