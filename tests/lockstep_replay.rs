@@ -100,7 +100,18 @@ lockstep_timeout_ms = 3000
         let a = native_records(&recording, &topic);
         let b = native_records(&again, &topic);
         assert!(a.len() >= at_least, "{topic}: {} live", a.len());
-        assert_eq!(a.len(), b.len(), "{topic}: live vs replayed count");
+        let seqs = |r: &[NativeRecord]| r.iter().map(|r| r.header.seq).collect::<Vec<_>>();
+        let (sa, sb) = (seqs(&a), seqs(&b));
+        let only = |x: &[u64], y: &[u64]| -> Vec<u64> {
+            x.iter().filter(|s| !y.contains(s)).copied().collect()
+        };
+        assert_eq!(
+            a.len(),
+            b.len(),
+            "{topic}: live vs replayed count; seqs only live {:?}, only replayed {:?}",
+            only(&sa, &sb),
+            only(&sb, &sa)
+        );
         for (i, (a, b)) in a.iter().zip(&b).enumerate() {
             assert!(
                 comparable(a) == comparable(b),

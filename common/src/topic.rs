@@ -30,7 +30,9 @@ impl Qos {
                 history: 1,
                 publisher_loaned: 1,
             },
-            // Small and frequent (GPS up to 100 Hz): buffer enough for one scan period.
+            // Small and frequent (FCU and estimates at 100 Hz): buffered for over half a
+            // second, so a consumer starved of CPU for a few scan periods (a recorder
+            // on a loaded machine) loses none; a few hundred kB per topic.
             MsgKind::Odometry
             | MsgKind::Candidates
             | MsgKind::TowerFix
@@ -38,7 +40,7 @@ impl Qos {
             | MsgKind::GroundTruth => Qos {
                 max_publishers: 2,
                 max_subscribers: 8,
-                subscriber_buffer: 16,
+                subscriber_buffer: 64,
                 subscriber_borrowed: 2,
                 history: 1,
                 publisher_loaned: 2,
