@@ -11,7 +11,6 @@ use std::time::Duration;
 use pylonloc_common::io::log;
 use pylonloc_common::io::native::{self, NativeRecord};
 use pylonloc_common::msg::Trace;
-use pylonloc_common::ros::msgs::LabelledBytes;
 use support::{main_launch_file, Pipeline};
 
 /// The native records of `topic` in an MCAP file, in file order.
@@ -21,11 +20,7 @@ fn native_records(path: &Path, topic: &str) -> Vec<NativeRecord> {
         .unwrap()
         .map(|m| m.unwrap())
         .filter(|m| *m.topic == *native_topic)
-        .map(|m| {
-            let bytes = LabelledBytes::decode(&m.data, m.encoding.unwrap()).unwrap();
-            assert_eq!(bytes.label, native::LABEL);
-            NativeRecord::decode(bytes.data).unwrap()
-        })
+        .map(|m| NativeRecord::from_cdr(&m.data, m.encoding.unwrap()).unwrap())
         .collect()
 }
 

@@ -11,6 +11,8 @@
 //! label's number changes whenever a message type's fields change.
 
 use crate::msg::{Estimate, Header, Odometry, TowerFix};
+use crate::ros::msgs::LabelledBytes;
+use crate::ros::Encoding;
 
 /// The label of a native message's bytes; a replay ignores any other.
 pub const LABEL: &str = "pylonloc-native-1";
@@ -57,6 +59,28 @@ impl NativeRecord {
             )));
         }
         Ok(record)
+    }
+
+    /// The CDR of the std_msgs/UInt8MultiArray that carries it in a recording.
+    pub fn to_cdr(&self) -> Result<Vec<u8>, NativeError> {
+        let bytes = self.encode()?;
+        Ok(LabelledBytes {
+            label: LABEL.into(),
+            data: &bytes,
+        }
+        .encode())
+    }
+
+    /// A record from its recorded UInt8MultiArray; another label is refused.
+    pub fn from_cdr(cdr: &[u8], encoding: Encoding) -> Result<Self, NativeError> {
+        let bytes = LabelledBytes::decode(cdr, encoding).map_err(|e| NativeError(e.to_string()))?;
+        if bytes.label != LABEL {
+            return Err(NativeError(format!(
+                "labelled `{}`, not `{LABEL}`: written by another version of pylonloc",
+                bytes.label
+            )));
+        }
+        Self::decode(bytes.data)
     }
 
     /// The header stamp moved from the recording's epoch to `epoch_ns`, exactly.

@@ -17,7 +17,7 @@ use super::native::{self, NativePayload, NativeRecord};
 use crate::geo::LocalFrame;
 use crate::msg::{Header, Odometry, OdometrySource, PointXYZI};
 use crate::ros::convert;
-use crate::ros::msgs::{self, LabelledBytes, NavSatFix, Odometry as RosOdometry, PointCloud2};
+use crate::ros::msgs::{self, NavSatFix, Odometry as RosOdometry, PointCloud2};
 use crate::ros::pointcloud2::{decode_points, CloudShape};
 use crate::ros::Encoding;
 
@@ -189,15 +189,8 @@ impl Decoder {
         let encoding = msg
             .encoding
             .ok_or("its message encoding is neither ros1 nor cdr")?;
-        let bytes = LabelledBytes::decode(&msg.data, encoding).map_err(|e| e.to_string())?;
-        if bytes.label != native::LABEL {
-            return Err(format!(
-                "labelled `{}`, not `{}`: written by another version of pylonloc, replayed from its ROS form only",
-                bytes.label,
-                native::LABEL
-            ));
-        }
-        let record = NativeRecord::decode(bytes.data).map_err(|e| e.to_string())?;
+        let record = NativeRecord::from_cdr(&msg.data, encoding)
+            .map_err(|e| format!("{e}; replayed from its ROS form only"))?;
         self.natives.insert(of.to_owned(), record);
         Ok(true)
     }

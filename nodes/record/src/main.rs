@@ -15,7 +15,7 @@ use pylonloc_common::io::native::{self, NativePayload, NativeRecord};
 use pylonloc_common::io::record_queue::RecordQueue;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::ros::convert;
-use pylonloc_common::ros::msgs::{Header, LabelledBytes, PointCloud2};
+use pylonloc_common::ros::msgs::{Header, PointCloud2};
 use pylonloc_common::ros::pointcloud2::{xyzi_bytes, xyzi_fields};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
@@ -136,14 +136,9 @@ impl Stage for Record {
                 header: *h,
                 payload,
             };
-            let bytes = record
-                .encode()
+            let cdr = record
+                .to_cdr()
                 .map_err(|e| StageError::BadInput(e.to_string()))?;
-            let cdr = LabelledBytes {
-                label: native::LABEL.into(),
-                data: &bytes,
-            }
-            .encode();
             queue
                 .push(
                     native_topic(input.port),
