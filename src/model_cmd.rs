@@ -86,6 +86,7 @@ pub fn from_scan(
             tolerance_m: 0.8,
             min_points: 10,
             max_points: usize::MAX,
+            ..Default::default()
         },
     );
     let tower: Vec<PointXYZI> = clusters

@@ -6,7 +6,7 @@ mod support;
 use nalgebra::{Isometry3, Matrix4};
 use pylonloc_common::msg::PointXYZI;
 use pylonloc_common::noise::Rng;
-use pylonloc_common::perception::cluster::{euclidean_clusters, ClusterParams};
+use pylonloc_common::perception::cluster::{euclidean_clusters, ClusterMethod, ClusterParams};
 use pylonloc_common::perception::ground::{fit_plane, remove_ground_into, GroundParams};
 use pylonloc_common::perception::icp::{align, xy_yaw, yaw_of, Dof, IcpParams, IcpTarget, Metric};
 use pylonloc_common::perception::pca::pca;
@@ -110,6 +110,45 @@ fn ground_removal_on_real_kitti_scans_keeps_poles_and_trees() {
     }
 }
 
+/// The grid clustering is the default for its speed; PCL's per-point k-d tree
+/// growth is the reference it must equal, point for point, on real street scans
+/// voxel-filtered and without ground, as the segment stage receives them.
+#[test]
+fn grid_clusters_equal_kd_tree_clusters_on_real_kitti_scans() {
+    for scan in ["000000", "000003"] {
+        let Some(points) = kitti(&format!("kitti_scans/data/{scan}.bin")) else {
+            return;
+        };
+        let voxels = voxel_downsample(
+            &points,
+            &VoxelParams {
+                leaf_m: 0.25,
+                ..Default::default()
+            },
+        );
+        let mut rest = Vec::new();
+        remove_ground_into(&voxels, &GroundParams::default(), &mut rest);
+        for tolerance_m in [0.3, 0.8] {
+            let params = |method| ClusterParams {
+                tolerance_m,
+                min_points: 1,
+                max_points: usize::MAX,
+                method,
+            };
+            let grid = euclidean_clusters(&rest, &params(ClusterMethod::Grid));
+            let tree = euclidean_clusters(&rest, &params(ClusterMethod::KdTree));
+            assert!(grid.len() > 20, "{scan}: {} clusters", grid.len());
+            assert_eq!(grid, tree, "{scan} at {tolerance_m} m");
+            eprintln!(
+                "{scan}, {tolerance_m} m: {} points, {} clusters, the largest {}",
+                rest.len(),
+                grid.len(),
+                grid[0].len()
+            );
+        }
+    }
+}
+
 #[test]
 fn the_real_lamp_post_is_one_vertical_cluster() {
     let Some(post) = pcd("pcl/test/lamppost.pcd") else {
@@ -122,6 +161,7 @@ fn the_real_lamp_post_is_one_vertical_cluster() {
             tolerance_m: 0.3,
             min_points: 100,
             max_points: 10_000,
+            ..Default::default()
         },
     );
     assert!(!clusters.is_empty());

@@ -1,9 +1,26 @@
-//! Euclidean cluster extraction (PCL's EuclideanClusterExtraction): breadth-first
-//! growth over neighbours within a radius, found with a k-d tree (kiddo).
+//! Euclidean cluster extraction (PCL's EuclideanClusterExtraction): the connected
+//! components of the graph that links every two points within the tolerance.
+//!
+//! Two methods give the same clusters:
+//! - `KdTree`: PCL's algorithm, breadth-first growth over the radius neighbours of
+//!   every point, found with a k-d tree (kiddo). One radius query per point.
+//! - `Grid` (default): points are binned into cubic cells of side r/sqrt(3), so all
+//!   points of one cell are within r of each other and form one node; a union-find
+//!   then joins neighbouring cells that have a pair of points within r, and skips
+//!   the pair test once two cells are already joined. On voxel-filtered scans this
+//!   is about 4x faster than the per-point queries, which are the step's whole cost.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use crate::msg::PointXYZI;
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClusterMethod {
+    #[default]
+    Grid,
+    KdTree,
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
@@ -12,6 +29,7 @@ pub struct ClusterParams {
     pub tolerance_m: f32,
     pub min_points: usize,
     pub max_points: usize,
+    pub method: ClusterMethod,
 }
 
 impl Default for ClusterParams {
@@ -20,24 +38,51 @@ impl Default for ClusterParams {
             tolerance_m: 0.8,
             min_points: 30,
             max_points: 200_000,
+            method: ClusterMethod::Grid,
         }
     }
 }
 
-/// Point indices of every cluster of size within [min_points, max_points], largest first.
+/// Point indices of every cluster of size within [min_points, max_points], largest
+/// first (ties: the one with the lowest point index first), each in ascending index
+/// order. Non-finite points belong to no cluster.
 pub fn euclidean_clusters(points: &[PointXYZI], params: &ClusterParams) -> Vec<Vec<u32>> {
     if points.is_empty() || params.tolerance_m.is_nan() || params.tolerance_m <= 0.0 {
         return Vec::new();
     }
-    let coords: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let mut clusters = match params.method {
+        ClusterMethod::Grid => grid_components(points, params.tolerance_m)
+            .unwrap_or_else(|| kd_tree_components(points, params.tolerance_m)),
+        ClusterMethod::KdTree => kd_tree_components(points, params.tolerance_m),
+    };
+    clusters.retain(|c| (params.min_points..=params.max_points).contains(&c.len()));
+    for c in &mut clusters {
+        c.sort_unstable();
+    }
+    clusters.sort_by_key(|c| (std::cmp::Reverse(c.len()), c[0]));
+    clusters
+}
+
+/// Every connected component, by breadth-first growth over k-d tree radius queries.
+fn kd_tree_components(points: &[PointXYZI], r: f32) -> Vec<Vec<u32>> {
+    let finite: Vec<u32> = (0..points.len() as u32)
+        .filter(|&i| points[i as usize].is_finite())
+        .collect();
+    let coords: Vec<[f32; 3]> = finite
+        .iter()
+        .map(|&i| {
+            let p = &points[i as usize];
+            [p.x, p.y, p.z]
+        })
+        .collect();
     let Ok(tree) = ImmutableKdTree::<f32, 3>::new_from_slice(&coords) else {
         return Vec::new();
     };
-    let r2 = params.tolerance_m * params.tolerance_m;
-    let mut visited = vec![false; points.len()];
-    let mut clusters = Vec::new();
+    let r2 = r * r;
+    let mut visited = vec![false; coords.len()];
+    let mut components = Vec::new();
     let mut queue = Vec::new();
-    for seed in 0..points.len() {
+    for seed in 0..coords.len() {
         if visited[seed] {
             continue;
         }
@@ -60,17 +105,167 @@ pub fn euclidean_clusters(points: &[PointXYZI], params: &ClusterParams) -> Vec<V
                     }
                 });
         }
-        if (params.min_points..=params.max_points).contains(&queue.len()) {
-            clusters.push(queue.clone());
+        components.push(queue.iter().map(|&k| finite[k as usize]).collect());
+    }
+    components
+}
+
+/// Bits per axis of a packed cell key.
+const AXIS_BITS: u32 = 21;
+
+/// Every connected component, by union-find over cells of side r/sqrt(3); `None`
+/// when the cloud spans more cells than a key packs (then the k-d tree serves).
+fn grid_components(points: &[PointXYZI], r: f32) -> Option<Vec<Vec<u32>>> {
+    // A hair under r/sqrt(3): two points of one cell are always within r.
+    let side = r / 3f32.sqrt() * (1.0 - 1e-6);
+    let finite = || points.iter().enumerate().filter(|(_, p)| p.is_finite());
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for (_, p) in finite() {
+        for (a, v) in [p.x, p.y, p.z].into_iter().enumerate() {
+            lo[a] = lo[a].min(v);
+            hi[a] = hi[a].max(v);
         }
     }
-    clusters.sort_by_key(|c| std::cmp::Reverse(c.len()));
-    clusters
+    if lo[0] > hi[0] {
+        return Some(Vec::new());
+    }
+    // Cell coordinates from 2 to 2^21 - 3, so that a neighbour offset of +-2
+    // never carries into or borrows from the next axis of the key.
+    let limit = ((1u64 << AXIS_BITS) - 6) as f64;
+    if (0..3).any(|a| ((hi[a] as f64 - lo[a] as f64) / side as f64) >= limit) {
+        return None;
+    }
+    let cell_of = |p: &PointXYZI| -> [u64; 3] {
+        let c = |v: f32, a: usize| ((v as f64 - lo[a] as f64) / side as f64) as u64 + 2;
+        [c(p.x, 0), c(p.y, 1), c(p.z, 2)]
+    };
+    let pack = |c: [u64; 3]| (c[0] << (2 * AXIS_BITS)) | (c[1] << AXIS_BITS) | c[2];
+    // Points sorted by cell: each occupied cell is one run.
+    let mut keyed: Vec<(u64, u32)> = finite()
+        .map(|(i, p)| (pack(cell_of(p)), i as u32))
+        .collect();
+    keyed.sort_unstable();
+    let mut cells: Vec<(u64, u32)> = Vec::new(); // (key, first index into `keyed`)
+    for (k, &(key, _)) in keyed.iter().enumerate() {
+        if cells.last().is_none_or(|&(last, _)| last != key) {
+            cells.push((key, k as u32));
+        }
+    }
+    let run = |c: usize| {
+        let start = cells[c].1 as usize;
+        let end = cells.get(c + 1).map_or(keyed.len(), |n| n.1 as usize);
+        &keyed[start..end]
+    };
+    let mut sets = UnionFind::new(cells.len());
+    let r2 = r * r;
+    let near = |a: &[(u64, u32)], b: &[(u64, u32)]| {
+        a.iter().any(|&(_, i)| {
+            let p = &points[i as usize];
+            b.iter().any(|&(_, j)| {
+                let q = &points[j as usize];
+                (p.x - q.x).powi(2) + (p.y - q.y).powi(2) + (p.z - q.z).powi(2) <= r2
+            })
+        })
+    };
+    let join = |sets: &mut UnionFind, a: usize, b: usize| {
+        if sets.find(a) != sets.find(b) && near(run(a), run(b)) {
+            sets.union(a, b);
+        }
+    };
+    // Half of the 5x5x5 block of cells around each cell (a cell two away on every
+    // axis can still hold a point within r: their nearest corners are r apart):
+    // the two above it in its own column, and the z-2..z+2 ranges of the 12
+    // columns with a greater (x, y). Keys are sorted by (x, y, z), so each of those
+    // ranges starts at a key that only grows from one cell to the next, and is
+    // found by a cursor that only moves forward: no hashing, no search.
+    let columns: Vec<i64> = (0i64..=2)
+        .flat_map(|dx| (-2i64..=2).map(move |dy| (dx, dy)))
+        .filter(|&d| d > (0, 0))
+        .map(|(dx, dy)| (dx << (2 * AXIS_BITS)) + (dy << AXIS_BITS))
+        .collect();
+    let mut cursors = vec![0usize; columns.len()];
+    for c in 0..cells.len() {
+        let key = cells[c].0;
+        let above = cells[c + 1..].iter().take_while(|n| n.0 - key <= 2).count();
+        for n in c + 1..c + 1 + above {
+            join(&mut sets, c, n);
+        }
+        for (column, cursor) in columns.iter().zip(&mut cursors) {
+            let lo = (key as i64 + column - 2) as u64;
+            while *cursor < cells.len() && cells[*cursor].0 < lo {
+                *cursor += 1;
+            }
+            let range = cells[*cursor..]
+                .iter()
+                .take_while(|n| n.0 <= lo + 4)
+                .count();
+            for n in *cursor..*cursor + range {
+                join(&mut sets, c, n);
+            }
+        }
+    }
+    let mut component_of = vec![u32::MAX; cells.len()];
+    let mut components: Vec<Vec<u32>> = Vec::new();
+    for c in 0..cells.len() {
+        let root = sets.find(c);
+        if component_of[root] == u32::MAX {
+            component_of[root] = components.len() as u32;
+            components.push(Vec::new());
+        }
+        components[component_of[root] as usize].extend(run(c).iter().map(|&(_, i)| i));
+    }
+    Some(components)
+}
+
+/// Disjoint sets with path halving and union by size.
+struct UnionFind {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+}
+
+impl UnionFind {
+    fn new(n: usize) -> Self {
+        Self {
+            parent: (0..n as u32).collect(),
+            size: vec![1; n],
+        }
+    }
+
+    fn find(&mut self, mut x: usize) -> usize {
+        while self.parent[x] as usize != x {
+            let grand = self.parent[self.parent[x] as usize];
+            self.parent[x] = grand;
+            x = grand as usize;
+        }
+        x
+    }
+
+    fn union(&mut self, a: usize, b: usize) {
+        let (mut a, mut b) = (self.find(a), self.find(b));
+        if a == b {
+            return;
+        }
+        if self.size[a] < self.size[b] {
+            std::mem::swap(&mut a, &mut b);
+        }
+        self.parent[b] = a as u32;
+        self.size[a] += self.size[b];
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn params(tolerance_m: f32, method: ClusterMethod) -> ClusterParams {
+        ClusterParams {
+            tolerance_m,
+            min_points: 5,
+            max_points: 1000,
+            method,
+        }
+    }
 
     #[test]
     fn two_separated_blobs_make_two_clusters_and_specks_none() {
@@ -90,15 +285,60 @@ mod tests {
             ));
         }
         pts.push(PointXYZI::new(50.0, 50.0, 50.0, 0.0));
-        let c = euclidean_clusters(
-            &pts,
-            &ClusterParams {
-                tolerance_m: 0.5,
-                min_points: 5,
-                max_points: 1000,
-            },
-        );
-        assert_eq!(c.len(), 2);
-        assert!(c.iter().all(|c| c.len() == 100));
+        pts.push(PointXYZI::new(f32::NAN, 0.0, 0.0, 0.0));
+        for method in [ClusterMethod::Grid, ClusterMethod::KdTree] {
+            let c = euclidean_clusters(&pts, &params(0.5, method));
+            assert_eq!(c.len(), 2, "{method:?}");
+            assert!(c.iter().all(|c| c.len() == 100), "{method:?}");
+        }
+    }
+
+    /// Deterministic pseudo-random points: clumps, lines and scatter, at spacings
+    /// around the tolerance, where the two methods could disagree.
+    fn scene(n: usize, seed: u64) -> Vec<PointXYZI> {
+        let mut s = seed;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 40) as f32) / (1u64 << 24) as f32
+        };
+        (0..n)
+            .map(|_| {
+                let (u, v, w) = (next(), next(), next());
+                match (next() * 3.0) as u32 {
+                    0 => PointXYZI::new(u * 30.0, v * 30.0, w * 10.0, 0.0),
+                    1 => PointXYZI::new(u * 40.0 - 20.0, 3.0 + v * 0.1, 5.0, 0.0),
+                    _ => PointXYZI::new(10.0 + u * 2.0, -5.0 + v * 2.0, w * 15.0, 0.0),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_grid_and_the_kd_tree_give_the_same_clusters() {
+        for (seed, r) in [(1, 0.8f32), (2, 0.5), (3, 1.3), (4, 0.3)] {
+            let pts = scene(3000, seed);
+            let p = |method| ClusterParams {
+                min_points: 1,
+                max_points: usize::MAX,
+                ..params(r, method)
+            };
+            let grid = euclidean_clusters(&pts, &p(ClusterMethod::Grid));
+            let tree = euclidean_clusters(&pts, &p(ClusterMethod::KdTree));
+            assert!(grid.len() > 3, "seed {seed}: {} clusters", grid.len());
+            assert_eq!(grid, tree, "seed {seed}, r {r}");
+        }
+    }
+
+    #[test]
+    fn a_cloud_wider_than_the_grid_keys_falls_back_to_the_kd_tree() {
+        let mut pts: Vec<PointXYZI> = (0..40)
+            .map(|i| PointXYZI::new(i as f32 * 0.1, 0.0, 0.0, 0.0))
+            .collect();
+        pts.extend((0..40).map(|i| PointXYZI::new(1e7 + i as f32, 0.0, 0.0, 0.0)));
+        let c = euclidean_clusters(&pts, &params(0.5, ClusterMethod::Grid));
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0], (0..40).collect::<Vec<u32>>());
     }
 }

@@ -160,6 +160,7 @@ mod tests {
                 tolerance_m: 0.5,
                 min_points: 10,
                 max_points: 10_000,
+                ..Default::default()
             },
             // The beam is 10 m tall: judge it by its axis alone.
             tall_m: 100.0,
