@@ -30,6 +30,8 @@ impl Default for VoxelParams {
 struct Acc {
     sum: [f64; 4],
     n: u32,
+    /// The packed voxel key (packed path only).
+    key: u64,
 }
 
 impl Acc {
@@ -64,8 +66,10 @@ fn fast_floor(x: f64) -> i64 {
 /// is only reset where it was used, so a scan costs its points, not the table.
 #[derive(Debug, Default)]
 pub struct VoxelScratch {
-    keys: Vec<u64>,
-    slot_of: Vec<u32>,
+    /// Open-addressing table of indices into `accs`, which hold the keys: a probe
+    /// that hits reads the voxel it then adds to, one cache miss fewer than a
+    /// table of keys beside a table of indices.
+    slots: Vec<u32>,
     accs: Vec<Acc>,
     used: Vec<u32>,
 }
@@ -84,11 +88,8 @@ impl VoxelScratch {
     }
 
     fn reserve(&mut self, slots: usize) {
-        if self.keys.len() < slots {
-            self.keys = vec![EMPTY; slots];
-            // Any value: a slot's index is read only where its key is set. Not 0,
-            // which the allocator would hand out as untouched zero pages.
-            self.slot_of = vec![u32::MAX; slots];
+        if self.slots.len() < slots {
+            self.slots = vec![VACANT; slots];
         }
     }
 }
@@ -101,6 +102,7 @@ fn slots_for(points: usize) -> usize {
 }
 
 const EMPTY: u64 = u64::MAX;
+const VACANT: u32 = u32::MAX;
 /// Voxel indices within +-2^20 of the origin pack into 21 bits per axis (at a
 /// 0.25 m leaf, 262 km around the sensor); anything farther takes the exact path.
 const BIAS: i64 = 1 << 20;
@@ -183,24 +185,27 @@ fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch
         }
         let mut h = (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
         loop {
-            if s.keys[h] == k {
+            let v = s.slots[h];
+            if v == VACANT {
+                s.slots[h] = s.accs.len() as u32;
+                s.used.push(h as u32);
+                s.accs.push(Acc {
+                    key: k,
+                    ..Acc::default()
+                });
                 break;
             }
-            if s.keys[h] == EMPTY {
-                s.keys[h] = k;
-                s.slot_of[h] = s.accs.len() as u32;
-                s.used.push(h as u32);
-                s.accs.push(Acc::default());
+            if s.accs[v as usize].key == k {
                 break;
             }
             h = (h + 1) & mask;
         }
         last_key = k;
-        last_slot = s.slot_of[h] as usize;
+        last_slot = s.slots[h] as usize;
         s.accs[last_slot].add(p);
     }
     for &h in &s.used {
-        s.keys[h as usize] = EMPTY;
+        s.slots[h as usize] = VACANT;
     }
     s.used.clear();
     fits
