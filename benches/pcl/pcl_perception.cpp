@@ -64,10 +64,12 @@ int main(int argc, char** argv) {
     pcl::removeNaNFromPointCloud(*raw, *scan, keep);
     returns += scan->size();
 
+    // On the organised scan with its NaN beams, as the sensor gives it and as
+    // pylonloc's filter takes it (VoxelGrid skips non-finite points itself).
     auto t0 = Clock::now();
     Cloud::Ptr voxels(new Cloud);
     pcl::VoxelGrid<pcl::PointXYZ> vg;
-    vg.setInputCloud(scan);
+    vg.setInputCloud(raw);
     vg.setLeafSize(0.25f, 0.25f, 0.25f);
     vg.filter(*voxels);
     t["voxel"].push_back(ms_since(t0));
@@ -142,6 +144,10 @@ int main(int argc, char** argv) {
     Eigen::Matrix4f guess = Eigen::Matrix4f::Identity();
     guess(0, 3) = -c[0];
     guess(1, 3) = -c[1];
+    // The sensor's height above the tower base (the scenario's towers stand at z = 0),
+    // from the PCD VIEWPOINT, as pylonloc starts from the prior's height: without it
+    // the x/y/yaw estimator cannot find correspondences and stops at once.
+    guess(2, 3) = raw->sensor_origin_[2];
     t0 = Clock::now();
     pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> icp;
     icp.setTransformationEstimation(
