@@ -1,25 +1,57 @@
 """A flight controller as pymavlink (an independent MAVLink implementation) speaks it:
 streams GPS_RAW_INT (5 Hz), ATTITUDE and LOCAL_POSITION_NED (50 Hz) to pylonloc's fcu
-stage, with a garbage datagram and a CRC-corrupted message among them, and collects
-the ODOMETRY messages the stage sends back. Prints a JSON summary on stdout.
+stage, with garbage and a CRC-corrupted message among them, and collects the ODOMETRY
+messages the stage sends back. Prints a JSON summary on stdout.
 
-usage: fake_fcu.py STAGE_PORT SECONDS LAT LON ALT
+usage: fake_fcu.py STAGE_PORT SECONDS LAT LON ALT     (UDP datagrams to the stage)
+       fake_fcu.py pty SECONDS LAT LON ALT            (a serial line: a pseudo-terminal
+       whose device path is printed as the first line; streaming starts at a line on
+       stdin, once the stage has opened it)
 """
 import json
 import math
+import os
 import socket
 import sys
 import time
+import tty
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-port, seconds = int(sys.argv[1]), float(sys.argv[2])
+seconds = float(sys.argv[2])
 lat, lon, alt = (float(v) for v in sys.argv[3:6])
 
-sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-sock.bind(("127.0.0.1", 0))
-sock.setblocking(False)
-stage = ("127.0.0.1", port)
+if sys.argv[1] == "pty":
+    master, slave = os.openpty()
+    # Raw, as a serial line is: no echo, no line editing. The slave stays open here
+    # too, so nothing written before the stage opens it is lost.
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    print(os.ttyname(slave), flush=True)
+    sys.stdin.readline()
+
+    def transmit(data):
+        os.write(master, data)
+
+    def receive():
+        try:
+            return os.read(master, 65536)
+        except BlockingIOError:
+            return None
+else:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setblocking(False)
+    stage = ("127.0.0.1", int(sys.argv[1]))
+
+    def transmit(data):
+        sock.sendto(data, stage)
+
+    def receive():
+        try:
+            return sock.recvfrom(65536)[0]
+        except BlockingIOError:
+            return None
 
 
 class Out:
@@ -38,11 +70,14 @@ mav.robust_parsing = True
 def send(msg):
     out.buf = b""
     msg.pack(mav)
-    data = msg.get_msgbuf()
-    sock.sendto(bytes(data), stage)
+    transmit(bytes(msg.get_msgbuf()))
+    # As a flight controller does (pack alone leaves it): the stage counts gaps.
+    mav.seq = (mav.seq + 1) % 256
 
 
 received = []
+parser = mavlink2.MAVLink(None)
+parser.robust_parsing = True
 start = time.time()
 k = 0
 # North 20 m, east 10 m of the origin (1 deg latitude = 111,195 m on the sphere
@@ -59,19 +94,19 @@ while time.time() - start < seconds:
             t_ms * 1000, 3, int(gps_lat * 1e7), int(gps_lon * 1e7), int(alt * 1000),
             120, 180, 0, 0, 12, alt_ellipsoid=0, h_acc=1500, v_acc=2500))
     if k == 25:
-        sock.sendto(b"not mavlink at all", stage)
+        transmit(b"not mavlink at all")
         bad = bytearray(mav.attitude_encode(t_ms, 0, 0, 0, 0, 0, 0).pack(mav))
         bad[-1] ^= 0xFF  # CRC broken
-        sock.sendto(bytes(bad), stage)
+        transmit(bytes(bad))
+        mav.seq = (mav.seq + 1) % 256
     k += 1
     deadline = time.time() + 0.02
     while time.time() < deadline:
-        try:
-            data, _ = sock.recvfrom(65536)
-        except BlockingIOError:
+        data = receive()
+        if not data:
             time.sleep(0.001)
             continue
-        parser = mavlink2.MAVLink(None)
+        # One parser for the whole stream: a serial read may end inside a frame.
         for msg in parser.parse_buffer(data) or []:
             if msg.get_type() == "ODOMETRY":
                 w, x, y, z = msg.q

@@ -1,13 +1,17 @@
 //! The flight controller's MAVLink link over UDP (PX4, ArduPilot, or a MAVLink
-//! router): GPS_RAW_INT, ATTITUDE and LOCAL_POSITION_NED / ODOMETRY in, published as
-//! `gps` and `fcu` odometry in the local ENU frame; every fused estimate out as the
-//! flight controller's external-vision input. Sending never blocks: a full socket
-//! drops the estimate (counted).
+//! router) or a serial port: GPS_RAW_INT, ATTITUDE and LOCAL_POSITION_NED / ODOMETRY
+//! in, published as `gps` and `fcu` odometry in the local ENU frame; every fused
+//! estimate out as the flight controller's external-vision input. Sending never
+//! blocks: a full socket or serial buffer drops the estimate (counted).
 
-use std::net::{SocketAddr, UdpSocket};
-use std::os::fd::{AsRawFd, RawFd};
+mod link;
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::os::fd::RawFd;
 use std::process::ExitCode;
 
+use link::Link;
 use mavlink::{MavHeader, MavlinkVersion};
 use pylonloc_common::clock::realtime_ns;
 use pylonloc_common::fcu::{
@@ -33,6 +37,11 @@ struct Params {
     listen: String,
     /// Where estimates go; empty: back to whoever sent the last datagram.
     send_to: String,
+    /// A serial device (e.g. /dev/ttyACM0, /dev/ttyTHS1) instead of UDP; `listen`
+    /// and `send_to` are then unused.
+    serial: String,
+    /// Serial line rate (PX4's TELEM2 to a companion computer: 921600).
+    baud: u32,
     send: Send,
     system_id: u8,
     /// MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY.
@@ -47,6 +56,8 @@ impl Default for Params {
         Self {
             listen: "0.0.0.0:14540".into(),
             send_to: String::new(),
+            serial: String::new(),
+            baud: 921_600,
             send: Send::Odometry,
             system_id: 1,
             component_id: 197,
@@ -58,26 +69,36 @@ impl Default for Params {
 
 #[derive(Debug, Default)]
 struct Counts {
-    datagrams: u64,
-    /// Datagrams without one CRC-valid message of the dialect (garbage, CRC errors,
-    /// unknown message ids).
+    messages: u64,
+    /// UDP: datagrams without one CRC-valid message of the dialect; serial: bytes
+    /// outside valid frames (garbage, CRC errors, unknown message ids).
     undecodable: u64,
+    /// Frames missing from the senders' sequence numbers (CRC errors, bytes or
+    /// datagrams lost on the way).
+    lost: u64,
     sent: u64,
-    /// Estimates not sent: no peer yet, or the socket was full.
+    /// Estimates not sent: no peer yet, or the socket or serial buffer was full.
     not_sent: u64,
 }
 
 struct Fcu {
+    link: Link,
+    state: State,
+}
+
+/// Everything but the transport, so that a message read from the link can be
+/// published while the link is borrowed.
+struct State {
     params: Params,
-    socket: UdpSocket,
-    peer: Option<SocketAddr>,
-    link: FcuLink,
-    buf: Vec<u8>,
+    telemetry: FcuLink,
     out_buf: Vec<u8>,
     sequence: u8,
     seq: [u64; 2],
     counts: Counts,
     warned_undecodable: bool,
+    warned_lost: bool,
+    /// Last sequence number per sender (system, component).
+    last_sequence: HashMap<(u32, u8), u8>,
 }
 
 const GPS: usize = 0;
@@ -93,19 +114,22 @@ impl Stage for Fcu {
 
     fn new(params: Params) -> Result<Self, StageError> {
         let invalid = |key, reason: String| StageError::InvalidParam { key, reason };
-        let listen: SocketAddr = params
-            .listen
-            .parse()
-            .map_err(|e| invalid("listen", format!("`{}`: {e}", params.listen)))?;
-        let socket =
-            UdpSocket::bind(listen).map_err(|e| invalid("listen", format!("{listen}: {e}")))?;
-        socket.set_nonblocking(true)?;
-        let peer = match params.send_to.as_str() {
-            "" => None,
-            s => Some(
-                s.parse()
-                    .map_err(|e| invalid("send_to", format!("`{s}`: {e}")))?,
-            ),
+        let link = if params.serial.is_empty() {
+            let listen: SocketAddr = params
+                .listen
+                .parse()
+                .map_err(|e| invalid("listen", format!("`{}`: {e}", params.listen)))?;
+            let send_to = match params.send_to.as_str() {
+                "" => None,
+                s => Some(
+                    s.parse()
+                        .map_err(|e| invalid("send_to", format!("`{s}`: {e}")))?,
+                ),
+            };
+            Link::udp(listen, send_to).map_err(|e| invalid("listen", format!("{listen}: {e}")))?
+        } else {
+            Link::serial(&params.serial, params.baud)
+                .map_err(|e| invalid("serial", format!("{}: {e}", params.serial)))?
         };
         if let Some([lat, lon, _]) = params.link.origin {
             if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
@@ -116,25 +140,28 @@ impl Stage for Fcu {
             }
         }
         tracing::info!(
-            "fcu: MAVLink on udp {listen}, estimates as {:?}",
+            "fcu: MAVLink on {}, estimates as {:?}",
+            link.describe(),
             params.send
         );
         Ok(Self {
-            link: FcuLink::new(params.link),
-            params,
-            socket,
-            peer,
-            buf: vec![0; 65_536],
-            out_buf: Vec::with_capacity(512),
-            sequence: 0,
-            seq: [0; 2],
-            counts: Counts::default(),
-            warned_undecodable: false,
+            link,
+            state: State {
+                telemetry: FcuLink::new(params.link),
+                params,
+                out_buf: Vec::with_capacity(512),
+                sequence: 0,
+                seq: [0; 2],
+                counts: Counts::default(),
+                warned_undecodable: false,
+                warned_lost: false,
+                last_sequence: HashMap::new(),
+            },
         })
     }
 
     fn device(&self) -> Option<RawFd> {
-        Some(self.socket.as_raw_fd())
+        Some(self.link.fd())
     }
 
     fn warn_when_silent(&self, _port: usize) -> bool {
@@ -143,32 +170,25 @@ impl Stage for Fcu {
     }
 
     fn on_readable(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        for _ in 0..256 {
-            let (len, from) = match self.socket.recv_from(&mut self.buf) {
-                Ok(r) => r,
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(()),
-                Err(e) => return Err(e.into()),
-            };
-            self.counts.datagrams += 1;
-            if self.params.send_to.is_empty() {
-                self.peer = Some(from);
-            }
-            // Taken out for the loop, so publishing may borrow the stage.
-            let buf = std::mem::take(&mut self.buf);
-            let mut reader = mavlink::MavlinkReader::new(&buf[..len]);
-            let (mut decoded, mut result) = (0, Ok(()));
-            while let Ok((_, msg)) = reader.read_any_message::<MavMessage>() {
-                decoded += 1;
-                result = result.and(self.publish(&msg, out));
-            }
-            self.buf = buf;
-            result?;
-            if decoded == 0 {
-                self.counts.undecodable += 1;
-                if !std::mem::replace(&mut self.warned_undecodable, true) {
-                    tracing::warn!("fcu: a datagram of {len} bytes from {from} holds no valid MAVLink message (CRC error, unknown id or not MAVLink); counted from now on");
-                }
-            }
+        let state = &mut self.state;
+        let lost_before = state.counts.lost;
+        let got = self.link.receive(256, |header, msg| {
+            state.count_sequence(header);
+            state.publish(msg, out)
+        })?;
+        state.counts.messages += got.messages as u64;
+        state.counts.undecodable += got.undecodable;
+        if got.undecodable > 0 && !std::mem::replace(&mut state.warned_undecodable, true) {
+            tracing::warn!(
+                "fcu: input on {} holds no valid MAVLink message (CRC error, unknown id or not MAVLink); counted from now on",
+                self.link.describe()
+            );
+        }
+        if state.counts.lost > lost_before && !std::mem::replace(&mut state.warned_lost, true) {
+            tracing::warn!(
+                "fcu: MAVLink frames lost on {} (gaps in the sender's sequence numbers: CRC errors, bytes or datagrams lost); counted from now on",
+                self.link.describe()
+            );
         }
         Ok(())
     }
@@ -177,46 +197,57 @@ impl Stage for Fcu {
         let Payload::Estimate(est) = input.payload else {
             return Err(StageError::BadInput("expected an estimate".into()));
         };
-        let kind = match self.params.send {
+        let state = &mut self.state;
+        let kind = match state.params.send {
             Send::None => return Ok(()),
             Send::Odometry => VisionMessage::Odometry,
             Send::VisionPositionEstimate => VisionMessage::VisionPositionEstimate,
         };
-        let Some(peer) = self.peer else {
-            self.counts.not_sent += 1;
-            return Ok(());
-        };
         let msg = vision_message(est, input.header.stamp_ns / 1000, kind);
         let header = MavHeader {
-            system_id: self.params.system_id.into(),
-            component_id: self.params.component_id,
-            sequence: self.sequence,
+            system_id: state.params.system_id.into(),
+            component_id: state.params.component_id,
+            sequence: state.sequence,
         };
-        self.sequence = self.sequence.wrapping_add(1);
-        self.out_buf.clear();
-        mavlink::write_versioned_msg(&mut self.out_buf, MavlinkVersion::V2, header, &msg)
+        state.sequence = state.sequence.wrapping_add(1);
+        state.out_buf.clear();
+        mavlink::write_versioned_msg(&mut state.out_buf, MavlinkVersion::V2, header, &msg)
             .map_err(|e| StageError::BadInput(format!("encoding {kind:?}: {e}")))?;
-        match self.socket.send_to(&self.out_buf, peer) {
-            Ok(_) => self.counts.sent += 1,
-            // A slow or gone link must not hold the pipeline: drop and count.
-            Err(_) => self.counts.not_sent += 1,
+        // A slow or gone link must not hold the pipeline: drop and count.
+        if self.link.send(&state.out_buf) {
+            state.counts.sent += 1;
+        } else {
+            state.counts.not_sent += 1;
         }
         Ok(())
     }
 
     fn stop(&mut self) {
+        let state = &self.state;
         tracing::info!(
             "fcu: {:?}, {:?}, origin {:?}",
-            self.counts,
-            self.link.counts,
-            self.link.origin()
+            state.counts,
+            state.telemetry.counts,
+            state.telemetry.origin()
         );
     }
 }
 
-impl Fcu {
+impl State {
+    /// Counts the frames missing between this one and the sender's previous one; a
+    /// jump backwards (a restarted sender, reordering) counts nothing.
+    fn count_sequence(&mut self, header: &MavHeader) {
+        let key = (header.system_id, header.component_id);
+        if let Some(last) = self.last_sequence.insert(key, header.sequence) {
+            let gap = header.sequence.wrapping_sub(last).wrapping_sub(1);
+            if gap < 128 {
+                self.counts.lost += u64::from(gap);
+            }
+        }
+    }
+
     fn publish(&mut self, msg: &MavMessage, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let (port, odometry, period_ns) = match self.link.ingest(msg) {
+        let (port, odometry, period_ns) = match self.telemetry.ingest(msg) {
             Some(Telemetry::Gps(o)) => (GPS, o, 100_000_000),
             Some(Telemetry::FlightController(o)) => (FCU, o, 10_000_000),
             None => return Ok(()),
