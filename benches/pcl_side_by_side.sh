@@ -5,6 +5,9 @@
 #
 #   bash benches/pcl_side_by_side.sh [SCANS]     # default 20 scans of the emi flight
 #
+# Both sides run pinned to core 0, in alternating rounds (PCL_SIDE_BY_SIDE_ROUNDS,
+# default 3); the table gives the median over the rounds and each round's ratio.
+#
 # With PCL_SIDE_BY_SIDE_JSON=FILE it also writes the table as JSON (`pylonloc bench`
 # adds it to its report when PCL is installed).
 set -euo pipefail
@@ -33,24 +36,44 @@ for i in $(seq 0 $((n - 1))); do
   [ -f "$f" ] || ./target/release/pylonloc scan --at "$at" --out "$f" >/dev/null
 done
 model="$PYLONLOC_DATA/ctu_aerialcore/models/three_power_towers/pcd/three_power_towers_wo_sidewires.pcd"
-pcl_json=$(taskset -c 0 "$out/pcl_perception" "$model" "$out"/scans/*.pcd)
-ours_json=$(PYLONLOC_SCANS="$out/scans" taskset -c 0 cargo bench -q --bench perception 2>/dev/null | tail -1)
-echo "PCL:      $pcl_json"
-echo "pylonloc: $ours_json"
-python3 - "$pcl_json" "$ours_json" <<'PY'
-import json, sys
-pcl, ours = json.loads(sys.argv[1]), json.loads(sys.argv[2])
-pf = pcl["voxel_p50_ms"] + pcl["crop_p50_ms"] + pcl["ground_p50_ms"]
-ps = pcl["cluster_p50_ms"] + pcl["pca_p50_ms"]
-rows = [("filter (voxel, crop, ground)", pf, ours["filter_p50_ms"]),
-        ("segment (clusters, PCA)", ps, ours["segment_p50_ms"]),
-        ("icp", pcl["icp_p50_ms"], ours["icp_p50_ms"])]
-print("\n| step | PCL p50 ms | pylonloc p50 ms | PCL / pylonloc |\n|---|---|---|---|")
-for name, a, b in rows:
-    print(f"| {name} | {a:.2f} | {b:.2f} | {a / b:.1f}x |")
-import os
+# Built before anything is timed; then the two sides take turns, round after round,
+# so that a slow minute of this shared machine falls on both and not on one.
+bench=$(cargo bench -q --bench perception --no-run --message-format=json 2>/dev/null |
+  python3 -c 'import json,sys
+for l in sys.stdin:
+    m = json.loads(l)
+    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "perception" and m.get("executable"):
+        print(m["executable"])')
+rounds="${PCL_SIDE_BY_SIDE_ROUNDS:-3}"
+pcl_runs=()
+ours_runs=()
+for r in $(seq 1 "$rounds"); do
+  pcl_runs+=("$(taskset -c 0 "$out/pcl_perception" "$model" "$out"/scans/*.pcd 2>/dev/null)")
+  ours_runs+=("$(PYLONLOC_SCANS="$out/scans" taskset -c 0 "$bench" --bench 2>/dev/null | tail -1)")
+  echo "round $r: PCL ${pcl_runs[-1]}"
+  echo "round $r: pylonloc ${ours_runs[-1]}"
+done
+python3 - "$rounds" "${pcl_runs[@]}" "${ours_runs[@]}" <<'PY'
+import json, os, statistics, sys
+k = int(sys.argv[1])
+pcl = [json.loads(a) for a in sys.argv[2:2 + k]]
+ours = [json.loads(a) for a in sys.argv[2 + k:2 + 2 * k]]
+steps = [("filter (voxel, crop, ground)", lambda p: p["voxel_p50_ms"] + p["crop_p50_ms"] + p["ground_p50_ms"], "filter_p50_ms"),
+         ("segment (clusters, PCA)", lambda p: p["cluster_p50_ms"] + p["pca_p50_ms"], "segment_p50_ms"),
+         ("icp", lambda p: p["icp_p50_ms"], "icp_p50_ms")]
+print(f"\n{k} rounds, each side per round: the median over the scans; below, the median over the rounds")
+print("\n| step | PCL p50 ms | pylonloc p50 ms | PCL / pylonloc | per round |\n|---|---|---|---|---|")
+rows = []
+for name, of_pcl, key in steps:
+    a = statistics.median(of_pcl(p) for p in pcl)
+    b = statistics.median(o[key] for o in ours)
+    per = [of_pcl(p) / o[key] for p, o in zip(pcl, ours)]
+    rows.append((name, a, b, per))
+    print(f"| {name} | {a:.2f} | {b:.2f} | {a / b:.1f}x | {', '.join(f'{x:.2f}x' for x in per)} |")
 if os.environ.get("PCL_SIDE_BY_SIDE_JSON"):
     with open(os.environ["PCL_SIDE_BY_SIDE_JSON"], "w") as f:
-        json.dump({"steps": [{"step": n, "pcl_p50_ms": a, "pylonloc_p50_ms": b, "pcl_over_pylonloc": a / b}
-                             for n, a, b in rows], "pcl": pcl, "pylonloc": ours}, f, indent=1)
+        json.dump({"rounds": k,
+                   "steps": [{"step": n, "pcl_p50_ms": a, "pylonloc_p50_ms": b, "pcl_over_pylonloc": a / b,
+                              "per_round": per} for n, a, b, per in rows],
+                   "pcl": pcl, "pylonloc": ours}, f, indent=1)
 PY

@@ -289,7 +289,7 @@ pub fn markdown(b: &Bench) -> String {
     if let Some(pcl) = &b.pcl {
         let _ = writeln!(
             md,
-            "\n## PCL side by side\n\n`benches/pcl_side_by_side.sh`: PCL 1.13 and pylonloc on the same simulated scans, one core each.\n\n| step | PCL p50 ms | pylonloc p50 ms | PCL / pylonloc |\n|---|---|---|---|"
+            "\n## PCL side by side\n\n`benches/pcl_side_by_side.sh`: PCL 1.13 and pylonloc on the same simulated scans, one core each, in alternating rounds (medians over the rounds).\n\n| step | PCL p50 ms | pylonloc p50 ms | PCL / pylonloc |\n|---|---|---|---|"
         );
         for step in pcl["steps"].as_array().into_iter().flatten() {
             let f = |key: &str| step[key].as_f64().unwrap_or(f64::NAN);
