@@ -42,6 +42,15 @@ pub struct Recorded {
     pub header: Header,
 }
 
+impl Recorded {
+    fn of(r: &NativeRecord) -> Box<Self> {
+        Box::new(Self {
+            epoch_ns: r.epoch_ns,
+            header: r.header,
+        })
+    }
+}
+
 #[derive(Debug)]
 pub enum Replayed {
     Scan {
@@ -230,12 +239,7 @@ impl Decoder {
                             points: points.len() as u32,
                         }
                 })
-                .map(|r| {
-                    Box::new(Recorded {
-                        epoch_ns: r.epoch_ns,
-                        header: r.header,
-                    })
-                });
+                .map(|r| Recorded::of(&r));
             Replayed::Scan {
                 stamp_ns: cloud.header.stamp_ns,
                 frame_id: cloud.header.frame_id,
@@ -254,11 +258,12 @@ impl Decoder {
             };
             let stamp_ns = ros.header.stamp_ns;
             let (odometry, native) = match self.take_native(topic, stamp_ns) {
-                Some(NativeRecord {
-                    epoch_ns,
-                    header,
-                    payload: NativePayload::Odometry(o),
-                }) => (o, Some(Box::new(Recorded { epoch_ns, header }))),
+                Some(
+                    r @ NativeRecord {
+                        payload: NativePayload::Odometry(o),
+                        ..
+                    },
+                ) => (o, Some(Recorded::of(&r))),
                 _ => (
                     convert::odometry(&ros, source)
                         .ok_or("a non-finite position or an orientation that is no rotation")?,

@@ -8,7 +8,7 @@
 //!   points of one cell are within r of each other and form one node; a union-find
 //!   then joins neighbouring cells that have a pair of points within r, and skips
 //!   the pair test once two cells are already joined. On voxel-filtered scans this
-//!   is about 4x faster than the per-point queries, which are the step's whole cost.
+//!   is about 3x faster than the per-point queries, which are the step's whole cost.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
@@ -50,12 +50,12 @@ pub fn euclidean_clusters(points: &[PointXYZI], params: &ClusterParams) -> Vec<V
     if points.is_empty() || params.tolerance_m.is_nan() || params.tolerance_m <= 0.0 {
         return Vec::new();
     }
+    let (r, sizes) = (params.tolerance_m, params.min_points..=params.max_points);
     let mut clusters = match params.method {
-        ClusterMethod::Grid => grid_components(points, params.tolerance_m)
-            .unwrap_or_else(|| kd_tree_components(points, params.tolerance_m)),
-        ClusterMethod::KdTree => kd_tree_components(points, params.tolerance_m),
+        ClusterMethod::Grid => grid_components(points, r, &sizes)
+            .unwrap_or_else(|| kd_tree_components(points, r, &sizes)),
+        ClusterMethod::KdTree => kd_tree_components(points, r, &sizes),
     };
-    clusters.retain(|c| (params.min_points..=params.max_points).contains(&c.len()));
     for c in &mut clusters {
         c.sort_unstable();
     }
@@ -63,8 +63,9 @@ pub fn euclidean_clusters(points: &[PointXYZI], params: &ClusterParams) -> Vec<V
     clusters
 }
 
-/// Every connected component, by breadth-first growth over k-d tree radius queries.
-fn kd_tree_components(points: &[PointXYZI], r: f32) -> Vec<Vec<u32>> {
+/// Every connected component with a number of points in `sizes`, by breadth-first
+/// growth over k-d tree radius queries.
+fn kd_tree_components(points: &[PointXYZI], r: f32, sizes: &Sizes) -> Vec<Vec<u32>> {
     let finite: Vec<u32> = (0..points.len() as u32)
         .filter(|&i| points[i as usize].is_finite())
         .collect();
@@ -105,17 +106,22 @@ fn kd_tree_components(points: &[PointXYZI], r: f32) -> Vec<Vec<u32>> {
                     }
                 });
         }
-        components.push(queue.iter().map(|&k| finite[k as usize]).collect());
+        if sizes.contains(&queue.len()) {
+            components.push(queue.iter().map(|&k| finite[k as usize]).collect());
+        }
     }
     components
 }
 
+type Sizes = std::ops::RangeInclusive<usize>;
+
 /// Bits per axis of a packed cell key.
 const AXIS_BITS: u32 = 21;
 
-/// Every connected component, by union-find over cells of side r/sqrt(3); `None`
-/// when the cloud spans more cells than a key packs (then the k-d tree serves).
-fn grid_components(points: &[PointXYZI], r: f32) -> Option<Vec<Vec<u32>>> {
+/// Every connected component with a number of points in `sizes`, by union-find
+/// over cells of side r/sqrt(3); `None` when the cloud spans more cells than a key
+/// packs (then the k-d tree serves).
+fn grid_components(points: &[PointXYZI], r: f32, sizes: &Sizes) -> Option<Vec<Vec<u32>>> {
     // A hair under r/sqrt(3): two points of one cell are always within r.
     let side = r / 3f32.sqrt() * (1.0 - 1e-6);
     let finite = || points.iter().enumerate().filter(|(_, p)| p.is_finite());
@@ -169,8 +175,9 @@ fn grid_components(points: &[PointXYZI], r: f32) -> Option<Vec<Vec<u32>>> {
         })
     };
     let join = |sets: &mut UnionFind, a: usize, b: usize| {
-        if sets.find(a) != sets.find(b) && near(run(a), run(b)) {
-            sets.union(a, b);
+        let (ra, rb) = (sets.find(a), sets.find(b));
+        if ra != rb && near(run(a), run(b)) {
+            sets.union_roots(ra, rb);
         }
     };
     // Half of the 5x5x5 block of cells around each cell (a cell two away on every
@@ -205,10 +212,19 @@ fn grid_components(points: &[PointXYZI], r: f32) -> Option<Vec<Vec<u32>>> {
             }
         }
     }
+    // Points per component first: only components of a wanted size are gathered
+    // (most of a scan's components are specks).
+    let mut points_in = vec![0usize; cells.len()];
+    for c in 0..cells.len() {
+        points_in[sets.find(c)] += run(c).len();
+    }
     let mut component_of = vec![u32::MAX; cells.len()];
     let mut components: Vec<Vec<u32>> = Vec::new();
     for c in 0..cells.len() {
         let root = sets.find(c);
+        if !sizes.contains(&points_in[root]) {
+            continue;
+        }
         if component_of[root] == u32::MAX {
             component_of[root] = components.len() as u32;
             components.push(Vec::new());
@@ -241,11 +257,8 @@ impl UnionFind {
         x
     }
 
-    fn union(&mut self, a: usize, b: usize) {
-        let (mut a, mut b) = (self.find(a), self.find(b));
-        if a == b {
-            return;
-        }
+    /// Joins the sets of two different roots.
+    fn union_roots(&mut self, mut a: usize, mut b: usize) {
         if self.size[a] < self.size[b] {
             std::mem::swap(&mut a, &mut b);
         }

@@ -101,7 +101,6 @@ fn slots_for(points: usize) -> usize {
     (points + 1).next_power_of_two().max(16)
 }
 
-const EMPTY: u64 = u64::MAX;
 const VACANT: u32 = u32::MAX;
 /// Voxel indices within +-2^20 of the origin pack into 21 bits per axis (at a
 /// 0.25 m leaf, 262 km around the sensor); anything farther takes the exact path.
@@ -171,7 +170,7 @@ fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch
     let mask = slots - 1;
     let mut fits = true;
     // Consecutive returns of a scan line often share a voxel: try the last one first.
-    let (mut last_key, mut last_slot) = (EMPTY, 0usize);
+    let mut last = 0usize;
     for p in points.iter().filter(|p| p.is_finite()) {
         let (ix, iy, iz) = (index(p.x) + BIAS, index(p.y) + BIAS, index(p.z) + BIAS);
         if (ix | iy | iz) as u64 >= 1 << 21 {
@@ -179,8 +178,8 @@ fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch
             break;
         }
         let k = ix as u64 | (iy as u64) << 21 | (iz as u64) << 42;
-        if k == last_key {
-            s.accs[last_slot].add(p);
+        if let Some(acc) = s.accs.get_mut(last).filter(|a| a.key == k) {
+            acc.add(p);
             continue;
         }
         let mut h = (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
@@ -200,9 +199,8 @@ fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch
             }
             h = (h + 1) & mask;
         }
-        last_key = k;
-        last_slot = s.slots[h] as usize;
-        s.accs[last_slot].add(p);
+        last = s.slots[h] as usize;
+        s.accs[last].add(p);
     }
     for &h in &s.used {
         s.slots[h as usize] = VACANT;

@@ -87,8 +87,6 @@ pub fn estimate(est: &Estimate, header: Header) -> RosOdometry {
     }
 }
 
-/// Pipeline odometry as `nav_msgs/Odometry`: what is not known (NaN angles of a GPS
-/// fix, NaN accuracies) gets a variance of -1, ROS's mark for "not measured".
 /// A valid tower fix as a pose: x, y, z and yaw with their covariance (x/y/yaw block),
 /// -1 on the diagonal of what the fit does not estimate (z, roll, pitch). A fix that
 /// is no fix (no tower, rejected) has no pose.
@@ -116,6 +114,8 @@ pub fn tower_fix(fix: &TowerFix, header: Header) -> Option<PoseWithCovarianceSta
     })
 }
 
+/// Pipeline odometry as `nav_msgs/Odometry`: what is not known (NaN angles of a GPS
+/// fix, NaN accuracies) gets a variance of -1, ROS's mark for "not measured".
 pub fn to_ros_odometry(o: &Odometry, header: Header, child_frame_id: &str) -> RosOdometry {
     let known = |v: f64| if v.is_finite() { v } else { 0.0 };
     let (orientation, linear) = orientation_and_body_velocity(

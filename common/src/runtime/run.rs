@@ -407,7 +407,6 @@ impl LoopState<'_> {
         }
     }
 
-    /// Handles every message waiting on `port`; returns how many there were.
     /// Handles up to `max` messages waiting on `port`; returns how many there were.
     fn drain<S: Stage>(&mut self, stage: &mut S, port: usize, input: &InPort, max: usize) -> u64 {
         let before = self.stats.received;

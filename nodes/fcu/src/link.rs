@@ -180,23 +180,17 @@ fn pump(
     let mut port = Some(first);
     let mut warned_open = false;
     loop {
-        let Some(p) = port
-            .take()
-            .map_or_else(|| open(path, baud), Ok)
-            .map_or_else(
-                |e| {
-                    if !std::mem::replace(&mut warned_open, true) {
-                        tracing::warn!(
-                            "fcu: cannot reopen serial {path}: {e}; trying every {REOPEN:?}"
-                        );
-                    }
-                    None
-                },
-                Some,
-            )
-        else {
-            std::thread::sleep(REOPEN);
-            continue;
+        let p = match port.take().map_or_else(|| open(path, baud), Ok) {
+            Ok(p) => p,
+            Err(e) => {
+                if !std::mem::replace(&mut warned_open, true) {
+                    tracing::warn!(
+                        "fcu: cannot reopen serial {path}: {e}; trying every {REOPEN:?}"
+                    );
+                }
+                std::thread::sleep(REOPEN);
+                continue;
+            }
         };
         if warned_open {
             tracing::info!("fcu: serial {path} open again");

@@ -115,44 +115,11 @@ impl Stage for Record {
         let queue = self.queue.as_mut().expect("until stop");
         let dropped =
             |e: pylonloc_common::io::record_queue::Dropped| StageError::BadInput(e.to_string());
-        if self.native {
-            // First, so that a replay has it when the ROS form arrives.
-            let payload = match input.payload {
-                Payload::Cloud(points) => NativePayload::Cloud {
-                    points: points.len() as u32,
-                },
-                Payload::Odometry(o) => NativePayload::Odometry(*o),
-                Payload::Estimate(e) => NativePayload::Estimate(Box::new(*e)),
-                Payload::TowerFix(f) => NativePayload::TowerFix(*f),
-                other => {
-                    return Err(StageError::BadInput(format!(
-                        "{} cannot be recorded",
-                        other.kind()
-                    )))
-                }
-            };
-            let record = NativeRecord {
-                epoch_ns: out.epoch_ns(),
-                header: *h,
-                payload,
-            };
-            let cdr = record
-                .to_cdr()
-                .map_err(|e| StageError::BadInput(e.to_string()))?;
-            queue
-                .push(
-                    native_topic(input.port),
-                    RosType::UInt8MultiArray,
-                    h.stamp_ns,
-                    cdr,
-                )
-                .map_err(dropped)?;
-        }
         let header = |frame: &str| Header {
             stamp_ns: h.stamp_ns,
             frame_id: frame.to_owned(),
         };
-        let (ty, cdr) = match input.payload {
+        let (payload, ros) = match input.payload {
             Payload::Cloud(points) => {
                 xyzi_bytes(points, &mut self.bytes);
                 // Organised as the header says, else one row.
@@ -173,22 +140,33 @@ impl Stage for Record {
                     data: &self.bytes,
                     is_dense: points.iter().all(|p| p.is_finite()),
                 };
-                (RosType::PointCloud2, cloud.encode())
+                let points = points.len() as u32;
+                (
+                    NativePayload::Cloud { points },
+                    Some((RosType::PointCloud2, cloud.encode())),
+                )
             }
             Payload::Odometry(o) => (
-                RosType::Odometry,
-                convert::to_ros_odometry(o, header(&self.world_frame), h.frame_id.as_str())
-                    .encode(),
+                NativePayload::Odometry(*o),
+                Some((
+                    RosType::Odometry,
+                    convert::to_ros_odometry(o, header(&self.world_frame), h.frame_id.as_str())
+                        .encode(),
+                )),
             ),
             Payload::Estimate(e) => (
-                RosType::Odometry,
-                convert::estimate(e, header(&self.world_frame)).encode(),
+                NativePayload::Estimate(Box::new(*e)),
+                Some((
+                    RosType::Odometry,
+                    convert::estimate(e, header(&self.world_frame)).encode(),
+                )),
             ),
-            Payload::TowerFix(f) => match convert::tower_fix(f, header(&self.world_frame)) {
-                Some(pose) => (RosType::PoseWithCovarianceStamped, pose.encode()),
-                // No tower, or rejected: only the native form says so.
-                None => return Ok(()),
-            },
+            // No tower, or rejected: only the native form says so.
+            Payload::TowerFix(f) => (
+                NativePayload::TowerFix(*f),
+                convert::tower_fix(f, header(&self.world_frame))
+                    .map(|pose| (RosType::PoseWithCovarianceStamped, pose.encode())),
+            ),
             other => {
                 return Err(StageError::BadInput(format!(
                     "{} cannot be recorded",
@@ -196,7 +174,28 @@ impl Stage for Record {
                 )))
             }
         };
-        queue.push(input.port, ty, h.stamp_ns, cdr).map_err(dropped)
+        if self.native {
+            // First, so that a replay has it when the ROS form arrives.
+            let cdr = NativeRecord {
+                epoch_ns: out.epoch_ns(),
+                header: *h,
+                payload,
+            }
+            .to_cdr()
+            .map_err(|e| StageError::BadInput(e.to_string()))?;
+            queue
+                .push(
+                    native_topic(input.port),
+                    RosType::UInt8MultiArray,
+                    h.stamp_ns,
+                    cdr,
+                )
+                .map_err(dropped)?;
+        }
+        match ros {
+            Some((ty, cdr)) => queue.push(input.port, ty, h.stamp_ns, cdr).map_err(dropped),
+            None => Ok(()),
+        }
     }
 
     fn stop(&mut self) {

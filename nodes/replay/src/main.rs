@@ -101,8 +101,18 @@ struct Replay {
 /// A message read from the log, with its stamp on the pipeline clock.
 struct Pending {
     stamp_ns: u64,
-    port: usize,
     item: ReplayItem,
+}
+
+impl Pending {
+    /// The output it goes to.
+    fn port(&self) -> usize {
+        match self.item.message {
+            Replayed::Scan { .. } => SCAN,
+            Replayed::Gps { .. } => GPS,
+            Replayed::Fcu { .. } => FCU,
+        }
+    }
 }
 
 impl Stage for Replay {
@@ -245,7 +255,7 @@ impl Replay {
         // next scan, never after the one after it.
         while self.scans.len() < 3 && !self.source_ended {
             if let Some(p) = self.read(out) {
-                if p.port == SCAN {
+                if p.port() == SCAN {
                     self.scans.push_back(p);
                 } else {
                     self.samples.push(p);
@@ -269,7 +279,7 @@ impl Replay {
 
     /// Samples in stamp order, GPS before FCU at the same stamp.
     fn release(&mut self, out: &mut Outputs<'_>, mut due: Vec<Pending>) -> Result<(), StageError> {
-        due.sort_by_key(|p| (p.stamp_ns, p.port));
+        due.sort_by_key(|p| (p.stamp_ns, p.port()));
         due.into_iter().try_for_each(|p| self.publish(out, p))
     }
 
@@ -302,16 +312,16 @@ impl Replay {
             }
         };
         let (t0, _) = *self.start.get_or_insert((item.log_time_ns, Instant::now()));
-        let (port, recorded, native) = match &item.message {
+        let (recorded, native) = match &item.message {
             Replayed::Scan {
                 stamp_ns, native, ..
-            } => (SCAN, *stamp_ns, native),
-            Replayed::Gps {
+            }
+            | Replayed::Gps {
                 stamp_ns, native, ..
-            } => (GPS, *stamp_ns, native),
-            Replayed::Fcu {
+            }
+            | Replayed::Fcu {
                 stamp_ns, native, ..
-            } => (FCU, *stamp_ns, native),
+            } => (*stamp_ns, native),
         };
         // Relative to the recording's epoch when it is known, else to the log's
         // first message; in integers, so that at rate 1 the shift is exact.
@@ -324,7 +334,6 @@ impl Replay {
         };
         Some(Pending {
             stamp_ns: out.epoch_ns().saturating_add_signed(scaled),
-            port,
             item,
         })
     }
