@@ -70,6 +70,29 @@ fn a_stopped_stage_is_noticed_by_its_silence_killed_and_restarted() {
 }
 
 #[test]
+fn a_stage_stopped_and_continued_within_its_liveness_goes_on_as_the_same_process() {
+    // SIGCONT interrupts the stage's wait (EINTR); that is no reason to stop.
+    let mut p = Pipeline::start("stop-cont", &chain(20.0, ""), &[]);
+    let before = p.wait_for("scans flowing", Duration::from_secs(20), |s| {
+        received(s, "sink") >= 10
+    });
+    let relay = pid(&before, "relay").unwrap();
+    signal(relay as u32, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(500));
+    signal(relay as u32, libc::SIGCONT);
+    let flowing = received(&before, "sink");
+    let after = p.wait_for("scans after the pause", Duration::from_secs(10), |s| {
+        received(s, "sink") >= flowing + 40
+    });
+    let relay_status = Pipeline::stage(&after, "relay");
+    assert_eq!(pid(&after, "relay"), Some(relay), "{relay_status}");
+    assert_eq!(relay_status["state"], "running", "{relay_status}");
+    assert_eq!(relay_status["restarts"].as_u64(), Some(0), "{relay_status}");
+    let out = p.stop();
+    assert!(out.status.success(), "{}", out.stderr);
+}
+
+#[test]
 fn a_killed_launcher_takes_its_stages_along_and_a_new_launch_starts_cleanly() {
     let p = Pipeline::start("orphans", &chain(20.0, ""), &[]);
     let status = p.wait_for("scans flowing", Duration::from_secs(20), |s| {

@@ -231,7 +231,12 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
             }
         }
         match result {
-            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => break,
+            Ok(WaitSetRunResult::TerminationRequest) => break,
+            // Any signal that interrupts the wait, SIGCONT after a SIGSTOP among
+            // them (a debugger, Ctrl-Z and `fg`, a stalled link in a test). A real
+            // SIGINT or SIGTERM is reported by the next wait as a termination
+            // request, before it sleeps.
+            Ok(WaitSetRunResult::Interrupt) => {}
             Ok(_) => {}
             Err(e) => {
                 tracing::error!("waitset: {e:?}");
