@@ -22,7 +22,7 @@ while [ $# -gt 0 ]; do
 done
 data="${PYLONLOC_DATA:-../shared/data}"
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(pcd ply las xyz_text scenario launch_file ouster_packets ouster_metadata pcap mavlink ros_log pointcloud2)
+    targets=(pcd ply las xyz_text scenario launch_file ouster_packets ouster_metadata pcap mavlink ros_log pointcloud2 remote_wire)
 fi
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 cargo +nightly fuzz build -O

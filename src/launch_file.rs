@@ -164,6 +164,16 @@ pub struct Topic {
     pub capacity: usize,
 }
 
+impl From<&Topic> for pylonloc_common::control::TopicInfo {
+    fn from(t: &Topic) -> Self {
+        Self {
+            name: t.name.clone(),
+            service: t.service.clone(),
+            kind: t.kind.name().to_owned(),
+        }
+    }
+}
+
 /// One stage, validated and resolved.
 #[derive(Debug, Clone)]
 pub struct StageSpec {

@@ -2,7 +2,6 @@
 
 mod alloc_count;
 mod bench;
-mod control;
 mod eval_cmd;
 mod gen_tower_cmd;
 mod launch_file;
@@ -10,6 +9,7 @@ mod model_cmd;
 mod pcap_replay;
 mod perceive_cmd;
 mod preflight;
+mod remote_cmd;
 mod report;
 mod scan_cmd;
 mod scan_view;
@@ -24,8 +24,8 @@ use clap::{Parser, Subcommand};
 use pylonloc_common::domain::{Domain, DEFAULT_DOMAIN};
 use pylonloc_common::runtime::{stats_topic_name, tool_node, Payload, TopicReader};
 
-use control::{Request, Response};
 use launch_file::LaunchFile;
+use pylonloc_common::control::{self, Request, Response};
 use supervisor::{log, Supervisor};
 
 #[derive(Parser)]
@@ -108,6 +108,8 @@ enum Cmd {
         json: bool,
         #[command(flatten)]
         domain: DomainArg,
+        #[command(flatten)]
+        remote: remote_cmd::RemoteArg,
     },
     /// Write the simulated scan at one moment of a flight as a PCD file or a PNG picture.
     Scan {
@@ -227,6 +229,8 @@ enum Cmd {
         json: bool,
         #[command(flatten)]
         domain: DomainArg,
+        #[command(flatten)]
+        remote: remote_cmd::RemoteArg,
     },
 }
 
@@ -358,14 +362,23 @@ fn main() -> ExitCode {
             set,
             domain,
         } => swap(&domain, stage, exec, set),
-        Cmd::Status { json, domain } => status(&domain, json),
+        Cmd::Status {
+            json,
+            domain,
+            remote,
+        } => status(&domain, &remote, json),
         Cmd::Echo {
             topic,
             count,
             timeout,
             json,
             domain,
-        } => echo(&domain, &topic, count, timeout, json),
+            remote,
+        } => match &remote.remote {
+            Some(endpoint) => remote_cmd::echo(&remote, endpoint, &topic, count, timeout, json)
+                .map(|()| ExitCode::SUCCESS),
+            None => echo(&domain, &topic, count, timeout, json),
+        },
     };
     match result {
         Ok(code) => code,
@@ -487,53 +500,58 @@ fn swap(
     }
 }
 
-fn status(domain: &DomainArg, json: bool) -> Result<ExitCode, String> {
-    let domain = domain.resolve()?;
-    match control::request(domain.name(), &Request::Status)? {
-        Response::Status(report) if json => {
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
-            );
-            Ok(ExitCode::SUCCESS)
-        }
-        Response::Status(report) => {
-            println!(
-                "{:<14} {:>8} {:<10} {:>8} {:>8} {:>8} {:>10} {:>8} {:>8} {:>12} {:>12}",
-                "stage",
-                "pid",
-                "state",
-                "restarts",
-                "in Hz",
-                "out Hz",
-                "received",
-                "gaps",
-                "dups",
-                "lat p50 ms",
-                "lat p99 ms"
-            );
-            for s in &report.stages {
-                let st = s.stats.unwrap_or_default();
-                println!(
-                    "{:<14} {:>8} {:<10} {:>8} {:>8.1} {:>8.1} {:>10} {:>8} {:>8} {:>12.3} {:>12.3}",
-                    s.name,
-                    s.pid.map_or("-".into(), |p| p.to_string()),
-                    s.state,
-                    s.restarts,
-                    st.input_hz,
-                    st.output_hz,
-                    s.totals.received,
-                    s.totals.gaps,
-                    s.totals.duplicates,
-                    st.latency_p50_us / 1e3,
-                    st.latency_p99_us / 1e3
-                );
-            }
-            Ok(ExitCode::SUCCESS)
-        }
-        Response::Error(e) => Err(e),
-        Response::Swapped(_) => Err("unexpected reply".into()),
+fn status(
+    domain: &DomainArg,
+    remote: &remote_cmd::RemoteArg,
+    json: bool,
+) -> Result<ExitCode, String> {
+    let report = match &remote.remote {
+        Some(endpoint) => remote_cmd::status(remote, endpoint)?,
+        None => match control::request(domain.resolve()?.name(), &Request::Status)? {
+            Response::Status(report) => report,
+            Response::Error(e) => return Err(e),
+            Response::Swapped(_) => return Err("unexpected reply".into()),
+        },
+    };
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
+        );
+        return Ok(ExitCode::SUCCESS);
     }
+    println!(
+        "{:<14} {:>8} {:<10} {:>8} {:>8} {:>8} {:>10} {:>8} {:>8} {:>12} {:>12}",
+        "stage",
+        "pid",
+        "state",
+        "restarts",
+        "in Hz",
+        "out Hz",
+        "received",
+        "gaps",
+        "dups",
+        "lat p50 ms",
+        "lat p99 ms"
+    );
+    for s in &report.stages {
+        let st = s.stats.unwrap_or_default();
+        println!(
+            "{:<14} {:>8} {:<10} {:>8} {:>8.1} {:>8.1} {:>10} {:>8} {:>8} {:>12.3} {:>12.3}",
+            s.name,
+            s.pid.map_or("-".into(), |p| p.to_string()),
+            s.state,
+            s.restarts,
+            st.input_hz,
+            st.output_hz,
+            s.totals.received,
+            s.totals.gaps,
+            s.totals.duplicates,
+            st.latency_p50_us / 1e3,
+            st.latency_p99_us / 1e3
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn echo_json(service: &str, h: &pylonloc_common::msg::Header, payload: &Payload<'_>) -> String {

@@ -3,8 +3,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::control::StatusReport;
 use crate::shm::{mib, TopicBudget};
+use pylonloc_common::control::StatusReport;
 
 pub fn markdown(status: &StatusReport) -> String {
     let mut md = String::new();

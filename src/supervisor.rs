@@ -18,9 +18,11 @@ use pylonloc_common::runtime::{
     READY_MARKER,
 };
 
-use crate::control::{Incoming, Request, Response, StageStatus, StatusReport, SwapReport, Totals};
 use crate::launch_file::{set_param, LaunchFile, RestartPolicy, StageSpec};
 use crate::shm::TopicBudget;
+use pylonloc_common::control::{
+    Incoming, Request, Response, StageStatus, StatusReport, SwapReport, Totals,
+};
 
 /// How long a swapped-in stage gets to handle its first message.
 const SWAP_READY_TIMEOUT: Duration = Duration::from_secs(15);

@@ -95,8 +95,34 @@ fn the_quick_bench_writes_a_complete_report() {
         positive(&bench["rss_mb"][stage], &format!("rss_mb.{stage}"));
     }
 
+    // The bridge: every estimate topic went over zenoh, with its latency.
+    let topics = bench["bridge"]["topics"].as_array().unwrap();
+    let topic = |name: &str| {
+        topics
+            .iter()
+            .find(|t| t["topic"] == name)
+            .unwrap_or_else(|| panic!("no bridge topic `{name}`: {topics:?}"))
+    };
+    for name in ["estimate", "gps_only"] {
+        let t = topic(name);
+        assert!(t["messages"].as_u64().unwrap() > 50, "{t}");
+        positive(&t["kbytes_per_s"], "bridge kB/s");
+        let (p50, p99) = (
+            positive(&t["latency_p50_ms"], "bridge p50"),
+            positive(&t["latency_p99_ms"], "bridge p99"),
+        );
+        assert!(p50 <= p99, "{t}");
+    }
+    positive(&topic("scan")["bytes_per_message"], "bridge scan bytes");
+
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
-    for section in ["## Transport", "## Stages", "## End to end", "| 65536 |"] {
+    for section in [
+        "## Transport",
+        "## Stages",
+        "## End to end",
+        "## Bridge",
+        "| 65536 |",
+    ] {
         assert!(md.contains(section), "bench.md lacks `{section}`:\n{md}");
     }
     for png in ["transport.png", "stages.png"] {

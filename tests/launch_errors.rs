@@ -3,43 +3,10 @@
 
 mod support;
 
-use std::process::Command;
-
-use support::{chain, domain, stale_files, PYLONLOC};
-
-fn launch(
-    test: &str,
-    toml: &str,
-    args: &[&str],
-) -> (std::process::Output, String, tempfile::TempDir) {
-    support::build_stage_binaries();
-    let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("broken.toml");
-    std::fs::write(
-        &file,
-        toml.replace("{dir}", &dir.path().display().to_string()),
-    )
-    .unwrap();
-    let domain = domain(test);
-    let out = Command::new(PYLONLOC)
-        .arg("launch")
-        .arg(&file)
-        .args(["--duration", "2", "--out"])
-        .arg(dir.path().join("out"))
-        .args(args)
-        .env("PYLONLOC_DOMAIN", &domain)
-        .output()
-        .unwrap();
-    (out, domain, dir)
-}
+use support::{chain, launch_file};
 
 fn stderr(out: &std::process::Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-/// Line (1-based) of the first line of `toml` containing `needle`.
-fn line_of(toml: &str, needle: &str) -> usize {
-    toml.lines().position(|l| l.contains(needle)).unwrap() + 1
 }
 
 /// Launches the test chain with `from` replaced by `to` and expects a refusal that
@@ -47,18 +14,7 @@ fn line_of(toml: &str, needle: &str) -> usize {
 fn assert_refused(test: &str, from: &str, to: &str, expect: &[&str]) {
     let toml = chain(10.0, "").replace(from, to);
     assert_ne!(toml, chain(10.0, ""), "`{from}` is not in the test file");
-    let (out, domain, _dir) = launch(test, &toml, &[]);
-    assert!(!out.status.success(), "`{to}` was accepted");
-    let err = stderr(&out);
-    assert!(
-        err.contains(&format!("broken.toml:{}:", line_of(&toml, to))),
-        "{err}"
-    );
-    for e in expect {
-        assert!(err.contains(e), "expected `{e}` in: {err}");
-    }
-    assert!(!err.contains("started `"), "a stage was started: {err}");
-    assert!(stale_files(&domain).is_empty(), "shared memory was created");
+    support::assert_launch_refused(test, &toml, to, expect);
 }
 
 #[test]
@@ -114,7 +70,7 @@ fn an_override_of_an_unknown_stage_or_key_or_with_the_wrong_type_is_an_error() {
         ("source.pionts=1", "unknown parameter `pionts`"),
         ("source.points=many", "`many` is not a integer"),
     ] {
-        let (out, _, _dir) = launch("override", &toml, &["--set", arg]);
+        let (out, _, _dir) = launch_file("override", &toml, &["--set", arg]);
         assert!(!out.status.success(), "{arg} was accepted");
         assert!(stderr(&out).contains(expect), "{arg}: {}", stderr(&out));
     }
@@ -123,7 +79,7 @@ fn an_override_of_an_unknown_stage_or_key_or_with_the_wrong_type_is_an_error() {
 #[test]
 fn an_override_reaches_the_stage() {
     let toml = chain(20.0, "");
-    let (out, _, dir) = launch("override-ok", &toml, &["--set", "source.points=1000"]);
+    let (out, _, dir) = launch_file("override-ok", &toml, &["--set", "source.points=1000"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let log = std::fs::read_to_string(dir.path().join("seq.log")).unwrap();
     assert!(!log.is_empty());
@@ -168,7 +124,7 @@ fn only_an_evaluation_stage_may_read_ground_truth() {
             "inputs = { in = \"relayed\" }",
             "inputs = { in = \"relayed\", truth = \"truth\" }",
         );
-    let (out, _, _dir) = launch("truth", &toml, &[]);
+    let (out, _, _dir) = launch_file("truth", &toml, &[]);
     assert!(!out.status.success());
     let err = stderr(&out);
     assert!(

@@ -5,14 +5,10 @@
 
 mod support;
 
-use std::io::{BufRead, BufReader};
-use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use nalgebra::{Quaternion, UnitQuaternion};
 use pylonloc_common::eval::tum::{self, Stamped};
-use support::{main_launch_file, Pipeline, PYLONLOC};
+use support::{main_launch_file, JsonClient, Pipeline};
 
 #[test]
 fn cyclone_dds_receives_the_fused_estimate_of_a_flight_as_nav_msgs_odometry() {
@@ -31,36 +27,17 @@ fn cyclone_dds_receives_the_fused_estimate_of_a_flight_as_nav_msgs_odometry() {
             "set = [\"duration_s=5\", \"lidar.columns=512\"]",
         )],
     );
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/dds_odom.py");
-    let mut subscriber = Command::new(python)
-        .arg(script)
-        .args([&dds_domain.to_string(), "/uav7/pylonloc/odom", "240"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(subscriber.stdout.take().unwrap()).lines();
-    let first = lines.next().and_then(Result::ok);
-    assert_eq!(
-        first.as_deref(),
-        Some("ready"),
-        "the subscriber did not start"
+    let subscriber = JsonClient::spawn(
+        &python,
+        "dds_odom.py",
+        &[&dds_domain.to_string(), "/uav7/pylonloc/odom", "240"],
     );
 
     let mut p = Pipeline::spawn("ros2", &toml, &[]);
     let status = p.wait_exit(Duration::from_secs(300));
     let out = p.stop_exited();
     assert!(status.success(), "{}", out.stderr);
-    let received: Vec<serde_json::Value> = lines
-        .map_while(Result::ok)
-        .map(|l| serde_json::from_str(&l).unwrap())
-        .collect();
-    let sub = subscriber.wait_with_output().unwrap();
-    assert!(
-        sub.status.success(),
-        "{}",
-        String::from_utf8_lossy(&sub.stderr)
-    );
+    let received = subscriber.finish();
 
     // The run's own estimates, from the eval stage's TUM file.
     let rows = tum::read(&p.path("out/stamped_traj_estimate.txt")).unwrap();
@@ -89,50 +66,18 @@ fn cyclone_dds_receives_the_fused_estimate_of_a_flight_as_nav_msgs_odometry() {
         assert!((r.t - stamp(m)).abs() < 1e-6, "{r:?} vs {m}");
         assert_eq!(m["frame_id"], "uav7/pylonloc_origin");
         assert_eq!(m["child_frame_id"], "uav7/fcu");
-        for i in 0..3 {
-            let v = m["position"][i].as_f64().unwrap();
-            assert!((r.p[i] - v).abs() < 2e-6, "{r:?} vs {m}");
-        }
-        let q: Vec<f64> = (0..4)
-            .map(|i| m["orientation"][i].as_f64().unwrap())
-            .collect();
-        let dyaw = yaw(&q) - r.rpy[2];
-        assert!(dyaw.sin().abs() < 1e-5 && dyaw.cos() > 0.0, "{r:?} vs {m}");
-        let cov = m["pose_covariance"].as_array().unwrap();
-        assert_eq!(cov.len(), 36);
-        let var = |i: usize| cov[i].as_f64().unwrap();
-        assert!(var(0) > 0.0 && var(7) > 0.0 && var(35) > 0.0, "{m}");
+        support::assert_odometry_is(r, m);
     }
 }
 
 #[test]
 fn a_bad_ros2_parameter_is_refused_with_its_line_before_anything_starts() {
-    support::build_stage_binaries();
-    let dir = tempfile::tempdir().unwrap();
     for (params, expect) in [
         ("domain_id = 999", "999 is not a DDS domain (0..=232)"),
         ("topic = \"odom\"", "`odom` is not an absolute topic name"),
     ] {
         let toml = with_ros2(params, &[]);
-        let line = toml.lines().position(|l| l == params).unwrap() + 1;
-        let file = dir.path().join("bad.toml");
-        std::fs::write(&file, &toml).unwrap();
-        let out = Command::new(PYLONLOC)
-            .arg("launch")
-            .arg(&file)
-            .arg("--out")
-            .arg(dir.path().join("out"))
-            .env("PYLONLOC_DOMAIN", support::domain("ros2-bad"))
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "{params} accepted: {err}");
-        assert!(err.contains(&format!("bad.toml:{line}:")), "{err}");
-        assert!(
-            err.contains("stages.ros2.params") && err.contains(expect),
-            "{err}"
-        );
-        assert!(!err.contains("started `"), "a stage was started: {err}");
+        support::assert_launch_refused("ros2-bad", &toml, params, &["stages.ros2.params", expect]);
     }
 }
 
@@ -146,10 +91,4 @@ fn with_ros2(params: &str, replace: &[(&str, &str)]) -> String {
     let mut all = vec![("\n[stages.eval]", block.as_str())];
     all.extend_from_slice(replace);
     main_launch_file(&all)
-}
-
-/// Yaw of a quaternion `[x, y, z, w]`.
-fn yaw(q: &[f64]) -> f64 {
-    let q = UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]));
-    q.euler_angles().2
 }

@@ -24,7 +24,11 @@ fn the_uav_launch_file_runs_on_real_packets_and_answers_the_flight_controller() 
     let root = env!("CARGO_MANIFEST_DIR");
     let toml = std::fs::read_to_string(format!("{root}/launch.uav.toml"))
         .unwrap()
-        .replace("scenarios/emi.toml", &format!("{root}/scenarios/emi.toml"));
+        .replace("scenarios/emi.toml", &format!("{root}/scenarios/emi.toml"))
+        .replace(
+            "tcp/0.0.0.0:7447",
+            &format!("tcp/127.0.0.1:{}", support::free_tcp_port()),
+        );
     let sets = [
         format!("ouster.metadata={}", meta.canonicalize().unwrap().display()),
         format!("ouster.bind=127.0.0.1:{lidar_port}"),

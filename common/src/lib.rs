@@ -3,6 +3,7 @@
 
 pub mod angle;
 pub mod clock;
+pub mod control;
 pub mod domain;
 pub mod eval;
 pub mod fcu;
@@ -14,6 +15,7 @@ pub mod noise;
 pub mod ouster;
 pub mod perception;
 pub mod pose_history;
+pub mod remote;
 pub mod ros;
 pub mod runtime;
 pub mod sim;

@@ -5,6 +5,7 @@
 //! real-time flight through the whole pipeline). Writes `bench.json`, `bench.md`
 //! and PNG plots; `benches/pipeline.rs` runs the same command.
 
+mod bridge;
 mod e2e;
 mod report;
 mod stages;
@@ -99,6 +100,8 @@ pub struct Bench {
     pub e2e: e2e::E2e,
     /// `rss_mb` per stage process of the end-to-end run (peak).
     pub rss_mb: std::collections::BTreeMap<String, f64>,
+    /// The bridge stage: rate, bandwidth and added latency per topic on the wire.
+    pub bridge: bridge::BridgeBench,
     /// `benches/pcl_side_by_side.sh`'s result, when PCL is installed.
     pub pcl: Option<serde_json::Value>,
 }
@@ -111,6 +114,7 @@ pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
     let wake_up = transport::wake_up(&settings, &work)?;
     let (mut stages, scan_points) = stages::run(&settings)?;
     let e2e = e2e::run(&settings, &work)?;
+    let bridge = bridge::run(&settings, &work)?;
     if let Some(fuse) = e2e.stages.iter().find(|s| s.stage == "fuse") {
         stages.insert(
             "fuse".into(),
@@ -136,6 +140,7 @@ pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
         stages,
         e2e,
         rss_mb,
+        bridge,
     };
     let files = report::write(&bench, out)?;
     println!("{}", report::markdown(&bench));

@@ -286,6 +286,27 @@ pub fn markdown(b: &Bench) -> String {
         "\nShared memory: {:.1} MiB reserved (worst case of every topic), {:.1} MiB touched at most during the run.",
         e.shm_budget_mb, e.shm_used_mb
     );
+    let _ = writeln!(
+        md,
+        "\n## Bridge: the link off the UAV\n\nThe main job in real time with a `bridge` stage, and a zenoh subscriber in the bench process on loopback for {:.1} s. Latency: from the producing stage's publication on iceoryx2 to the sample here (CLOCK_MONOTONIC, one machine).\n",
+        b.bridge.connected_s
+    );
+    let _ = writeln!(
+        md,
+        "| topic | messages | Hz | bytes / message | kB/s | latency p50 / p99 / max ms |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for t in &b.bridge.topics {
+        let latency = match (t.latency_p50_ms, t.latency_p99_ms, t.latency_max_ms) {
+            (Some(a), Some(b), Some(c)) => format!("{a:.3} / {b:.3} / {c:.3}"),
+            _ => "-".into(),
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.1} | {:.0} | {:.1} | {latency} |",
+            t.topic, t.messages, t.hz, t.bytes_per_message, t.kbytes_per_s
+        );
+    }
     if let Some(pcl) = &b.pcl {
         let _ = writeln!(
             md,

@@ -437,6 +437,62 @@ pub fn free_udp_port() -> u16 {
         .port()
 }
 
+/// Launches `toml` (as `broken.toml` in a new temporary folder, `{dir}` replaced by
+/// that folder) for 2 s with `args`, in its own domain.
+pub fn launch_file(
+    test: &str,
+    toml: &str,
+    args: &[&str],
+) -> (std::process::Output, String, tempfile::TempDir) {
+    build_stage_binaries();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("broken.toml");
+    std::fs::write(
+        &file,
+        toml.replace("{dir}", &dir.path().display().to_string()),
+    )
+    .unwrap();
+    let domain = domain(test);
+    let out = Command::new(PYLONLOC)
+        .arg("launch")
+        .arg(&file)
+        .args(["--duration", "2", "--out"])
+        .arg(dir.path().join("out"))
+        .args(args)
+        .env("PYLONLOC_DOMAIN", &domain)
+        .output()
+        .unwrap();
+    (out, domain, dir)
+}
+
+/// Launches `toml` as [`launch_file`] does and expects a refusal that names the
+/// line of the first line containing `needle` and every one of `expect`, with no
+/// stage started and no shared memory created.
+pub fn assert_launch_refused(test: &str, toml: &str, needle: &str, expect: &[&str]) {
+    let (out, domain, _dir) = launch_file(test, toml, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "`{needle}` was accepted: {err}");
+    let line = toml
+        .lines()
+        .position(|l| l.contains(needle))
+        .unwrap_or_else(|| panic!("`{needle}` is not in the launch file"))
+        + 1;
+    assert!(err.contains(&format!("broken.toml:{line}:")), "{err}");
+    for e in expect {
+        assert!(err.contains(e), "expected `{e}` in: {err}");
+    }
+    assert!(!err.contains("started `"), "a stage was started: {err}");
+    assert!(stale_files(&domain).is_empty(), "shared memory was created");
+}
+
+/// A loopback TCP port nothing listens on (free when asked).
+pub fn free_tcp_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("a free loopback port")
+        .port()
+}
+
 /// A Python that imports pymavlink (`PYLONLOC_PYTHON`, default `python3`), or `None`
 /// with the reason printed.
 pub fn pymavlink_python() -> Option<String> {
@@ -474,4 +530,83 @@ pub fn data(rel: &str) -> Option<PathBuf> {
         );
         None
     }
+}
+
+/// A Python client from `tests/fixtures` that prints `ready` once it listens, then
+/// one JSON object per line of what it received.
+pub struct JsonClient {
+    child: Child,
+    lines: std::io::Lines<BufReader<std::process::ChildStdout>>,
+}
+
+impl JsonClient {
+    /// Starts `tests/fixtures/<fixture>` with `args` and waits for its `ready`.
+    pub fn spawn(python: &str, fixture: &str, args: &[&str]) -> Self {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/fixtures")
+            .join(fixture);
+        let mut child = Command::new(python)
+            .arg(script)
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+        assert_eq!(
+            lines.next().and_then(Result::ok).as_deref(),
+            Some("ready"),
+            "{fixture} did not start"
+        );
+        Self { child, lines }
+    }
+
+    /// Everything it printed after `ready`, once it has exited successfully.
+    pub fn finish(self) -> Vec<serde_json::Value> {
+        let received = self
+            .lines
+            .map_while(Result::ok)
+            .map(|l| serde_json::from_str(&l).unwrap())
+            .collect();
+        let out = self.child.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        received
+    }
+}
+
+/// Checks that `m`, an Odometry decoded by an independent client (`position`,
+/// `orientation` as x, y, z, w, `pose_covariance`), is the estimate `r` of the
+/// run's TUM file.
+pub fn assert_odometry_is(r: &pylonloc_common::eval::tum::Stamped, m: &serde_json::Value) {
+    use nalgebra::{Quaternion, UnitQuaternion};
+    for i in 0..3 {
+        let v = m["position"][i].as_f64().unwrap();
+        assert!((r.p[i] - v).abs() < 2e-6, "{r:?} vs {m}");
+    }
+    let q: Vec<f64> = (0..4)
+        .map(|i| m["orientation"][i].as_f64().unwrap())
+        .collect();
+    let q = UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]));
+    let dyaw = q.euler_angles().2 - r.rpy[2];
+    assert!(dyaw.sin().abs() < 1e-5 && dyaw.cos() > 0.0, "{r:?} vs {m}");
+    let cov = m["pose_covariance"].as_array().unwrap();
+    assert_eq!(cov.len(), 36);
+    let var = |i: usize| cov[i].as_f64().unwrap();
+    assert!(var(0) > 0.0 && var(7) > 0.0 && var(35) > 0.0, "{m}");
+}
+
+/// Runs `cmd` and returns its standard output, failing with its standard error
+/// when it does not succeed.
+pub fn output_of(cmd: &mut Command) -> Vec<u8> {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
 }

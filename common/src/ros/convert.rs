@@ -87,6 +87,35 @@ pub fn estimate(est: &Estimate, header: Header) -> RosOdometry {
     }
 }
 
+/// A `nav_msgs/Odometry` of another pipeline (received over the bridge) as an
+/// estimate: pose, world-frame velocity and both covariances. The counters of
+/// fixes and rejections are not on the wire and stay 0; `gps_only` is the
+/// receiver's to say. None for what `odometry` refuses.
+pub fn estimate_from_ros(ros: &RosOdometry, gps_only: bool) -> Option<Estimate> {
+    let o = odometry(ros, OdometrySource::Unknown)?;
+    let mut est = Estimate {
+        child_frame_id: crate::msg::FrameId::new(&ros.child_frame_id),
+        x: o.x,
+        y: o.y,
+        z: o.z,
+        heading: o.heading,
+        vx: o.vx,
+        vy: o.vy,
+        vz: o.vz,
+        gps_only,
+        ..Default::default()
+    };
+    for (out, v) in [
+        (&mut est.pose_covariance, &ros.pose_covariance),
+        (&mut est.twist_covariance, &ros.twist_covariance),
+    ] {
+        for (o, x) in out.iter_mut().zip(v) {
+            *o = *x;
+        }
+    }
+    Some(est)
+}
+
 /// A valid tower fix as a pose: x, y, z and yaw with their covariance (x/y/yaw block),
 /// -1 on the diagonal of what the fit does not estimate (z, roll, pitch). A fix that
 /// is no fix (no tower, rejected) has no pose.

@@ -2,7 +2,7 @@
 //! offset, datatype) and never through a fixed layout: Ouster's driver changed the
 //! type of `ring` between releases, and other drivers order the fields differently.
 
-use super::msgs::{PointCloud2, PointField};
+use super::msgs::{Header, PointCloud2, PointField};
 use crate::msg::PointXYZI;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -188,6 +188,32 @@ pub fn xyzi_fields() -> Vec<PointField> {
             count: 1,
         })
         .collect()
+}
+
+/// `points` as an x, y, z, intensity PointCloud2 over `bytes` (filled here):
+/// `width x height` when `shape` says so and the count fits, else one row.
+pub fn xyzi_cloud<'a>(
+    header: Header,
+    points: &[PointXYZI],
+    shape: Option<(u32, u32)>,
+    bytes: &'a mut Vec<u8>,
+) -> PointCloud2<'a> {
+    xyzi_bytes(points, bytes);
+    let (width, height) = match shape {
+        Some((w, h)) if h > 0 && w as usize * h as usize == points.len() => (w, h),
+        _ => (points.len() as u32, 1),
+    };
+    PointCloud2 {
+        header,
+        height,
+        width,
+        fields: xyzi_fields(),
+        is_bigendian: false,
+        point_step: 16,
+        row_step: 16 * width,
+        data: bytes,
+        is_dense: points.iter().all(|p| p.is_finite()),
+    }
 }
 
 /// The bytes of `points` in the layout of [`xyzi_fields`].

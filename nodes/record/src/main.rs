@@ -15,8 +15,8 @@ use pylonloc_common::io::native::{self, NativePayload, NativeRecord};
 use pylonloc_common::io::record_queue::RecordQueue;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::ros::convert;
-use pylonloc_common::ros::msgs::{Header, PointCloud2};
-use pylonloc_common::ros::pointcloud2::{xyzi_bytes, xyzi_fields};
+use pylonloc_common::ros::msgs::Header;
+use pylonloc_common::ros::pointcloud2::xyzi_cloud;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
 #[derive(Debug, serde::Deserialize)]
@@ -121,25 +121,9 @@ impl Stage for Record {
         };
         let (payload, ros) = match input.payload {
             Payload::Cloud(points) => {
-                xyzi_bytes(points, &mut self.bytes);
                 // Organised as the header says, else one row.
-                let (width, height) = match h.layout {
-                    l if l.height > 0 && l.width as usize * l.height as usize == points.len() => {
-                        (l.width, l.height)
-                    }
-                    _ => (points.len() as u32, 1),
-                };
-                let cloud = PointCloud2 {
-                    header: header(h.frame_id.as_str()),
-                    height,
-                    width,
-                    fields: xyzi_fields(),
-                    is_bigendian: false,
-                    point_step: 16,
-                    row_step: 16 * width,
-                    data: &self.bytes,
-                    is_dense: points.iter().all(|p| p.is_finite()),
-                };
+                let shape = Some((h.layout.width, h.layout.height));
+                let cloud = xyzi_cloud(header(h.frame_id.as_str()), points, shape, &mut self.bytes);
                 let points = points.len() as u32;
                 (
                     NativePayload::Cloud { points },

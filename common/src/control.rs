@@ -1,5 +1,6 @@
 //! The launcher's control socket: `pylonloc status` and `pylonloc swap` talk to a
 //! running launcher through it, one JSON request and one JSON reply per connection.
+//! The bridge stage asks it too, to answer `pylonloc status --remote`.
 
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -7,9 +8,7 @@ use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::Duration;
 
-use pylonloc_common::msg::StageStats;
-
-use crate::launch_file::Topic;
+use crate::msg::StageStats;
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 #[serde(tag = "cmd", rename_all = "snake_case")]
@@ -44,16 +43,6 @@ pub struct TopicInfo {
     pub name: String,
     pub service: String,
     pub kind: String,
-}
-
-impl From<&Topic> for TopicInfo {
-    fn from(t: &Topic) -> Self {
-        Self {
-            name: t.name.clone(),
-            service: t.service.clone(),
-            kind: t.kind.name().to_owned(),
-        }
-    }
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]

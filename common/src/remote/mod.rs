@@ -1,0 +1,9 @@
+//! The pipeline beyond one machine: chosen topics off the UAV and back over zenoh
+//! (the bridge stage; `pylonloc echo/status --remote`). `wire.rs` is the format
+//! (no zenoh in it), `session.rs` the zenoh session from launch.toml's endpoints
+//! and the receiving side's decoding.
+
+pub mod wire;
+
+#[cfg(feature = "remote")]
+pub mod session;

@@ -1,0 +1,343 @@
+//! The bridge stage: chosen topics off the UAV over zenoh, for the ground station
+//! and the other UAVs of a team, and their topics in. What leaves is what the
+//! launch file connects: the estimate, the GPS-only baseline, valid tower fixes and
+//! the scan (voxel-downsampled and rate-limited), each under
+//! `<prefix>/<uav>/<port>` in the wire format of `remote::wire` (ROS 2 CDR with a
+//! versioned attachment, docs/wire.md), and the launcher's status report under
+//! `<prefix>/<uav>/status`, put at `status_hz` and answered to queries
+//! (`pylonloc status --remote`). What comes in (`receive`) is published on the
+//! stage's outputs like any other topic.
+//!
+//! A slow or lost link never holds the pipeline: every put is best-effort with
+//! zenoh's drop congestion control (a full transmission queue drops the message,
+//! counted), nothing is queued in the bridge, and zenoh reconnects by itself.
+//! Received samples reach the stage loop through a socket pair whose full buffer
+//! drops them too.
+
+mod receive;
+
+use std::collections::BTreeMap;
+use std::process::ExitCode;
+
+use pylonloc_common::clock::monotonic_ns;
+use pylonloc_common::msg::{MsgKind, PointXYZI};
+use pylonloc_common::perception::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
+use pylonloc_common::remote::session::LinkParams;
+use pylonloc_common::remote::wire::{self, WireHeader, WireType};
+use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
+use zenoh::bytes::Encoding;
+use zenoh::pubsub::Publisher;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::{Session, Wait};
+
+use receive::Inbox;
+
+#[derive(Debug, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct Params {
+    /// This UAV's name on the link (the key's second part).
+    uav: String,
+    /// First part of every key.
+    prefix: String,
+    /// Frame of the tower fixes' poses.
+    world_frame: String,
+    link: LinkParams,
+    /// Status reports put per second (0: only on query).
+    status_hz: f64,
+    cloud: CloudParams,
+    /// Topics of other pipelines to publish here: output port -> `<uav>/<topic>`
+    /// (e.g. `remote_estimate = "uav2/estimate"`).
+    receive: BTreeMap<String, String>,
+}
+
+/// What the `scan` input sends: a coarse voxel grid at a low rate, which is what a
+/// person watching needs and what a radio link carries.
+#[derive(Debug, Clone, Copy, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct CloudParams {
+    leaf_m: f32,
+    /// Clouds sent per second at most.
+    max_hz: f64,
+    /// Points sent per cloud at most (evenly thinned beyond).
+    max_points: usize,
+}
+
+impl Default for CloudParams {
+    fn default() -> Self {
+        Self {
+            leaf_m: 1.0,
+            max_hz: 1.0,
+            max_points: 20_000,
+        }
+    }
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            uav: "uav1".into(),
+            prefix: "pylonloc".into(),
+            world_frame: "uav1/pylonloc_origin".into(),
+            link: LinkParams::default(),
+            status_hz: 1.0,
+            cloud: CloudParams::default(),
+            receive: BTreeMap::new(),
+        }
+    }
+}
+
+/// Per wire topic: what was sent and what the link refused.
+#[derive(Debug, Default, Clone, Copy)]
+struct Sent {
+    messages: u64,
+    bytes: u64,
+    dropped: u64,
+}
+
+struct Outgoing {
+    publisher: Publisher<'static>,
+    encoding: Encoding,
+    sent: Sent,
+}
+
+struct Bridge {
+    params: Params,
+    /// One per input port, declared at start; None in check mode.
+    outgoing: Vec<Option<Outgoing>>,
+    inbox: Option<Inbox>,
+    last_cloud_ns: Option<u64>,
+    voxel: VoxelScratch,
+    points: Vec<PointXYZI>,
+    bytes: Vec<u8>,
+    warned_drop: bool,
+    // Kept alive: the publishers, subscribers and queryable live as long as it.
+    _session: Option<Session>,
+}
+
+fn invalid(key: &'static str, e: impl std::fmt::Display) -> StageError {
+    StageError::InvalidParam {
+        key,
+        reason: e.to_string(),
+    }
+}
+
+impl Params {
+    fn check(&self) -> Result<(), StageError> {
+        wire::check_name("uav", &self.uav, false).map_err(|e| invalid("uav", e))?;
+        wire::check_name("prefix", &self.prefix, true).map_err(|e| invalid("prefix", e))?;
+        self.link.config().map_err(|e| invalid("link", e))?;
+        if !(self.status_hz >= 0.0 && self.status_hz <= 100.0) {
+            return Err(invalid("status_hz", "must be 0 (only on query) to 100"));
+        }
+        let c = &self.cloud;
+        let valid = c.leaf_m > 0.0 && c.leaf_m.is_finite() && c.max_hz > 0.0 && c.max_points > 0;
+        if !valid {
+            return Err(invalid(
+                "cloud",
+                "leaf_m, max_hz and max_points must be above 0",
+            ));
+        }
+        for (port, remote) in &self.receive {
+            receive::port_of(port).ok_or_else(|| {
+                invalid(
+                    "receive",
+                    format!(
+                        "`{port}` is not an output of the bridge ({})",
+                        receive::PORTS.join(", ")
+                    ),
+                )
+            })?;
+            receive::check_remote(remote).map_err(|e| invalid("receive", e))?;
+        }
+        Ok(())
+    }
+}
+
+impl Stage for Bridge {
+    type Params = Params;
+    const INPUTS: &'static [PortSpec] = &[
+        PortSpec::new("estimate", MsgKind::Estimate),
+        PortSpec::new("gps_only", MsgKind::Estimate),
+        PortSpec::new("fix", MsgKind::TowerFix),
+        PortSpec::new("scan", MsgKind::Cloud),
+    ];
+    const OUTPUTS: &'static [PortSpec] = &[
+        PortSpec::new("remote_estimate", MsgKind::Estimate),
+        PortSpec::new("remote_gps_only", MsgKind::Estimate),
+    ];
+
+    fn new(params: Params) -> Result<Self, StageError> {
+        params.check()?;
+        let mut bridge = Self {
+            outgoing: Vec::new(),
+            inbox: None,
+            last_cloud_ns: None,
+            voxel: VoxelScratch::default(),
+            points: Vec::new(),
+            bytes: Vec::new(),
+            warned_drop: false,
+            _session: None,
+            params,
+        };
+        if std::env::var_os(pylonloc_common::runtime::ENV_CHECK).is_some() {
+            return Ok(bridge);
+        }
+        let p = &bridge.params;
+        let session = p.link.open().map_err(|e| invalid("link", e))?;
+        let key = |topic: &str| wire::key(&p.prefix, &p.uav, topic);
+        for spec in Self::INPUTS {
+            let (priority, express) = match spec.name {
+                "estimate" | "fix" => (Priority::InteractiveHigh, true),
+                "gps_only" => (Priority::Data, true),
+                _ => (Priority::DataLow, false),
+            };
+            let publisher = session
+                .declare_publisher(key(spec.name))
+                .congestion_control(CongestionControl::Drop)
+                .priority(priority)
+                .express(express)
+                .wait()
+                .map_err(|e| invalid("link", format!("publisher {}: {e}", key(spec.name))))?;
+            bridge.outgoing.push(Some(Outgoing {
+                publisher,
+                encoding: Encoding::APPLICATION_CDR.with_schema(wire_type(spec.kind).schema()),
+                sent: Sent::default(),
+            }));
+        }
+        receive::serve_status(&session, &key("status"), p.status_hz)
+            .map_err(|e| invalid("link", e))?;
+        bridge.inbox =
+            Some(Inbox::open(&session, &p.prefix, &p.receive).map_err(|e| invalid("receive", e))?);
+        tracing::info!(
+            "bridge: {} as `{}` under {}/{} (listen {:?}, connect {:?})",
+            p.link.mode,
+            p.uav,
+            p.prefix,
+            p.uav,
+            p.link.listen,
+            p.link.connect
+        );
+        bridge._session = Some(session);
+        Ok(bridge)
+    }
+
+    fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let h = input.header;
+        let payload = match input.payload {
+            Payload::Estimate(e) => {
+                Some(wire::estimate_payload(e, h.stamp_ns, h.frame_id.as_str()))
+            }
+            Payload::TowerFix(f) => wire::fix_payload(f, h.stamp_ns, &self.params.world_frame),
+            Payload::Cloud(points) => self.thin(h.stamp_ns, points).then(|| {
+                wire::cloud_payload(
+                    &self.points,
+                    h.stamp_ns,
+                    h.frame_id.as_str(),
+                    &mut self.bytes,
+                )
+            }),
+            other => {
+                return Err(StageError::BadInput(format!(
+                    "{} is not bridged",
+                    other.kind()
+                )));
+            }
+        };
+        let (Some(payload), Some(Some(out))) = (payload, self.outgoing.get_mut(input.port)) else {
+            return Ok(());
+        };
+        let attachment = WireHeader::of(h, monotonic_ns()).encode();
+        let len = payload.len() as u64;
+        match out
+            .publisher
+            .put(payload)
+            .encoding(out.encoding.clone())
+            .attachment(attachment.to_vec())
+            .wait()
+        {
+            Ok(()) => {
+                out.sent.messages += 1;
+                out.sent.bytes += len;
+            }
+            Err(e) => {
+                out.sent.dropped += 1;
+                if !std::mem::replace(&mut self.warned_drop, true) {
+                    tracing::warn!("bridge: the link refused a message ({e}); counted from now on");
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn device(&self) -> Option<std::os::fd::RawFd> {
+        self.inbox.as_ref().map(Inbox::fd)
+    }
+
+    fn on_readable(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        match &mut self.inbox {
+            Some(inbox) => inbox.publish(out),
+            None => Ok(()),
+        }
+    }
+
+    fn stop(&mut self) {
+        for (spec, out) in Self::INPUTS.iter().zip(&self.outgoing) {
+            if let Some(o) = out
+                .as_ref()
+                .filter(|o| o.sent.messages + o.sent.dropped > 0)
+            {
+                tracing::info!(
+                    "bridge: {} sent {} ({:.1} kB), dropped {}",
+                    spec.name,
+                    o.sent.messages,
+                    o.sent.bytes as f64 / 1e3,
+                    o.sent.dropped
+                );
+            }
+        }
+        if let Some(inbox) = &self.inbox {
+            inbox.log_counts();
+        }
+    }
+}
+
+impl Bridge {
+    /// The cloud to send into `self.points`; false when it is not yet time for one.
+    fn thin(&mut self, stamp_ns: u64, points: &[PointXYZI]) -> bool {
+        let period_ns = (1e9 / self.params.cloud.max_hz) as u64;
+        // A little slack, so 10 Hz scans give 1 Hz and not every 11th scan.
+        if self
+            .last_cloud_ns
+            .is_some_and(|last| stamp_ns < last + period_ns - period_ns / 20)
+        {
+            return false;
+        }
+        self.last_cloud_ns = Some(stamp_ns);
+        let finite: Vec<PointXYZI> = points.iter().copied().filter(|p| p.is_finite()).collect();
+        let voxel = VoxelParams {
+            leaf_m: self.params.cloud.leaf_m,
+            min_points: 1,
+        };
+        voxel_downsample_into(&finite, &voxel, &mut self.voxel, &mut self.points);
+        let max = self.params.cloud.max_points;
+        if self.points.len() > max {
+            let n = self.points.len();
+            let kept: Vec<PointXYZI> = (0..max).map(|i| self.points[i * n / max]).collect();
+            self.points = kept;
+        }
+        true
+    }
+}
+
+/// How an input port's messages travel.
+fn wire_type(kind: MsgKind) -> WireType {
+    match kind {
+        MsgKind::TowerFix => WireType::TowerFix,
+        MsgKind::Cloud => WireType::Cloud,
+        _ => WireType::Odometry,
+    }
+}
+
+fn main() -> ExitCode {
+    run_main::<Bridge>("bridge")
+}

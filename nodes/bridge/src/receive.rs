@@ -1,0 +1,206 @@
+//! What comes in over the link: other pipelines' topics (handed from zenoh's
+//! threads to the stage loop through a socket pair, so the stage waits on one
+//! descriptor and a full buffer drops instead of queueing), and the status queries
+//! this UAV answers.
+
+use std::collections::BTreeMap;
+use std::os::fd::AsRawFd;
+use std::os::unix::net::UnixDatagram;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use pylonloc_common::control::{self, Request};
+use pylonloc_common::domain::{Domain, DEFAULT_DOMAIN};
+use pylonloc_common::msg::FrameId;
+use pylonloc_common::remote::session::Received;
+use pylonloc_common::remote::wire::{self, WireHeader, WireType, ATTACHMENT_LEN};
+use pylonloc_common::runtime::{Outputs, StageError};
+use zenoh::bytes::Encoding;
+use zenoh::{Session, Wait};
+
+/// The bridge's outputs, in `Bridge::OUTPUTS` order, and whether each carries a
+/// GPS-only estimate.
+pub const PORTS: [&str; 2] = ["remote_estimate", "remote_gps_only"];
+
+pub fn port_of(name: &str) -> Option<usize> {
+    PORTS.iter().position(|p| *p == name)
+}
+
+/// `<uav>/<topic>` of an estimate topic.
+pub fn check_remote(remote: &str) -> Result<(), String> {
+    let (uav, topic) = remote
+        .split_once('/')
+        .ok_or_else(|| format!("`{remote}` is not `<uav>/<topic>`"))?;
+    wire::check_name("uav", uav, false)?;
+    match topic {
+        "estimate" | "gps_only" => Ok(()),
+        _ => Err(format!(
+            "`{remote}`: only estimate topics (estimate, gps_only) can be received"
+        )),
+    }
+}
+
+/// Largest sample handed over; an estimate is under 1 kB.
+const MAX_DATAGRAM: usize = 64 * 1024;
+
+#[derive(Default)]
+struct Counts {
+    received: AtomicU64,
+    dropped: AtomicU64,
+    undecodable: AtomicU64,
+}
+
+pub struct Inbox {
+    rx: UnixDatagram,
+    buf: Vec<u8>,
+    counts: Arc<Counts>,
+    warned: bool,
+    own_seq: [u64; PORTS.len()],
+}
+
+impl Inbox {
+    pub fn open(
+        session: &Session,
+        prefix: &str,
+        receive: &BTreeMap<String, String>,
+    ) -> Result<Self, String> {
+        let (tx, rx) = UnixDatagram::pair().map_err(|e| e.to_string())?;
+        for s in [&tx, &rx] {
+            s.set_nonblocking(true).map_err(|e| e.to_string())?;
+        }
+        let tx = Arc::new(tx);
+        let counts = Arc::new(Counts::default());
+        for (port, remote) in receive {
+            let index = port_of(port).ok_or_else(|| format!("no output `{port}`"))? as u8;
+            let key = format!("{prefix}/{remote}");
+            let (tx, counts) = (tx.clone(), counts.clone());
+            session
+                .declare_subscriber(&key)
+                .callback(move |sample| {
+                    let r = Received::of(&sample);
+                    let mut datagram = Vec::with_capacity(1 + ATTACHMENT_LEN + r.payload.len());
+                    datagram.push(index);
+                    datagram.extend_from_slice(&r.wire.unwrap_or_default().encode());
+                    datagram.extend_from_slice(&r.payload);
+                    counts.received.fetch_add(1, Ordering::Relaxed);
+                    if r.kind != Some(WireType::Odometry) {
+                        counts.undecodable.fetch_add(1, Ordering::Relaxed);
+                    } else if tx.send(&datagram).is_err() {
+                        counts.dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                })
+                .background()
+                .wait()
+                .map_err(|e| format!("subscriber {key}: {e}"))?;
+            tracing::info!("bridge: {key} -> output `{port}`");
+        }
+        Ok(Self {
+            rx,
+            buf: vec![0; MAX_DATAGRAM],
+            counts,
+            warned: false,
+            own_seq: [0; PORTS.len()],
+        })
+    }
+
+    pub fn fd(&self) -> std::os::fd::RawFd {
+        self.rx.as_raw_fd()
+    }
+
+    /// Publishes every sample waiting, as the estimate it carries, with the seq and
+    /// stamp its sender gave it (or a count of our own for a sender without them).
+    pub fn publish(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        while let Ok(n) = self.rx.recv(&mut self.buf) {
+            let Some((&port, rest)) = self.buf[..n].split_first() else {
+                continue;
+            };
+            let port = usize::from(port);
+            let (head, payload) = rest.split_at(ATTACHMENT_LEN.min(rest.len()));
+            let wire = WireHeader::decode(head).unwrap_or_default();
+            let (ros_header, est) = match wire::estimate_of(payload, port == 1) {
+                Ok(v) => v,
+                Err(e) => {
+                    self.counts.undecodable.fetch_add(1, Ordering::Relaxed);
+                    if !std::mem::replace(&mut self.warned, true) {
+                        tracing::warn!(
+                            "bridge: a received `{}` is not an estimate ({e}); counted from now on",
+                            PORTS[port]
+                        );
+                    }
+                    continue;
+                }
+            };
+            self.own_seq[port] += 1;
+            let header = out.header_mut();
+            header.seq = if wire.stamp_ns > 0 {
+                wire.seq
+            } else {
+                self.own_seq[port]
+            };
+            header.stamp_ns = ros_header.stamp_ns;
+            header.frame_id = FrameId::new(&ros_header.frame_id);
+            out.send(port, est)?;
+        }
+        Ok(())
+    }
+
+    pub fn log_counts(&self) {
+        let c = &self.counts;
+        tracing::info!(
+            "bridge: received {}, dropped {} (stage busy), undecodable {}",
+            c.received.load(Ordering::Relaxed),
+            c.dropped.load(Ordering::Relaxed),
+            c.undecodable.load(Ordering::Relaxed)
+        );
+    }
+}
+
+/// The launcher's status report (as `pylonloc status --json` prints it), put on
+/// `key` at `hz` and given to every query on it.
+pub fn serve_status(session: &Session, key: &str, hz: f64) -> Result<(), String> {
+    let domain = Domain::from_env_or(DEFAULT_DOMAIN).map_err(|e| e.to_string())?;
+    let report = move |domain: &Domain| -> Result<Vec<u8>, String> {
+        match control::request(domain.name(), &Request::Status)? {
+            control::Response::Status(r) => serde_json::to_vec(&r).map_err(|e| e.to_string()),
+            control::Response::Error(e) => Err(e),
+            other => Err(format!("unexpected reply {other:?}")),
+        }
+    };
+    let encoding = Encoding::APPLICATION_JSON.with_schema(WireType::Status.schema());
+    let queried = domain.clone();
+    let reply_encoding = encoding.clone();
+    session
+        .declare_queryable(key)
+        .callback(move |query| {
+            let _ = match report(&queried) {
+                Ok(json) => query
+                    .reply(query.key_expr().clone(), json)
+                    .encoding(reply_encoding.clone())
+                    .wait(),
+                Err(e) => query.reply_err(e).wait(),
+            };
+        })
+        .background()
+        .wait()
+        .map_err(|e| format!("queryable {key}: {e}"))?;
+    if hz > 0.0 {
+        let publisher = session
+            .declare_publisher(key.to_owned())
+            .congestion_control(zenoh::qos::CongestionControl::Drop)
+            .priority(zenoh::qos::Priority::Background)
+            .wait()
+            .map_err(|e| format!("publisher {key}: {e}"))?;
+        let period = Duration::from_secs_f64(1.0 / hz);
+        std::thread::Builder::new()
+            .name("bridge-status".into())
+            .spawn(move || loop {
+                std::thread::sleep(period);
+                if let Ok(json) = report(&domain) {
+                    let _ = publisher.put(json).encoding(encoding.clone()).wait();
+                }
+            })
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}

@@ -1,0 +1,305 @@
+//! The link beyond one machine: a simulated UAV's bridge and a ground station's,
+//! two pylonloc pipelines in separate iceoryx2 domains joined over zenoh on
+//! loopback; the remote `echo` and `status`; an independent zenoh client (Python's
+//! eclipse-zenoh, decoding with rosbags' own message definitions).
+
+mod support;
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use pylonloc_common::eval::tum::{self, Stamped};
+use support::{main_launch_file, Echo, JsonClient, Pipeline, PYLONLOC};
+
+/// The main job with a bridge on the estimate, baseline, fixes and scan, as
+/// `uav7`, listening on `listen` and connecting to `connect` (0: nowhere), with
+/// `replace` applied.
+fn uav(listen: u16, connect: u16, replace: &[(&str, &str)]) -> String {
+    let connect = if connect == 0 {
+        String::new()
+    } else {
+        format!("\"tcp/127.0.0.1:{connect}\"")
+    };
+    let block = format!(
+        "\n[stages.bridge]\nexecutable = \"bridge\"\n\
+         inputs = {{ estimate = \"estimate\", gps_only = \"gps_only\", fix = \"fix\", scan = \"scan\" }}\n\
+         [stages.bridge.params]\nuav = \"uav7\"\n\
+         link = {{ mode = \"peer\", listen = [\"tcp/127.0.0.1:{listen}\"], connect = [{connect}] }}\n\
+         \n[stages.eval]"
+    );
+    let mut all = vec![("\n[stages.eval]", block.as_str())];
+    all.extend_from_slice(replace);
+    main_launch_file(&all)
+}
+
+/// A ground station whose bridge listens on `port` and publishes uav7's estimate
+/// on its own topic `uav7_estimate`.
+fn ground(port: u16) -> String {
+    format!(
+        r#"
+[pipeline]
+namespace = "ground"
+stop_timeout_ms = 3000
+
+[topics]
+uav7_estimate = "estimate"
+
+[stages.bridge]
+executable = "bridge"
+outputs = {{ remote_estimate = "uav7_estimate" }}
+# The test stops this process on purpose (a link that stalls).
+liveness_ms = 0
+[stages.bridge.params]
+uav = "ground"
+link = {{ mode = "peer", listen = ["tcp/127.0.0.1:{port}"] }}
+status_hz = 0.0
+receive = {{ remote_estimate = "uav7/estimate" }}
+"#
+    )
+}
+
+/// Waits for `pred`; on a timeout, fails with the logs of `pipelines`.
+fn wait_until(what: &str, timeout: Duration, pipelines: &[&Pipeline], pred: impl Fn() -> bool) {
+    let start = Instant::now();
+    while !pred() {
+        if start.elapsed() > timeout {
+            let logs: Vec<String> = pipelines
+                .iter()
+                .map(|p| format!("--- {}:\n{}", p.domain, p.stderr.lock().unwrap().join("\n")))
+                .collect();
+            panic!("timed out waiting for {what}\n{}", logs.join("\n"));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Waits for `n` messages on `echo`, then checks that after the first few (sent
+/// while the link came up) every one arrived, in order.
+fn receives_in_order(
+    what: &str,
+    echo: &Echo,
+    n: usize,
+    timeout: Duration,
+    pipelines: &[&Pipeline],
+) {
+    wait_until(what, timeout, pipelines, || echo.len() >= n);
+    let seqs: Vec<u64> = echo.seqs().into_iter().map(|(_, s)| s).collect();
+    support::assert_contiguous(&seqs[20..]);
+}
+
+#[test]
+fn a_ground_station_gets_the_estimate_live_and_the_link_comes_back_by_itself() {
+    support::build_stage_binaries();
+    let (ground_port, uav_port) = (support::free_tcp_port(), support::free_tcp_port());
+    let mut ground_a = Pipeline::start("bridge-ground-a", &ground(ground_port), &[]);
+    let echo_a = Echo::start(&ground_a, "uav7_estimate");
+    let mut flight = Pipeline::spawn(
+        "bridge-uav",
+        &uav(
+            uav_port,
+            ground_port,
+            &[
+                ("pacing = \"lockstep\"", "pacing = \"realtime\""),
+                (
+                    "set = []",
+                    "set = [\"duration_s=25\", \"lidar.columns=512\"]",
+                ),
+            ],
+        ),
+        &[],
+    );
+    // At the published rate: after the first ones, every estimate, in order.
+    receives_in_order(
+        "300 estimates at the ground station",
+        &echo_a,
+        300,
+        Duration::from_secs(90),
+        &[&ground_a, &flight],
+    );
+    let first = echo_a.lines.lock().unwrap()[0].1.clone();
+    assert_eq!(first["topic"], "ground/uav7_estimate", "{first}");
+    assert_eq!(first["frame_id"], "uav1/pylonloc_origin", "{first}");
+    assert!(
+        first["payload"]["x"].as_f64().unwrap().is_finite(),
+        "{first}"
+    );
+
+    // The UAV's status and topics, asked of its bridge from here.
+    let remote = format!("tcp/127.0.0.1:{uav_port}");
+    let out = support::output_of(
+        Command::new(PYLONLOC).args(["status", "--remote", &remote, "--uav", "uav7", "--json"]),
+    );
+    let status: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(status["domain"], flight.domain.as_str());
+    for stage in ["sim", "filter", "segment", "icp", "fuse", "bridge"] {
+        assert_eq!(
+            Pipeline::stage(&status, stage)["state"],
+            "running",
+            "{stage}"
+        );
+    }
+    let out = support::output_of(
+        Command::new(PYLONLOC)
+            .args(["echo", "estimate", "--remote", &remote, "--uav", "uav7"])
+            .args(["-n", "5", "--json"]),
+    );
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 5);
+    for l in &lines {
+        assert_eq!(l["key"], "pylonloc/uav7/estimate");
+        assert_eq!(l["schema"], "nav_msgs/msg/Odometry");
+        assert_eq!(l["payload"]["header"]["frame_id"], "uav1/pylonloc_origin");
+        assert_eq!(l["payload"]["child_frame_id"], "uav1/fcu");
+        assert!(l["published_ns"].as_u64().unwrap() > 0, "{l}");
+    }
+
+    // A stalled link: the ground station's bridge stops reading for 2 s.
+    let pid = |p: &Pipeline| {
+        let s = p.status().unwrap();
+        Pipeline::stage(&s, "bridge")["pid"].as_u64().unwrap() as u32
+    };
+    let ground_bridge = pid(&ground_a);
+    support::signal(ground_bridge, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(2));
+    support::signal(ground_bridge, libc::SIGCONT);
+    let before = echo_a.len();
+    wait_until(
+        "estimates after the stall",
+        Duration::from_secs(30),
+        &[&ground_a, &flight],
+        || echo_a.len() >= before + 100,
+    );
+
+    // A lost link: the ground station goes away, and a new one takes its address.
+    ground_a.stop();
+    drop(echo_a);
+    std::thread::sleep(Duration::from_secs(2));
+    let mut ground_b = Pipeline::start("bridge-ground-b", &ground(ground_port), &[]);
+    let echo_b = Echo::start(&ground_b, "uav7_estimate");
+    receives_in_order(
+        "the UAV to reconnect by itself",
+        &echo_b,
+        100,
+        Duration::from_secs(30),
+        &[&ground_b, &flight],
+    );
+
+    let status = flight.wait_exit(Duration::from_secs(120));
+    let out = flight.stop_exited();
+    ground_b.stop();
+    assert!(status.success(), "{}", out.stderr);
+    // Through the stall and the loss, the UAV's own consumers missed nothing.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(flight.path("out/report.json")).unwrap())
+            .unwrap();
+    for stage in ["fuse", "eval", "bridge"] {
+        let totals = &Pipeline::stage(&report["status"], stage)["totals"];
+        assert_eq!(totals["gaps"], 0, "{stage}: {totals}\n{}", out.stderr);
+    }
+    assert_eq!(
+        Pipeline::stage(&report["status"], "bridge")["restarts"],
+        0,
+        "{}",
+        out.stderr
+    );
+    assert!(
+        out.stderr.contains("bridge: estimate sent"),
+        "{}",
+        out.stderr
+    );
+}
+
+#[test]
+fn eclipse_zenoh_from_python_receives_and_decodes_the_estimate() {
+    let Some(python) = support::python_with(&["zenoh", "rosbags"]) else {
+        return;
+    };
+    support::build_stage_binaries();
+    let port = support::free_tcp_port();
+    // In real time, at the rate the estimate is published; a lockstep flight
+    // publishes faster than a Python callback takes samples, and a best-effort link
+    // rightly drops what its reader cannot keep up with.
+    let toml = uav(
+        port,
+        0,
+        &[
+            ("pacing = \"lockstep\"", "pacing = \"realtime\""),
+            (
+                "set = []",
+                "set = [\"duration_s=8\", \"lidar.columns=512\"]",
+            ),
+        ],
+    );
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut p = Pipeline::spawn("bridge-python", &toml, &[]);
+    // The UAV listens; the client may only connect once the bridge runs.
+    p.wait_for("the bridge running", Duration::from_secs(60), |s| {
+        Pipeline::stage(s, "bridge")["state"] == "running"
+    });
+    let client = JsonClient::spawn(
+        &python,
+        "zenoh_estimate.py",
+        &[&endpoint, "pylonloc/uav7/estimate", "200", "120"],
+    );
+    let received = client.finish();
+    let status = p.wait_exit(Duration::from_secs(300));
+    let run = p.stop_exited();
+    assert!(status.success(), "{}", run.stderr);
+    assert_eq!(received.len(), 200, "{}", run.stderr);
+
+    // Each one is an estimate of the run, field for field (eval's TUM file).
+    let rows = tum::read(&p.path("out/stamped_traj_estimate.txt")).unwrap();
+    let mut seqs = Vec::new();
+    for m in &received {
+        assert_eq!(m["magic"], "PYL");
+        assert_eq!(m["version"], 1);
+        assert_eq!(m["encoding"], "application/cdr;nav_msgs/msg/Odometry");
+        assert_eq!(m["stamp_ns"], m["ros_stamp_ns"]);
+        assert_eq!(m["frame_id"], "uav1/pylonloc_origin");
+        assert_eq!(m["child_frame_id"], "uav1/fcu");
+        let t = m["stamp_ns"].as_u64().unwrap() as f64 * 1e-9;
+        let r: &Stamped = rows
+            .iter()
+            .find(|r| (r.t - t).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no estimate at {t}: {m}"));
+        support::assert_odometry_is(r, m);
+        assert!(m["published_ns"].as_u64().unwrap() > 0);
+        seqs.push(m["seq"].as_u64().unwrap());
+    }
+    // Once connected, nothing is lost on loopback.
+    support::assert_contiguous(&seqs);
+}
+
+#[test]
+fn a_bad_bridge_parameter_is_refused_with_its_line_before_anything_starts() {
+    for (from, to, expect) in [
+        ("uav = \"uav7\"", "uav = \"uav*\"", "uav `uav*` must be"),
+        (
+            "listen = [\"tcp/127.0.0.1:1\"]",
+            "listen = [\"tcp/127.0.0.1\"]",
+            "`tcp/127.0.0.1` is not a zenoh endpoint",
+        ),
+        (
+            "mode = \"peer\"",
+            "mode = \"server\"",
+            "mode `server` is not one of peer, client, router",
+        ),
+        (
+            "uav = \"uav7\"",
+            "uav = \"uav7\"\nreceive = { remote_fix = \"uav2/fix\" }",
+            "`remote_fix` is not an output of the bridge",
+        ),
+    ] {
+        let toml = uav(1, 0, &[(from, to)]);
+        let needle = to.lines().last().unwrap();
+        support::assert_launch_refused(
+            "bridge-bad",
+            &toml,
+            needle,
+            &["stages.bridge.params", expect],
+        );
+    }
+}
