@@ -1,6 +1,7 @@
 //! The icp stage: tower candidates (shapes and points, paired by seq) in, tower
 //! fixes out: one message per scan, the best valid fix or why there is none.
 
+use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -18,9 +19,15 @@ struct Params {
     localizer: LocalizerParams,
 }
 
+/// Candidates kept waiting for their clusters. Segment sends a scan's candidates
+/// before its clusters, but the runtime hands over the first input's messages
+/// first: a stage that fell a scan behind sees the next scan's candidates before
+/// this scan's clusters. Covers as many scans as the clusters topic buffers.
+const PENDING: usize = 4;
+
 struct Icp {
     localizer: TowerLocalizer,
-    candidates: Option<(u64, Candidates)>,
+    candidates: VecDeque<(u64, Candidates)>,
     clusters: Option<u64>,
     points: Vec<PointXYZI>,
 }
@@ -50,7 +57,7 @@ impl Stage for Icp {
         })?;
         Ok(Self {
             localizer: TowerLocalizer::new(map, params.localizer),
-            candidates: None,
+            candidates: VecDeque::with_capacity(PENDING),
             clusters: None,
             points: Vec::new(),
         })
@@ -59,7 +66,12 @@ impl Stage for Icp {
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
         let seq = input.header.seq;
         match input.payload {
-            Payload::Candidates(c) => self.candidates = Some((seq, *c)),
+            Payload::Candidates(c) => {
+                if self.candidates.len() == PENDING {
+                    self.candidates.pop_front();
+                }
+                self.candidates.push_back((seq, *c));
+            }
             Payload::Cloud(points) => {
                 self.points.clear();
                 self.points.extend_from_slice(points);
@@ -67,13 +79,15 @@ impl Stage for Icp {
             }
             _ => return Err(StageError::BadInput("unexpected message kind".into())),
         }
-        let (Some((cs, candidates)), Some(ps)) = (self.candidates, self.clusters) else {
-            return Ok(());
-        };
-        if cs != seq || ps != seq {
+        if self.clusters != Some(seq) {
             return Ok(());
         }
-        self.candidates = None;
+        let Some(i) = self.candidates.iter().position(|(cs, _)| *cs == seq) else {
+            return Ok(());
+        };
+        let (_, candidates) = self.candidates[i];
+        // Older ones lost their clusters (a gap the clusters input counts).
+        self.candidates.drain(..=i);
         self.clusters = None;
         let prior = input.header.pose;
         let outcomes = self
