@@ -51,15 +51,32 @@ impl Pipeline {
     /// folder) and waits until every stage reports `running`.
     pub fn start(test: &str, launch_toml: &str, args: &[&str]) -> Self {
         let p = Self::spawn(test, launch_toml, args);
-        p.wait_for("all stages running", Duration::from_secs(30), |s| {
+        p.wait_all_running();
+        p
+    }
+
+    fn wait_all_running(&self) {
+        self.wait_for("all stages running", Duration::from_secs(30), |s| {
             s["stages"]
                 .as_array()
                 .is_some_and(|st| st.iter().all(|x| x["state"] == "running"))
         });
-        p
     }
 
     pub fn spawn(test: &str, launch_toml: &str, args: &[&str]) -> Self {
+        Self::spawn_in(None, test, launch_toml, args)
+    }
+
+    /// [`Pipeline::start`] inside the network namespace `netns` (`ip netns exec`,
+    /// which execs the launcher, so its pid is the launcher's).
+    pub fn start_in(netns: &str, test: &str, launch_toml: &str, args: &[&str]) -> Self {
+        let p = Self::spawn_in(Some(netns), test, launch_toml, args);
+        p.wait_all_running();
+        p
+    }
+
+    /// [`Pipeline::spawn`], inside the network namespace `netns` if one is given.
+    pub fn spawn_in(netns: Option<&str>, test: &str, launch_toml: &str, args: &[&str]) -> Self {
         build_stage_binaries();
         let domain = domain(test);
         let dir = tempfile::tempdir().expect("temp dir");
@@ -69,7 +86,15 @@ impl Pipeline {
             launch_toml.replace("{dir}", &dir.path().display().to_string()),
         )
         .unwrap();
-        let mut child = Command::new(PYLONLOC)
+        let mut cmd = match netns {
+            Some(ns) => {
+                let mut c = Command::new("ip");
+                c.args(["netns", "exec", ns, PYLONLOC]);
+                c
+            }
+            None => Command::new(PYLONLOC),
+        };
+        let mut child = cmd
             .arg("launch")
             .arg(&file)
             .arg("--out")

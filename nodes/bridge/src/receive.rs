@@ -1,13 +1,13 @@
 //! What comes in over the link: other pipelines' topics (handed from zenoh's
-//! threads to the stage loop through a socket pair, so the stage waits on one
-//! descriptor and a full buffer drops instead of queueing), and the status queries
-//! this UAV answers.
+//! threads to the stage loop through a bounded queue that drops when full, with a
+//! socket pair to wake the stage, so it waits on one descriptor), and the status
+//! queries this UAV answers.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::os::fd::AsRawFd;
 use std::os::unix::net::UnixDatagram;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use pylonloc_common::control::{self, Request};
@@ -41,8 +41,10 @@ pub fn check_remote(remote: &str) -> Result<(), String> {
     }
 }
 
-/// Largest sample handed over; an estimate is under 1 kB.
-const MAX_DATAGRAM: usize = 64 * 1024;
+/// Samples waiting for the stage at most: 10 s of estimates at 100 Hz, under
+/// 1 kB each. (A datagram socket alone holds only `net.unix.max_dgram_qlen`, 10 by
+/// default: a stage descheduled for 0.1 s would lose estimates.)
+const QUEUE: usize = 1024;
 
 #[derive(Default)]
 struct Counts {
@@ -51,9 +53,14 @@ struct Counts {
     undecodable: AtomicU64,
 }
 
+/// Samples from zenoh's threads, each `(port, attachment, payload)` as one buffer.
+type Queue = Mutex<VecDeque<Vec<u8>>>;
+
 pub struct Inbox {
-    rx: UnixDatagram,
-    buf: Vec<u8>,
+    /// Readable while samples may be waiting: one byte whenever the queue was empty.
+    wake: UnixDatagram,
+    queue: Arc<Queue>,
+    taken: VecDeque<Vec<u8>>,
     counts: Arc<Counts>,
     warned: bool,
     own_seq: [u64; PORTS.len()],
@@ -65,29 +72,42 @@ impl Inbox {
         prefix: &str,
         receive: &BTreeMap<String, String>,
     ) -> Result<Self, String> {
-        let (tx, rx) = UnixDatagram::pair().map_err(|e| e.to_string())?;
-        for s in [&tx, &rx] {
+        let (tx, wake) = UnixDatagram::pair().map_err(|e| e.to_string())?;
+        for s in [&tx, &wake] {
             s.set_nonblocking(true).map_err(|e| e.to_string())?;
         }
         let tx = Arc::new(tx);
+        let queue: Arc<Queue> = Arc::new(Mutex::new(VecDeque::with_capacity(QUEUE)));
         let counts = Arc::new(Counts::default());
         for (port, remote) in receive {
             let index = port_of(port).ok_or_else(|| format!("no output `{port}`"))? as u8;
             let key = format!("{prefix}/{remote}");
-            let (tx, counts) = (tx.clone(), counts.clone());
+            let (tx, queue, counts) = (tx.clone(), queue.clone(), counts.clone());
             session
                 .declare_subscriber(&key)
                 .callback(move |sample| {
                     let r = Received::of(&sample);
-                    let mut datagram = Vec::with_capacity(1 + ATTACHMENT_LEN + r.payload.len());
-                    datagram.push(index);
-                    datagram.extend_from_slice(&r.wire.unwrap_or_default().encode());
-                    datagram.extend_from_slice(&r.payload);
                     counts.received.fetch_add(1, Ordering::Relaxed);
                     if r.kind != Some(WireType::Odometry) {
                         counts.undecodable.fetch_add(1, Ordering::Relaxed);
-                    } else if tx.send(&datagram).is_err() {
-                        counts.dropped.fetch_add(1, Ordering::Relaxed);
+                        return;
+                    }
+                    let mut item = Vec::with_capacity(1 + ATTACHMENT_LEN + r.payload.len());
+                    item.push(index);
+                    item.extend_from_slice(&r.wire.unwrap_or_default().encode());
+                    item.extend_from_slice(&r.payload);
+                    let was_empty = {
+                        let Ok(mut q) = queue.lock() else { return };
+                        if q.len() >= QUEUE {
+                            counts.dropped.fetch_add(1, Ordering::Relaxed);
+                            return;
+                        }
+                        q.push_back(item);
+                        q.len() == 1
+                    };
+                    // A full wake socket already holds a wake-up: nothing is lost.
+                    if was_empty {
+                        let _ = tx.send(&[1]);
                     }
                 })
                 .background()
@@ -96,8 +116,9 @@ impl Inbox {
             tracing::info!("bridge: {key} -> output `{port}`");
         }
         Ok(Self {
-            rx,
-            buf: vec![0; MAX_DATAGRAM],
+            wake,
+            queue,
+            taken: VecDeque::with_capacity(QUEUE),
             counts,
             warned: false,
             own_seq: [0; PORTS.len()],
@@ -105,14 +126,20 @@ impl Inbox {
     }
 
     pub fn fd(&self) -> std::os::fd::RawFd {
-        self.rx.as_raw_fd()
+        self.wake.as_raw_fd()
     }
 
     /// Publishes every sample waiting, as the estimate it carries, with the seq and
     /// stamp its sender gave it (or a count of our own for a sender without them).
     pub fn publish(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        while let Ok(n) = self.rx.recv(&mut self.buf) {
-            let Some((&port, rest)) = self.buf[..n].split_first() else {
+        // Wake-ups first, then the queue: a sample queued after this wakes us again.
+        let mut byte = [0u8; 1];
+        while self.wake.recv(&mut byte).is_ok() {}
+        if let Ok(mut q) = self.queue.lock() {
+            self.taken.extend(q.drain(..));
+        }
+        while let Some(item) = self.taken.pop_front() {
+            let Some((&port, rest)) = item.split_first() else {
                 continue;
             };
             let port = usize::from(port);
