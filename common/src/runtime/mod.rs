@@ -5,6 +5,7 @@
 mod env;
 mod error;
 mod gate;
+mod handoff;
 mod outputs;
 mod ports;
 mod reader;
@@ -23,6 +24,7 @@ pub use env::{
 };
 pub use error::{RuntimeError, StageError};
 pub use gate::{Expected, StartGate, ENV_START_GATE};
+pub use handoff::{Handoff, HandoffSender};
 pub use outputs::Outputs;
 pub use ports::FixedMessage;
 pub use reader::{tool_node, TopicReader};

@@ -1,13 +1,10 @@
 //! What comes in over the link: other pipelines' topics (handed from zenoh's
-//! threads to the stage loop through a bounded queue that drops when full, with a
-//! socket pair to wake the stage, so it waits on one descriptor), and the status
-//! queries this UAV answers.
+//! threads to the stage loop through a [`Handoff`], which drops when full), and
+//! the status queries this UAV answers.
 
-use std::collections::{BTreeMap, VecDeque};
-use std::os::fd::AsRawFd;
-use std::os::unix::net::UnixDatagram;
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Duration;
 
 use pylonloc_common::control::{self, Request};
@@ -15,7 +12,7 @@ use pylonloc_common::domain::{Domain, DEFAULT_DOMAIN};
 use pylonloc_common::msg::FrameId;
 use pylonloc_common::remote::session::Received;
 use pylonloc_common::remote::wire::{self, WireHeader, WireType, ATTACHMENT_LEN};
-use pylonloc_common::runtime::{Outputs, StageError};
+use pylonloc_common::runtime::{Handoff, Outputs, StageError};
 use zenoh::bytes::Encoding;
 use zenoh::{Session, Wait};
 
@@ -42,25 +39,18 @@ pub fn check_remote(remote: &str) -> Result<(), String> {
 }
 
 /// Samples waiting for the stage at most: 10 s of estimates at 100 Hz, under
-/// 1 kB each. (A datagram socket alone holds only `net.unix.max_dgram_qlen`, 10 by
-/// default: a stage descheduled for 0.1 s would lose estimates.)
+/// 1 kB each.
 const QUEUE: usize = 1024;
 
 #[derive(Default)]
 struct Counts {
     received: AtomicU64,
-    dropped: AtomicU64,
     undecodable: AtomicU64,
 }
 
-/// Samples from zenoh's threads, each `(port, attachment, payload)` as one buffer.
-type Queue = Mutex<VecDeque<Vec<u8>>>;
-
 pub struct Inbox {
-    /// Readable while samples may be waiting: one byte whenever the queue was empty.
-    wake: UnixDatagram,
-    queue: Arc<Queue>,
-    taken: VecDeque<Vec<u8>>,
+    /// Each sample as `port, attachment, payload` in one buffer.
+    samples: Handoff,
     counts: Arc<Counts>,
     warned: bool,
     own_seq: [u64; PORTS.len()],
@@ -72,17 +62,12 @@ impl Inbox {
         prefix: &str,
         receive: &BTreeMap<String, String>,
     ) -> Result<Self, String> {
-        let (tx, wake) = UnixDatagram::pair().map_err(|e| e.to_string())?;
-        for s in [&tx, &wake] {
-            s.set_nonblocking(true).map_err(|e| e.to_string())?;
-        }
-        let tx = Arc::new(tx);
-        let queue: Arc<Queue> = Arc::new(Mutex::new(VecDeque::with_capacity(QUEUE)));
+        let (samples, tx) = Handoff::new(QUEUE).map_err(|e| e.to_string())?;
         let counts = Arc::new(Counts::default());
         for (port, remote) in receive {
             let index = port_of(port).ok_or_else(|| format!("no output `{port}`"))? as u8;
             let key = format!("{prefix}/{remote}");
-            let (tx, queue, counts) = (tx.clone(), queue.clone(), counts.clone());
+            let (tx, counts) = (tx.clone(), counts.clone());
             session
                 .declare_subscriber(&key)
                 .callback(move |sample| {
@@ -96,19 +81,8 @@ impl Inbox {
                     item.push(index);
                     item.extend_from_slice(&r.wire.unwrap_or_default().encode());
                     item.extend_from_slice(&r.payload);
-                    let was_empty = {
-                        let Ok(mut q) = queue.lock() else { return };
-                        if q.len() >= QUEUE {
-                            counts.dropped.fetch_add(1, Ordering::Relaxed);
-                            return;
-                        }
-                        q.push_back(item);
-                        q.len() == 1
-                    };
-                    // A full wake socket already holds a wake-up: nothing is lost.
-                    if was_empty {
-                        let _ = tx.send(&[1]);
-                    }
+                    // Full (the stage stalled for seconds): dropped, and counted there.
+                    tx.push(item);
                 })
                 .background()
                 .wait()
@@ -116,9 +90,7 @@ impl Inbox {
             tracing::info!("bridge: {key} -> output `{port}`");
         }
         Ok(Self {
-            wake,
-            queue,
-            taken: VecDeque::with_capacity(QUEUE),
+            samples,
             counts,
             warned: false,
             own_seq: [0; PORTS.len()],
@@ -126,19 +98,13 @@ impl Inbox {
     }
 
     pub fn fd(&self) -> std::os::fd::RawFd {
-        self.wake.as_raw_fd()
+        self.samples.fd()
     }
 
     /// Publishes every sample waiting, as the estimate it carries, with the seq and
     /// stamp its sender gave it (or a count of our own for a sender without them).
     pub fn publish(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        // Wake-ups first, then the queue: a sample queued after this wakes us again.
-        let mut byte = [0u8; 1];
-        while self.wake.recv(&mut byte).is_ok() {}
-        if let Ok(mut q) = self.queue.lock() {
-            self.taken.extend(q.drain(..));
-        }
-        while let Some(item) = self.taken.pop_front() {
+        while let Some(item) = self.samples.pop() {
             let Some((&port, rest)) = item.split_first() else {
                 continue;
             };
@@ -177,7 +143,7 @@ impl Inbox {
         tracing::info!(
             "bridge: received {}, dropped {} (stage busy), undecodable {}",
             c.received.load(Ordering::Relaxed),
-            c.dropped.load(Ordering::Relaxed),
+            self.samples.dropped(),
             c.undecodable.load(Ordering::Relaxed)
         );
     }

@@ -4,21 +4,21 @@
 //! A serial line is a byte stream that can vanish (a USB cable, a flight
 //! controller rebooting): a thread of its own reads it with the mavlink crate's
 //! framing, reopens it whenever it is lost, and hands every complete frame to the
-//! stage as one datagram on a socket pair. So the stage waits on one descriptor
-//! that never goes stale, and decodes serial frames exactly as UDP datagrams.
+//! stage through a [`Handoff`]. So the stage waits on one descriptor that never
+//! goes stale, and decodes serial frames exactly as UDP datagrams.
 //! Nothing here blocks the stage: reads stop when nothing is waiting, and a
 //! message that cannot be written at once is dropped.
 
 use std::io::{ErrorKind, Write};
 use std::net::{SocketAddr, UdpSocket};
 use std::os::fd::{AsRawFd, RawFd};
-use std::os::unix::net::UnixDatagram;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use mavlink::error::MessageReadError;
 use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader};
 use pylonloc_common::fcu::MavMessage;
+use pylonloc_common::runtime::{Handoff, HandoffSender};
 use serialport::{SerialPort, TTYPort};
 
 /// What one read of the link gave.
@@ -39,7 +39,7 @@ pub enum Link {
     },
     Serial {
         path: String,
-        frames: UnixDatagram,
+        frames: Handoff,
         /// The open port, for writing; `None` while it is lost.
         writer: Arc<Mutex<Option<TTYPort>>>,
         buf: Vec<u8>,
@@ -50,6 +50,8 @@ pub enum Link {
 /// attempts to reopen a lost port.
 const SERIAL_POLL: Duration = Duration::from_millis(500);
 const REOPEN: Duration = Duration::from_secs(1);
+/// Frames waiting for the stage at most: over a second of a 921,600 baud link.
+const FRAMES: usize = 4096;
 
 impl Link {
     pub fn udp(listen: SocketAddr, send_to: Option<SocketAddr>) -> std::io::Result<Self> {
@@ -67,10 +69,8 @@ impl Link {
     /// fails the stage's start, and starts its reader thread.
     pub fn serial(path: &str, baud: u32) -> Result<Self, String> {
         let port = open(path, baud).map_err(|e| e.to_string())?;
-        let (frames, to_stage) = UnixDatagram::pair().map_err(|e| e.to_string())?;
-        frames.set_nonblocking(true).map_err(|e| e.to_string())?;
-        // A full pair (the stage stalled) drops frames rather than stalling the line.
-        to_stage.set_nonblocking(true).map_err(|e| e.to_string())?;
+        // Full (the stage stalled) drops frames rather than stalling the line.
+        let (frames, to_stage) = Handoff::new(FRAMES).map_err(|e| e.to_string())?;
         let writer = Arc::new(Mutex::new(None));
         let (p, w) = (path.to_string(), writer.clone());
         std::thread::Builder::new()
@@ -98,7 +98,7 @@ impl Link {
     pub fn fd(&self) -> RawFd {
         match self {
             Link::Udp { socket, .. } => socket.as_raw_fd(),
-            Link::Serial { frames, .. } => frames.as_raw_fd(),
+            Link::Serial { frames, .. } => frames.fd(),
         }
     }
 
@@ -127,7 +127,14 @@ impl Link {
                     (buf, read)
                 }
                 Link::Serial { frames, buf, .. } => {
-                    let read = frames.recv(buf);
+                    let read = match frames.pop() {
+                        Some(frame) => {
+                            let len = frame.len().min(buf.len());
+                            buf[..len].copy_from_slice(&frame[..len]);
+                            Ok(len)
+                        }
+                        None => Err(ErrorKind::WouldBlock.into()),
+                    };
                     (buf, read)
                 }
             };
@@ -174,7 +181,7 @@ fn pump(
     path: &str,
     baud: u32,
     first: TTYPort,
-    to_stage: &UnixDatagram,
+    to_stage: &HandoffSender,
     writer: &Mutex<Option<TTYPort>>,
 ) {
     let mut port = Some(first);
@@ -209,8 +216,9 @@ fn pump(
                         MAVLinkMessageRaw::V1(m) => m.raw_bytes(),
                         MAVLinkMessageRaw::V2(m) => m.raw_bytes(),
                     };
-                    // Full (the stage stalled) or gone (the stage stopping): dropped.
-                    let _ = to_stage.send(bytes);
+                    // Full (the stage stalled for a second): dropped; the sender's
+                    // sequence numbers show it.
+                    to_stage.push(bytes.to_vec());
                 }
                 Err(MessageReadError::Io(e)) if e.kind() == ErrorKind::TimedOut => {}
                 Err(MessageReadError::Io(e)) => {
