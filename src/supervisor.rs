@@ -869,7 +869,7 @@ fn stats_topic(file: &LaunchFile, spec: &StageSpec) -> String {
     stats_topic_name(&file.pipeline.namespace, &spec.name)
 }
 
-fn kill(pid: u32, signal: i32) {
+pub(crate) fn kill(pid: u32, signal: i32) {
     // SAFETY: plain syscall; a pid that already exited yields ESRCH, which is fine.
     unsafe {
         libc::kill(pid as libc::pid_t, signal);

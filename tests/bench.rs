@@ -114,6 +114,14 @@ fn the_quick_bench_writes_a_complete_report() {
         assert!(p50 <= p99, "{t}");
     }
     positive(&topic("scan")["bytes_per_message"], "bridge scan bytes");
+    // And the UAV's own latency with the link live and with it stalled.
+    let uav = bench["bridge"]["uav"].as_array().unwrap();
+    assert_eq!(uav.len(), 2, "{uav:?}");
+    for u in uav {
+        assert!(u["scans"].as_u64().unwrap() > 10, "{u}");
+        let p50 = positive(&u["e2e_p50_ms"], "uav e2e p50");
+        assert!(p50 <= positive(&u["e2e_p99_ms"], "uav e2e p99"), "{u}");
+    }
 
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
     for section in [
@@ -121,6 +129,7 @@ fn the_quick_bench_writes_a_complete_report() {
         "## Stages",
         "## End to end",
         "## Bridge",
+        "| stalled subscriber |",
         "| 65536 |",
     ] {
         assert!(md.contains(section), "bench.md lacks `{section}`:\n{md}");

@@ -3,10 +3,14 @@
 //! the bridge sends. Per topic: the rate and bandwidth on the wire, and the
 //! latency the bridge adds, from the producing stage's publication on iceoryx2
 //! (the attachment's `published_ns`) to the sample in this process (both
-//! CLOCK_MONOTONIC on this machine).
+//! CLOCK_MONOTONIC on this machine). Then the same flight with the link's one
+//! subscriber stalled (a `pylonloc echo --remote` stopped with SIGSTOP: its TCP
+//! window fills, then its lease expires), and the UAV's own end-to-end latency in
+//! both flights side by side: a bad link must not change it.
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -30,11 +34,23 @@ pub struct BridgeRow {
     pub latency_max_ms: Option<f64>,
 }
 
+/// The UAV's capture-to-estimate latency in one flight (the eval's summary).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct UavLatency {
+    pub link: &'static str,
+    pub scans: u64,
+    pub e2e_p50_ms: f64,
+    pub e2e_p99_ms: f64,
+    pub e2e_max_ms: f64,
+}
+
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct BridgeBench {
     /// Time the subscriber was connected, s.
     pub connected_s: f64,
     pub topics: Vec<BridgeRow>,
+    /// With the live subscriber, then with the stalled one.
+    pub uav: Vec<UavLatency>,
 }
 
 #[derive(Default)]
@@ -73,9 +89,10 @@ pub fn run(settings: &Settings, work: &Path) -> Result<BridgeBench, String> {
         ..Default::default()
     };
     let mut error = None;
+    let live_out = work.join("bridge");
     super::launch_watching(
         &file,
-        &work.join("bridge"),
+        &live_out,
         &settings.domain_name("bridge"),
         seconds,
         &["sim.pacing=realtime"],
@@ -138,8 +155,89 @@ pub fn run(settings: &Settings, work: &Path) -> Result<BridgeBench, String> {
             }
         })
         .collect();
+    let uav = vec![
+        uav_latency("live subscriber", &live_out)?,
+        stalled(settings, &file, &work.join("bridge-stalled"), port, seconds)?,
+    ];
     Ok(BridgeBench {
         connected_s,
         topics,
+        uav,
+    })
+}
+
+/// The flight of `file` with one remote `echo` of the estimate that is stopped
+/// (SIGSTOP) after its first seconds and never reads again.
+fn stalled(
+    settings: &Settings,
+    file: &Path,
+    out: &Path,
+    port: u16,
+    seconds: f64,
+) -> Result<UavLatency, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let started = Instant::now();
+    let mut echo: Option<(Child, Instant)> = None;
+    let mut stopped = false;
+    let result = super::launch_watching(
+        file,
+        out,
+        &settings.domain_name("bridge-stalled"),
+        seconds,
+        &["sim.pacing=realtime"],
+        || {
+            // A client that failed to reach a bridge not yet listening is started again.
+            if let Some((child, _)) = &mut echo {
+                if !stopped && child.try_wait().ok().flatten().is_some() {
+                    echo = None;
+                }
+            }
+            match &echo {
+                None if started.elapsed() > Duration::from_secs(2) => {
+                    echo = Command::new(&exe)
+                        .args(["echo", "estimate", "--remote", &endpoint, "--uav", "uav1"])
+                        .stdout(Stdio::null())
+                        .stderr(Stdio::null())
+                        .spawn()
+                        .ok()
+                        .map(|c| (c, Instant::now()));
+                }
+                Some((child, since)) if !stopped && since.elapsed() > Duration::from_secs(2) => {
+                    crate::supervisor::kill(child.id(), libc::SIGSTOP);
+                    stopped = true;
+                }
+                _ => {}
+            }
+            Duration::from_millis(200)
+        },
+    );
+    if let Some((mut child, _)) = echo {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    result?;
+    if !stopped {
+        return Err("the stalled-link flight ended before its subscriber was stopped".into());
+    }
+    uav_latency("stalled subscriber", out)
+}
+
+fn uav_latency(link: &'static str, out: &Path) -> Result<UavLatency, String> {
+    let path = out.join("summary.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let summary: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let field = |key: &str| {
+        summary[key]
+            .as_f64()
+            .ok_or_else(|| format!("{}: no `{key}`", path.display()))
+    };
+    Ok(UavLatency {
+        link,
+        scans: field("latency_e2e_samples")? as u64,
+        e2e_p50_ms: field("latency_e2e_p50_ms")?,
+        e2e_p99_ms: field("latency_e2e_p99_ms")?,
+        e2e_max_ms: field("latency_e2e_max_ms")?,
     })
 }

@@ -307,6 +307,25 @@ pub fn markdown(b: &Bench) -> String {
             t.topic, t.messages, t.hz, t.bytes_per_message, t.kbytes_per_s
         );
     }
+    if let [live, stalled, ..] = b.bridge.uav.as_slice() {
+        let _ = writeln!(
+            md,
+            "\nThe UAV's own latency (capture to estimate, real time), the same flight with the link live and with its one subscriber stalled (SIGSTOP: its TCP window fills, then its lease expires):\n\n| link | scans | e2e p50 / p99 / max ms |\n|---|---|---|"
+        );
+        for u in [live, stalled] {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:.2} / {:.2} / {:.2} |",
+                u.link, u.scans, u.e2e_p50_ms, u.e2e_p99_ms, u.e2e_max_ms
+            );
+        }
+        let _ = writeln!(
+            md,
+            "\nStalled / live: p50 {:.2}x, p99 {:.2}x.",
+            stalled.e2e_p50_ms / live.e2e_p50_ms,
+            stalled.e2e_p99_ms / live.e2e_p99_ms
+        );
+    }
     if let Some(pcl) = &b.pcl {
         let _ = writeln!(
             md,
