@@ -558,10 +558,12 @@ pub fn data(rel: &str) -> Option<PathBuf> {
 }
 
 /// A Python client from `tests/fixtures` that prints `ready` once it listens, then
-/// one JSON object per line of what it received.
+/// one JSON object per line of what it received. Its output is read as it comes:
+/// a client blocked on a full pipe (64 KiB, about a hundred estimates) would stop
+/// taking samples and lose the rest.
 pub struct JsonClient {
     child: Child,
-    lines: std::io::Lines<BufReader<std::process::ChildStdout>>,
+    lines: std::thread::JoinHandle<Vec<serde_json::Value>>,
 }
 
 impl JsonClient {
@@ -583,16 +585,18 @@ impl JsonClient {
             Some("ready"),
             "{fixture} did not start"
         );
+        let lines = std::thread::spawn(move || {
+            lines
+                .map_while(Result::ok)
+                .map(|l| serde_json::from_str(&l).unwrap())
+                .collect()
+        });
         Self { child, lines }
     }
 
     /// Everything it printed after `ready`, once it has exited successfully.
     pub fn finish(self) -> Vec<serde_json::Value> {
-        let received = self
-            .lines
-            .map_while(Result::ok)
-            .map(|l| serde_json::from_str(&l).unwrap())
-            .collect();
+        let received = self.lines.join().unwrap();
         let out = self.child.wait_with_output().unwrap();
         assert!(
             out.status.success(),
