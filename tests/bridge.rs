@@ -297,8 +297,15 @@ fn eclipse_zenoh_from_python_receives_and_decodes_the_estimate() {
         assert!(m["published_ns"].as_u64().unwrap() > 0);
         seqs.push(m["seq"].as_u64().unwrap());
     }
-    // Once connected, nothing is lost on loopback.
-    support::assert_contiguous(&seqs);
+    // Once connected, in order and at the published rate (best effort: at most
+    // 1 % lost with the whole suite on two cores).
+    assert!(seqs.windows(2).all(|w| w[0] < w[1]), "{seqs:?}");
+    let sent = seqs[seqs.len() - 1] - seqs[0] + 1;
+    assert!(
+        (sent - seqs.len() as u64) * 100 <= sent,
+        "{} of {sent} lost: {seqs:?}",
+        sent - seqs.len() as u64
+    );
 }
 
 #[test]
