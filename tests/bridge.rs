@@ -270,13 +270,13 @@ fn eclipse_zenoh_from_python_receives_and_decodes_the_estimate() {
     let client = JsonClient::spawn(
         &python,
         "zenoh_estimate.py",
-        &[&endpoint, "pylonloc/uav7/estimate", "200", "120"],
+        &[&endpoint, "pylonloc/uav7/estimate", "300", "120"],
     );
     let received = client.finish();
     let status = p.wait_exit(Duration::from_secs(300));
     let run = p.stop_exited();
     assert!(status.success(), "{}", run.stderr);
-    assert_eq!(received.len(), 200, "{}", run.stderr);
+    assert_eq!(received.len(), 300, "{}", run.stderr);
 
     // Each one is an estimate of the run, field for field (eval's TUM file).
     let rows = tum::read(&p.path("out/stamped_traj_estimate.txt")).unwrap();
@@ -297,9 +297,11 @@ fn eclipse_zenoh_from_python_receives_and_decodes_the_estimate() {
         assert!(m["published_ns"].as_u64().unwrap() > 0);
         seqs.push(m["seq"].as_u64().unwrap());
     }
-    // Once connected, in order and at the published rate (best effort: at most
-    // 1 % lost with the whole suite on two cores).
+    // In order and, after its first second (the client's session settling), at
+    // the published rate (best effort: at most 1 % lost with the whole suite on two
+    // cores).
     assert!(seqs.windows(2).all(|w| w[0] < w[1]), "{seqs:?}");
+    let seqs = &seqs[100..];
     let sent = seqs[seqs.len() - 1] - seqs[0] + 1;
     assert!(
         (sent - seqs.len() as u64) * 100 <= sent,
