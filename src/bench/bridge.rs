@@ -225,9 +225,7 @@ fn stalled(
 
 fn uav_latency(link: &'static str, out: &Path) -> Result<UavLatency, String> {
     let path = out.join("summary.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let summary: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let summary = super::e2e::read_json(&path)?;
     let field = |key: &str| {
         summary[key]
             .as_f64()
