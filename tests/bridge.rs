@@ -99,9 +99,15 @@ fn receives_in_order(
         settled.windows(2).all(|w| w[0] < w[1]),
         "out of order or repeated: {settled:?}"
     );
-    let sent = settled[settled.len() - 1] - settled[0] + 1;
-    let lost = sent - settled.len() as u64;
-    assert!(lost * 100 <= sent, "{lost} of {sent} lost: {settled:?}");
+    at_most_one_percent_lost(settled);
+}
+
+/// Of the sequence numbers from the first of `seqs` to its last, at most 1 % are
+/// missing.
+fn at_most_one_percent_lost(seqs: &[u64]) {
+    let sent = seqs[seqs.len() - 1] - seqs[0] + 1;
+    let lost = sent - seqs.len() as u64;
+    assert!(lost * 100 <= sent, "{lost} of {sent} lost: {seqs:?}");
 }
 
 /// Whatever happened to the link, the bridge kept up with the pipeline: it sent
@@ -301,13 +307,7 @@ fn eclipse_zenoh_from_python_receives_and_decodes_the_estimate() {
     // the published rate (best effort: at most 1 % lost with the whole suite on two
     // cores).
     assert!(seqs.windows(2).all(|w| w[0] < w[1]), "{seqs:?}");
-    let seqs = &seqs[100..];
-    let sent = seqs[seqs.len() - 1] - seqs[0] + 1;
-    assert!(
-        (sent - seqs.len() as u64) * 100 <= sent,
-        "{} of {sent} lost: {seqs:?}",
-        sent - seqs.len() as u64
-    );
+    at_most_one_percent_lost(&seqs[100..]);
 }
 
 #[test]
