@@ -254,16 +254,21 @@ fn a_hung_icp_stage_leaves_the_estimate_on_gps_with_a_growing_covariance() {
         .rfind(|(t, _)| *t <= replaced)
         .map(|(_, v)| var_x(v))
         .unwrap();
+    // Lockstep slows the flight while icp is stopped, and more so on a loaded
+    // machine: the hang is 5 s of wall time but anywhere from 2 to 5 s of flight.
+    let stamp = |v: &serde_json::Value| v["stamp_ns"].as_u64().unwrap() as f64 * 1e-9;
+    let span = stamp(outage.last().unwrap()) - stamp(outage[0]);
     eprintln!(
-        "var(x): {fixed:.4} m² with fixes, up to {worst:.4} m² during the hang, {recovered:.4} m² after; GPS-only {gps_only:.4} m²"
+        "var(x): {fixed:.4} m² with fixes, up to {worst:.4} m² over {span:.2} s of flight during the hang, {recovered:.4} m² after; GPS-only {gps_only:.4} m²"
     );
+    assert!(span >= 1.0, "the hang lasted only {span:.2} s of flight");
     // Honest but not alarmed: the flight controller's velocity carries the position
-    // between fixes and GPS holds it with the bias the fixes taught it, so over the
-    // 5 s hang it grows by about a third (with the calibrated fix covariance), and
-    // falls once fixes come back.
+    // between fixes and GPS holds it with the bias the fixes taught it, so without
+    // fixes it grows by about 7 % per second of flight (a third over a 5 s hang,
+    // with the calibrated fix covariance), and falls once fixes come back.
     assert!(
-        worst > 1.2 * fixed,
-        "the covariance did not say the fixes were gone"
+        worst > fixed * (1.0 + 0.05 * span),
+        "the covariance did not say the fixes were gone: {worst:.5} m² after {span:.2} s without, {fixed:.5} m² with"
     );
     assert!(worst <= gps_only, "more uncertain than GPS alone");
     assert!(recovered < 0.8 * worst, "fixes back, covariance still high");
