@@ -45,7 +45,6 @@ seed ouster_metadata "$data"/ouster/*.json
 seed pcap "$data"/ouster/*.pcap
 printf '1.0 2.0 3.0\n4 5 6 7 8\n' > target/fuzz-corpus/seed.xyz
 seed xyz_text target/fuzz-corpus/seed.xyz
-mkdir -p target/fuzz-corpus/ouster_packets target/fuzz-corpus/mavlink target/fuzz-corpus/pointcloud2
 # Logs written by rosbags (the tests' independent writer), when this Python has it.
 python="${PYLONLOC_PYTHON:-python3}"
 if "$python" -c "import rosbags, numpy" 2>/dev/null; then
@@ -78,6 +77,8 @@ status=0
 } > "$out/report.md"
 for t in "${targets[@]}"; do
     log="$out/$t.log"
+    # libFuzzer refuses a corpus folder that does not exist (a target without seeds).
+    mkdir -p "target/fuzz-corpus/$t"
     set +e
     cargo +nightly fuzz run -O "$t" "target/fuzz-corpus/$t" -- \
         -max_total_time="$seconds" -max_len=65536 -timeout=10 \
