@@ -265,11 +265,11 @@ impl LaunchFile {
                 ));
             }
             let capacity = match (parsed, capacity) {
-                (MsgKind::Cloud, None) => CLOUD_CAPACITY,
-                (MsgKind::Cloud, Some(points)) if (1..=MAX_CLOUD_CAPACITY as i64).contains(&points) => {
+                (kind, None) if kind.is_slice() => CLOUD_CAPACITY,
+                (kind, Some(points)) if kind.is_slice() && (1..=MAX_CLOUD_CAPACITY as i64).contains(&points) => {
                     points as usize
                 }
-                (MsgKind::Cloud, Some(points)) => {
+                (kind, Some(points)) if kind.is_slice() => {
                     return Err(at(
                         span,
                         format!(
@@ -281,7 +281,7 @@ impl LaunchFile {
                 (kind, Some(_)) => {
                     return Err(at(
                         span,
-                        format!("topics.{name}.capacity: only cloud topics have a capacity, this one carries {kind}"),
+                        format!("topics.{name}.capacity: only cloud and returns topics have a capacity, this one carries {kind}"),
                     ))
                 }
             };
@@ -579,7 +579,7 @@ inputs = { in = "scan" }
             ),
             (
                 "scan = { kind = \"odometry\", capacity = 10 }",
-                "only cloud topics have a capacity",
+                "only cloud and returns topics have a capacity",
             ),
         ] {
             let text = GOOD.replace("scan = \"cloud\"", bad);

@@ -557,6 +557,10 @@ fn status(
 fn echo_json(service: &str, h: &pylonloc_common::msg::Header, payload: &Payload<'_>) -> String {
     let value = match payload {
         Payload::Cloud(points) => serde_json::json!({ "points": points.len() }),
+        Payload::Returns(returns) => serde_json::json!({
+            "returns": returns.len(),
+            "with_range": returns.iter().filter(|r| r.range_mm > 0).count(),
+        }),
         Payload::Odometry(m) => serde_json::json!(m),
         Payload::Candidates(m) => serde_json::json!({
             "clusters_found": m.clusters_found,
@@ -612,6 +616,7 @@ fn echo(
                 }
                 let size = match payload {
                     Payload::Cloud(points) => format!("{} points", points.len()),
+                    Payload::Returns(returns) => format!("{} returns", returns.len()),
                     other => other.kind().to_string(),
                 };
                 let trace: Vec<String> = h

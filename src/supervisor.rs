@@ -466,7 +466,7 @@ impl Supervisor {
             .outputs
             .iter()
             .map(|(port, topic)| (port, &self.file.topics[topic]))
-            .filter(|(_, t)| t.kind == MsgKind::Cloud && t.capacity != CLOUD_CAPACITY)
+            .filter(|(_, t)| t.kind.is_slice() && t.capacity != CLOUD_CAPACITY)
             .map(|(port, t)| format!("{port}={}\n", t.capacity))
             .collect();
         let params = toml::to_string(&spec.params).map_err(std::io::Error::other)?;

@@ -384,6 +384,89 @@ fn ouster_stage_publishes_a_recording_as_the_library_decodes_it() {
 }
 
 #[test]
+fn recorded_returns_of_the_real_os0_frame_match_the_vendor_sdk_digests() {
+    let Some((pcap, info, digest)) = os0_recording() else {
+        return;
+    };
+    let Some(python) = support::python_with(&["mcap", "mcap_ros2", "numpy"]) else {
+        return;
+    };
+    let meta = pcap.with_extension("json");
+    let toml = format!(
+        r#"
+[pipeline]
+namespace = "uav1"
+stop_timeout_ms = 5000
+
+[topics]
+scan = "cloud"
+returns = "returns"
+fcu = "odometry"
+
+[stages.ouster]
+executable = "ouster"
+inputs = {{ fcu = "fcu" }}
+outputs = {{ scan = "scan", returns = "returns" }}
+ends_run = true
+[stages.ouster.params]
+metadata = "{}"
+pcap = "{}"
+clock = "sensor"
+
+[stages.record]
+executable = "record"
+inputs = {{ scan = "scan", returns = "returns" }}
+[stages.record.params]
+file = "{{dir}}/returns.mcap"
+"#,
+        meta.display(),
+        pcap.display()
+    );
+    let mut p = support::Pipeline::spawn("ouster_returns", &toml, &[]);
+    assert!(p.wait_exit(Duration::from_secs(60)).success());
+
+    // Decoded by Foxglove's reader and numpy, restaggered with the metadata: the
+    // images ouster-sdk's own tests hash.
+    let widths = |f: Field| info.profile.field_bytes(f).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/returns_digest.py");
+    let out = std::process::Command::new(python)
+        .arg(script)
+        .arg(p.path("returns.mcap"))
+        .arg("/uav1/pylonloc/returns")
+        .arg("/uav1/pylonloc/scan")
+        .arg(&meta)
+        .arg(format!("RANGE={}", widths(Field::Range)))
+        .arg(format!("REFLECTIVITY={}", widths(Field::Reflectivity)))
+        .arg(format!("NEAR_IR={}", widths(Field::NearIr)))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let frames: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(frames.len(), 1, "{stdout}");
+    let got = &frames[0];
+    assert_eq!(
+        (got["width"].as_u64(), got["height"].as_u64()),
+        (Some(1024), Some(128))
+    );
+    assert_eq!(got["rings_are_rows"], true);
+    assert_eq!(got["columns_timed_alike"], true);
+    // Pixel i of the returns is point i of the cloud: a point exactly where a range is.
+    assert_eq!(got["aligned_with_scan"], true);
+    let expected = &digest["scans"][0];
+    for name in ["RANGE", "REFLECTIVITY", "NEAR_IR", "TIMESTAMP"] {
+        assert_eq!(got[name], expected[name], "{name}");
+    }
+}
+
+#[test]
 fn udp_loopback_with_packets_dropped_and_reordered_loses_only_the_dropped_columns() {
     let Some((pcap, meta)) = os1_recording() else {
         return;

@@ -22,7 +22,7 @@ impl Qos {
         match kind {
             // A cloud is 4 MiB: keep few in flight. A slow consumer loses the oldest
             // scan (safe overflow) and sees it as a sequence gap.
-            MsgKind::Cloud => Qos {
+            MsgKind::Cloud | MsgKind::Returns => Qos {
                 max_publishers: 2,
                 max_subscribers: 4,
                 subscriber_buffer: 2,

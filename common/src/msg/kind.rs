@@ -7,6 +7,8 @@ use core::str::FromStr;
 #[serde(rename_all = "snake_case")]
 pub enum MsgKind {
     Cloud,
+    /// Per-pixel sensor fields index-aligned with a cloud (`LidarReturn`).
+    Returns,
     Odometry,
     Candidates,
     TowerFix,
@@ -16,8 +18,9 @@ pub enum MsgKind {
 }
 
 impl MsgKind {
-    pub const ALL: [MsgKind; 7] = [
+    pub const ALL: [MsgKind; 8] = [
         MsgKind::Cloud,
+        MsgKind::Returns,
         MsgKind::Candidates,
         MsgKind::Odometry,
         MsgKind::TowerFix,
@@ -29,6 +32,7 @@ impl MsgKind {
     pub fn name(self) -> &'static str {
         match self {
             MsgKind::Cloud => "cloud",
+            MsgKind::Returns => "returns",
             MsgKind::Odometry => "odometry",
             MsgKind::Candidates => "candidates",
             MsgKind::TowerFix => "tower_fix",
@@ -38,12 +42,18 @@ impl MsgKind {
         }
     }
 
+    /// Kinds whose payload is a slice of points (sized by a topic's `capacity`).
+    pub fn is_slice(self) -> bool {
+        matches!(self, MsgKind::Cloud | MsgKind::Returns)
+    }
+
     /// Bytes of the largest payload of this kind on a topic whose clouds hold at most
     /// `cloud_capacity` points.
     pub fn max_payload_bytes(self, cloud_capacity: usize) -> usize {
         use core::mem::size_of;
         match self {
             MsgKind::Cloud => cloud_capacity * size_of::<super::PointXYZI>(),
+            MsgKind::Returns => cloud_capacity * size_of::<super::LidarReturn>(),
             MsgKind::Odometry => size_of::<super::Odometry>(),
             MsgKind::Candidates => size_of::<super::Candidates>(),
             MsgKind::TowerFix => size_of::<super::TowerFix>(),

@@ -9,6 +9,7 @@ mod header;
 mod kind;
 mod odometry;
 mod point;
+mod returns;
 mod stage_stats;
 mod tower_fix;
 
@@ -20,5 +21,6 @@ pub use header::{CloudLayout, Header, Pose, Trace, TraceEntry, TRACE_CAPACITY};
 pub use kind::MsgKind;
 pub use odometry::{Odometry, OdometrySource};
 pub use point::{PointXYZI, CLOUD_CAPACITY};
+pub use returns::LidarReturn;
 pub use stage_stats::StageStats;
 pub use tower_fix::{FixStatus, TowerFix};

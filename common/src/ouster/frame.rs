@@ -160,9 +160,8 @@ impl FrameAssembler {
     /// Decodes the range and `fields` only (the others stay zero): a driver that
     /// publishes one intensity saves half the work.
     pub fn with_fields(info: &SensorInfo, fields: &[Field]) -> Self {
-        Self {
-            fields: [Field::Reflectivity, Field::Signal, Field::NearIr]
-                .map(|f| fields.contains(&f)),
+        let mut assembler = Self {
+            fields: [false; 3],
             format: PacketFormat::for_sensor(info),
             frame: Frame::new(
                 info.columns_per_frame,
@@ -174,7 +173,16 @@ impl FrameAssembler {
             highest_column: None,
             last_done: None,
             stats: AssemblyStats::default(),
-        }
+        };
+        assembler.set_fields(fields);
+        assembler
+    }
+
+    /// Decodes the range and `fields` from the next packet on (a stage learns that
+    /// a consumer wants every field only once its ports are open).
+    pub fn set_fields(&mut self, fields: &[Field]) {
+        self.fields =
+            [Field::Reflectivity, Field::Signal, Field::NearIr].map(|f| fields.contains(&f));
     }
 
     pub fn format(&self) -> &PacketFormat {

@@ -1,15 +1,17 @@
 //! The Ouster OS sensor's UDP stream: metadata, packet layouts, frame assembly and
-//! projection to points. Plain functions and data; the `ouster` stage wires them to a
+//! projection to points and per-pixel returns. Plain functions and data; the `ouster` stage wires them to a
 //! socket or a pcap file.
 
 pub mod encode;
 pub mod frame;
 pub mod metadata;
 pub mod packet;
+pub mod returns;
 pub mod timing;
 pub mod xyz;
 
 pub use frame::{AssemblyStats, Frame, FrameAssembler};
 pub use metadata::{MetadataError, SensorInfo};
 pub use packet::{Field, LidarProfile, PacketFormat};
+pub use returns::returns;
 pub use xyz::{Intensity, XyzLut};

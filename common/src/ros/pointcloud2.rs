@@ -3,7 +3,7 @@
 //! type of `ring` between releases, and other drivers order the fields differently.
 
 use super::msgs::{Header, PointCloud2, PointField};
-use crate::msg::PointXYZI;
+use crate::msg::{LidarReturn, PointXYZI};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CloudError {
@@ -199,20 +199,72 @@ pub fn xyzi_cloud<'a>(
     bytes: &'a mut Vec<u8>,
 ) -> PointCloud2<'a> {
     xyzi_bytes(points, bytes);
+    let dense = points.iter().all(|p| p.is_finite());
+    organised(header, xyzi_fields(), points.len(), shape, bytes, dense)
+}
+
+/// A scan's per-pixel returns as a PointCloud2 beside its x, y, z one, with the
+/// field names of ouster-ros's `PointOS` where it has them: `range` (mm) and `t`
+/// (ns after the stamp) u32, `reflectivity`, `signal`, `near_ir` and `ring` u16.
+pub fn returns_cloud<'a>(
+    header: Header,
+    returns: &[LidarReturn],
+    shape: Option<(u32, u32)>,
+    bytes: &'a mut Vec<u8>,
+) -> PointCloud2<'a> {
+    bytes.clear();
+    bytes.reserve(returns.len() * 16);
+    for r in returns {
+        bytes.extend_from_slice(&r.range_mm.to_le_bytes());
+        bytes.extend_from_slice(&r.t_ns.to_le_bytes());
+        for v in [r.reflectivity, r.signal, r.near_ir, r.ring] {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    let field = |name: &str, offset, datatype| PointField {
+        name: name.into(),
+        offset,
+        datatype,
+        count: 1,
+    };
+    let fields = vec![
+        field("range", 0, UINT32),
+        field("t", 4, UINT32),
+        field("reflectivity", 8, UINT16),
+        field("signal", 10, UINT16),
+        field("near_ir", 12, UINT16),
+        field("ring", 14, UINT16),
+    ];
+    organised(header, fields, returns.len(), shape, bytes, true)
+}
+
+/// sensor_msgs/PointField datatypes.
+const UINT16: u8 = 4;
+const UINT32: u8 = 6;
+
+/// 16-byte points over `bytes`: `width x height` when `shape` fits `len`, else one row.
+fn organised<'a>(
+    header: Header,
+    fields: Vec<PointField>,
+    len: usize,
+    shape: Option<(u32, u32)>,
+    bytes: &'a [u8],
+    is_dense: bool,
+) -> PointCloud2<'a> {
     let (width, height) = match shape {
-        Some((w, h)) if h > 0 && w as usize * h as usize == points.len() => (w, h),
-        _ => (points.len() as u32, 1),
+        Some((w, h)) if h > 0 && w as usize * h as usize == len => (w, h),
+        _ => (len as u32, 1),
     };
     PointCloud2 {
         header,
         height,
         width,
-        fields: xyzi_fields(),
+        fields,
         is_bigendian: false,
         point_step: 16,
         row_step: 16 * width,
         data: bytes,
-        is_dense: points.iter().all(|p| p.is_finite()),
+        is_dense,
     }
 }
 

@@ -49,7 +49,8 @@ pub struct StageEnv {
     pub domain: Domain,
     pub params: String,
     pub inputs: Vec<String>,
-    pub outputs: Vec<String>,
+    /// `None`: an optional output the launch file leaves unconnected (not opened).
+    pub outputs: Vec<Option<String>>,
     /// Largest cloud each output port may publish (points).
     pub capacities: Vec<usize>,
     /// Busy-poll the inputs this long after each message before blocking (zero: block at once).
@@ -69,7 +70,14 @@ impl StageEnv {
         let epoch_ns = parse(ENV_EPOCH_NS, var(ENV_EPOCH_NS), 0u64)?;
         let deadline_ms = parse(ENV_DEADLINE_MS, var(ENV_DEADLINE_MS), 1000u64)?;
         let inputs = resolve_ports(ENV_INPUTS, var(ENV_INPUTS), S::INPUTS)?;
-        let outputs = resolve_ports(ENV_OUTPUTS, var(ENV_OUTPUTS), S::OUTPUTS)?;
+        let mapped = port_values(ENV_OUTPUTS, var(ENV_OUTPUTS), S::OUTPUTS)?;
+        let outputs = resolve_ports(ENV_OUTPUTS, var(ENV_OUTPUTS), S::OUTPUTS)?
+            .into_iter()
+            .zip(S::OUTPUTS)
+            .map(|(service, spec)| {
+                (!spec.optional || mapped.contains_key(spec.name)).then_some(service)
+            })
+            .collect();
         let capacities = port_values(ENV_CAPACITIES, var(ENV_CAPACITIES), S::OUTPUTS)?;
         let capacities = S::OUTPUTS
             .iter()

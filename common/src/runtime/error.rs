@@ -18,6 +18,8 @@ pub enum StageError {
     },
     #[error("no output port {0}")]
     NoSuchPort(usize),
+    #[error("output `{0}` is optional and the launch file does not connect it")]
+    NotConnected(&'static str),
     #[error("invalid parameter `{key}`: {reason}")]
     InvalidParam { key: &'static str, reason: String },
     #[error("bad input: {0}")]

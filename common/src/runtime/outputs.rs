@@ -5,13 +5,14 @@ use super::services::Ipc;
 use super::stage::PortSpec;
 use super::StageError;
 use crate::clock::monotonic_ns;
-use crate::msg::{Header, MsgKind, PointXYZI, TraceEntry, CLOUD_CAPACITY};
+use crate::msg::{Header, LidarReturn, MsgKind, PointXYZI, TraceEntry, CLOUD_CAPACITY};
 
 /// What a stage may publish while it handles one input or tick. Every message sent
 /// carries the current header forward, with this stage's trace entry appended.
 pub struct Outputs<'a> {
-    pub(crate) ports: &'a [OutPort],
-    pub(crate) notifiers: &'a [Notifier<Ipc>],
+    /// `None`: an optional output the launch file does not connect.
+    pub(crate) ports: &'a [Option<OutPort>],
+    pub(crate) notifiers: &'a [Option<Notifier<Ipc>>],
     pub(crate) specs: &'static [PortSpec],
     /// Largest cloud (points) of each output port.
     pub(crate) capacities: &'a [usize],
@@ -43,6 +44,12 @@ impl Outputs<'_> {
         self.capacities.get(port).copied().unwrap_or(CLOUD_CAPACITY)
     }
 
+    /// Whether output `port` is open: false for an optional output the launch file
+    /// leaves unconnected, whose work the stage can then skip.
+    pub fn is_open(&self, port: usize) -> bool {
+        self.ports.get(port).is_some_and(Option::is_some)
+    }
+
     /// Ends the stage after this call (a source whose flight or recording is over).
     /// The launcher ends the whole run if the stage is marked `ends_run`.
     pub fn finish(&mut self) {
@@ -72,6 +79,21 @@ impl Outputs<'_> {
         Ok(())
     }
 
+    /// Publishes the per-pixel returns of a cloud, `len` of them written by `fill`
+    /// directly in shared memory.
+    pub fn send_returns_with(
+        &mut self,
+        port: usize,
+        len: usize,
+        fill: impl FnOnce(&mut [LidarReturn]),
+    ) -> Result<(), StageError> {
+        let (out, name) = self.port(port, MsgKind::Returns, len)?;
+        out.send_returns_with(|| self.stamped_header(), len, fill)
+            .map_err(|reason| StageError::Send { port: name, reason })?;
+        self.notify(port);
+        Ok(())
+    }
+
     /// Publishes a small fixed-size message.
     pub fn send<T: FixedMessage>(&mut self, port: usize, message: T) -> Result<(), StageError> {
         let (out, name) = self.port(port, T::KIND, 1)?;
@@ -93,6 +115,7 @@ impl Outputs<'_> {
             .get(port)
             .zip(self.specs.get(port))
             .ok_or(StageError::NoSuchPort(port))?;
+        let out = out.as_ref().ok_or(StageError::NotConnected(spec.name))?;
         if out.kind() != kind {
             return Err(StageError::WrongKind {
                 port: spec.name,
@@ -101,7 +124,7 @@ impl Outputs<'_> {
             });
         }
         let capacity = self.capacity(port);
-        if kind == MsgKind::Cloud && len > capacity {
+        if kind.is_slice() && len > capacity {
             return Err(StageError::CloudTooLarge {
                 port: spec.name,
                 len,
@@ -126,7 +149,7 @@ impl Outputs<'_> {
         self.published += 1;
         // A failed wake-up only delays the receiver until its next event or deadline;
         // the sample itself is already delivered.
-        if let Some(notifier) = self.notifiers.get(port) {
+        if let Some(Some(notifier)) = self.notifiers.get(port) {
             let _ = notifier.notify();
         }
     }

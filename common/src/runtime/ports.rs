@@ -10,12 +10,14 @@ use super::services::{pubsub_factory, service_name, Ipc};
 use super::stage::Payload;
 use super::RuntimeError;
 use crate::msg::{
-    Candidates, Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
+    Candidates, Estimate, GroundTruth, Header, LidarReturn, MsgKind, Odometry, PointXYZI,
+    StageStats, TowerFix,
 };
 use crate::topic::Qos;
 
 pub(crate) enum InPort {
     Cloud(Subscriber<Ipc, [PointXYZI], Header>),
+    Returns(Subscriber<Ipc, [LidarReturn], Header>),
     Odometry(Subscriber<Ipc, Odometry, Header>),
     Candidates(Subscriber<Ipc, Candidates, Header>),
     TowerFix(Subscriber<Ipc, TowerFix, Header>),
@@ -26,6 +28,7 @@ pub(crate) enum InPort {
 
 pub(crate) enum OutPort {
     Cloud(Publisher<Ipc, [PointXYZI], Header>),
+    Returns(Publisher<Ipc, [LidarReturn], Header>),
     Odometry(Publisher<Ipc, Odometry, Header>),
     Candidates(Publisher<Ipc, Candidates, Header>),
     TowerFix(Publisher<Ipc, TowerFix, Header>),
@@ -74,6 +77,9 @@ impl InPort {
                     MsgKind::Cloud => {
                         InPort::Cloud(subscriber!(node, name, [PointXYZI], kind, $how))
                     }
+                    MsgKind::Returns => {
+                        InPort::Returns(subscriber!(node, name, [LidarReturn], kind, $how))
+                    }
                     MsgKind::Odometry => {
                         InPort::Odometry(subscriber!(node, name, Odometry, kind, $how))
                     }
@@ -115,6 +121,7 @@ impl InPort {
         }
         has!(
             Cloud,
+            Returns,
             Odometry,
             Candidates,
             TowerFix,
@@ -140,6 +147,7 @@ impl InPort {
         }
         Ok(match self {
             InPort::Cloud(s) => take!(s, Cloud, payload),
+            InPort::Returns(s) => take!(s, Returns, payload),
             InPort::Odometry(s) => take!(s, Odometry, payload),
             InPort::Candidates(s) => take!(s, Candidates, payload),
             InPort::TowerFix(s) => take!(s, TowerFix, payload),
@@ -150,6 +158,21 @@ impl InPort {
     }
 }
 
+fn send_slice_with<T: Copy + Default + core::fmt::Debug + ZeroCopySend + 'static>(
+    publisher: &Publisher<Ipc, [T], Header>,
+    header: impl FnOnce() -> Header,
+    len: usize,
+    fill: impl FnOnce(&mut [T]),
+) -> Result<(), String> {
+    let sample = publisher
+        .loan_slice_uninit(len)
+        .map_err(|e| format!("{e:?}"))?;
+    let mut sample = sample.write_from_fn(|_| T::default());
+    fill(sample.payload_mut());
+    *sample.user_header_mut() = header();
+    sample.send().map(|_| ()).map_err(|e| format!("{e:?}"))
+}
+
 impl OutPort {
     /// `capacity`: the largest cloud (points) this publisher can send; unused by other kinds.
     pub(crate) fn open(
@@ -158,19 +181,22 @@ impl OutPort {
         kind: MsgKind,
         capacity: usize,
     ) -> Result<Self, RuntimeError> {
+        // Slices are allocated for the topic's capacity up front (Static), so the
+        // hot path never resizes a segment.
+        macro_rules! slice_publisher {
+            ($item:ty) => {
+                pubsub_factory!(node, name, &Qos::for_kind(kind), [$item])
+                    .publisher_builder()
+                    .initial_max_slice_len(capacity)
+                    .allocation_strategy(AllocationStrategy::Static)
+                    .max_loaned_samples(Qos::for_kind(kind).publisher_loaned)
+                    .create()
+                    .map_err(|e| RuntimeError::ipc(format!("publisher on `{name}`"), e))?
+            };
+        }
         Ok(match kind {
-            MsgKind::Cloud => {
-                let factory = pubsub_factory!(node, name, &Qos::for_kind(kind), [PointXYZI]);
-                OutPort::Cloud(
-                    factory
-                        .publisher_builder()
-                        .initial_max_slice_len(capacity)
-                        .allocation_strategy(AllocationStrategy::Static)
-                        .max_loaned_samples(Qos::for_kind(kind).publisher_loaned)
-                        .create()
-                        .map_err(|e| RuntimeError::ipc(format!("publisher on `{name}`"), e))?,
-                )
-            }
+            MsgKind::Cloud => OutPort::Cloud(slice_publisher!(PointXYZI)),
+            MsgKind::Returns => OutPort::Returns(slice_publisher!(LidarReturn)),
             MsgKind::Odometry => OutPort::Odometry(publisher!(node, name, Odometry, kind)),
             MsgKind::Candidates => OutPort::Candidates(publisher!(node, name, Candidates, kind)),
             MsgKind::TowerFix => OutPort::TowerFix(publisher!(node, name, TowerFix, kind)),
@@ -185,6 +211,7 @@ impl OutPort {
     pub(crate) fn update_connections(&self) {
         let _ = match self {
             OutPort::Cloud(p) => p.update_connections(),
+            OutPort::Returns(p) => p.update_connections(),
             OutPort::Odometry(p) => p.update_connections(),
             OutPort::Candidates(p) => p.update_connections(),
             OutPort::TowerFix(p) => p.update_connections(),
@@ -197,6 +224,7 @@ impl OutPort {
     pub(crate) fn kind(&self) -> MsgKind {
         match self {
             OutPort::Cloud(_) => MsgKind::Cloud,
+            OutPort::Returns(_) => MsgKind::Returns,
             OutPort::Odometry(_) => MsgKind::Odometry,
             OutPort::Candidates(_) => MsgKind::Candidates,
             OutPort::TowerFix(_) => MsgKind::TowerFix,
@@ -234,13 +262,20 @@ impl OutPort {
         let OutPort::Cloud(publisher) = self else {
             return Err("not a cloud port".into());
         };
-        let sample = publisher
-            .loan_slice_uninit(len)
-            .map_err(|e| format!("{e:?}"))?;
-        let mut sample = sample.write_from_fn(|_| PointXYZI::default());
-        fill(sample.payload_mut());
-        *sample.user_header_mut() = header();
-        sample.send().map(|_| ()).map_err(|e| format!("{e:?}"))
+        send_slice_with(publisher, header, len, fill)
+    }
+
+    /// As `send_cloud_with`, for a cloud's per-pixel returns.
+    pub(crate) fn send_returns_with(
+        &self,
+        header: impl FnOnce() -> Header,
+        len: usize,
+        fill: impl FnOnce(&mut [LidarReturn]),
+    ) -> Result<(), String> {
+        let OutPort::Returns(publisher) = self else {
+            return Err("not a returns port".into());
+        };
+        send_slice_with(publisher, header, len, fill)
     }
 
     pub(crate) fn send_fixed(&self, header: &Header, value: FixedValue) -> Result<(), String> {

@@ -104,10 +104,15 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
     let mut ports = Vec::new();
     let mut notifiers = Vec::new();
     for ((spec, service), capacity) in S::OUTPUTS.iter().zip(&env.outputs).zip(&env.capacities) {
-        ports.push(with_cleanup(&node, || {
+        let Some(service) = service else {
+            ports.push(None);
+            notifiers.push(None);
+            continue;
+        };
+        ports.push(Some(with_cleanup(&node, || {
             OutPort::open(&node, service, spec.kind, *capacity)
-        })?);
-        notifiers.push(notifier(&open_event(&node, service)?, service)?);
+        })?));
+        notifiers.push(Some(notifier(&open_event(&node, service)?, service)?));
     }
     let stats_port = with_cleanup(&node, || {
         OutPort::open(&node, &env.stats_topic, MsgKind::StageStats, 1)
@@ -195,7 +200,7 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
                     // A restarted consumer gets the latest message within a second
                     // even when this stage has nothing new to send (it may be
                     // waiting for that very consumer, as the lockstep simulator is).
-                    for port in &ports {
+                    for port in ports.iter().flatten() {
                         port.update_connections();
                     }
                 }
@@ -384,8 +389,8 @@ struct LoopState<'a> {
     env: &'a StageEnv,
     trackers: Vec<SeqTracker>,
     silent: Vec<bool>,
-    ports: &'a [OutPort],
-    notifiers: &'a [iceoryx2::port::notifier::Notifier<Ipc>],
+    ports: &'a [Option<OutPort>],
+    notifiers: &'a [Option<iceoryx2::port::notifier::Notifier<Ipc>>],
     stats: StatsState,
     ready: bool,
     finished: bool,

@@ -9,7 +9,8 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use super::RuntimeError;
 use crate::msg::{
-    Candidates, Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
+    Candidates, Estimate, GroundTruth, Header, LidarReturn, MsgKind, Odometry, PointXYZI,
+    StageStats, TowerFix,
 };
 use crate::topic::Qos;
 
@@ -55,6 +56,7 @@ pub(crate) use pubsub_factory;
 /// outlive the stages that use them.
 pub enum TopicFactory {
     Cloud(publish_subscribe::PortFactory<Ipc, [PointXYZI], Header>),
+    Returns(publish_subscribe::PortFactory<Ipc, [LidarReturn], Header>),
     Odometry(publish_subscribe::PortFactory<Ipc, Odometry, Header>),
     Candidates(publish_subscribe::PortFactory<Ipc, Candidates, Header>),
     TowerFix(publish_subscribe::PortFactory<Ipc, TowerFix, Header>),
@@ -75,6 +77,7 @@ impl TopicFactory {
         }
         match self {
             TopicFactory::Cloud(f) => count!(f),
+            TopicFactory::Returns(f) => count!(f),
             TopicFactory::Odometry(f) => count!(f),
             TopicFactory::Candidates(f) => count!(f),
             TopicFactory::TowerFix(f) => count!(f),
@@ -94,6 +97,7 @@ pub fn create_topic(
 ) -> Result<(TopicFactory, event::PortFactory<Ipc>), RuntimeError> {
     let factory = match kind {
         MsgKind::Cloud => TopicFactory::Cloud(pubsub_factory!(node, name, qos, [PointXYZI])),
+        MsgKind::Returns => TopicFactory::Returns(pubsub_factory!(node, name, qos, [LidarReturn])),
         MsgKind::Odometry => TopicFactory::Odometry(pubsub_factory!(node, name, qos, Odometry)),
         MsgKind::Candidates => {
             TopicFactory::Candidates(pubsub_factory!(node, name, qos, Candidates))

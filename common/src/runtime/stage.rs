@@ -4,7 +4,8 @@ use serde::de::DeserializeOwned;
 
 use super::{Outputs, StageError};
 use crate::msg::{
-    Candidates, Estimate, GroundTruth, Header, MsgKind, Odometry, PointXYZI, StageStats, TowerFix,
+    Candidates, Estimate, GroundTruth, Header, LidarReturn, MsgKind, Odometry, PointXYZI,
+    StageStats, TowerFix,
 };
 
 /// A named input or output of a stage and what it carries. The launch file maps
@@ -13,11 +14,26 @@ use crate::msg::{
 pub struct PortSpec {
     pub name: &'static str,
     pub kind: MsgKind,
+    /// An output opened only when the launch file connects it: one that costs
+    /// work or shared memory nobody asked for (the ouster stage's `returns`).
+    pub optional: bool,
 }
 
 impl PortSpec {
     pub const fn new(name: &'static str, kind: MsgKind) -> Self {
-        Self { name, kind }
+        Self {
+            name,
+            kind,
+            optional: false,
+        }
+    }
+
+    pub const fn optional(name: &'static str, kind: MsgKind) -> Self {
+        Self {
+            name,
+            kind,
+            optional: true,
+        }
     }
 }
 
@@ -114,6 +130,7 @@ pub struct Input<'a> {
 #[derive(Debug, Clone, Copy)]
 pub enum Payload<'a> {
     Cloud(&'a [PointXYZI]),
+    Returns(&'a [LidarReturn]),
     Odometry(&'a Odometry),
     Candidates(&'a Candidates),
     TowerFix(&'a TowerFix),
@@ -126,6 +143,7 @@ impl<'a> Payload<'a> {
     pub fn kind(&self) -> MsgKind {
         match self {
             Payload::Cloud(_) => MsgKind::Cloud,
+            Payload::Returns(_) => MsgKind::Returns,
             Payload::Odometry(_) => MsgKind::Odometry,
             Payload::Candidates(_) => MsgKind::Candidates,
             Payload::TowerFix(_) => MsgKind::TowerFix,

@@ -1,6 +1,8 @@
 //! An Ouster OS lidar as a source: lidar packets from UDP (or from a pcap file,
 //! paced as recorded) are assembled into frames, projected, and published zero-copy
-//! as an organised, destaggered cloud (rows = beams, NaN where there is no return).
+//! as an organised, destaggered cloud (rows = beams, NaN where there is no return),
+//! and, when the launch file connects `returns`, every pixel's range, reflectivity,
+//! signal, near-IR, ring and column time beside it.
 
 mod pcap_feed;
 
@@ -12,7 +14,9 @@ use std::process::ExitCode;
 
 use pylonloc_common::clock::realtime_ns;
 use pylonloc_common::msg::{CloudLayout, FrameId, MsgKind};
-use pylonloc_common::ouster::{Frame, FrameAssembler, Intensity, SensorInfo, XyzLut};
+use pylonloc_common::ouster::{
+    returns, Field, Frame, FrameAssembler, Intensity, SensorInfo, XyzLut,
+};
 use pylonloc_common::pose_history::PoseHistory;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
@@ -78,7 +82,11 @@ struct Ouster {
     publisher: Publisher,
     buf: Vec<u8>,
     logged_bad_packet: bool,
+    all_fields: bool,
 }
+
+/// Output port of the per-pixel returns.
+const RETURNS: usize = 1;
 
 /// Turns finished frames into clouds.
 struct Publisher {
@@ -97,7 +105,11 @@ impl Stage for Ouster {
     type Params = Params;
     /// The flight controller's odometry: each scan carries the pose at its capture.
     const INPUTS: &'static [PortSpec] = &[PortSpec::new("fcu", MsgKind::Odometry)];
-    const OUTPUTS: &'static [PortSpec] = &[PortSpec::new("scan", MsgKind::Cloud)];
+    const OUTPUTS: &'static [PortSpec] = &[
+        PortSpec::new("scan", MsgKind::Cloud),
+        // Costs every field's decoding and 4 MiB a frame: only when asked for.
+        PortSpec::optional("returns", MsgKind::Returns),
+    ];
 
     fn new(params: Params) -> Result<Self, StageError> {
         let invalid = |key, reason: String| StageError::InvalidParam { key, reason };
@@ -152,6 +164,7 @@ impl Stage for Ouster {
             source,
             buf: vec![0; 65_536],
             logged_bad_packet: false,
+            all_fields: false,
             publisher: Publisher {
                 lut: XyzLut::new(&info),
                 info,
@@ -186,6 +199,12 @@ impl Stage for Ouster {
     }
 
     fn on_readable(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if out.is_open(RETURNS) && !self.all_fields {
+            // Before the first packet: every frame published has every field.
+            self.assembler
+                .set_fields(&[Field::Reflectivity, Field::Signal, Field::NearIr]);
+            self.all_fields = true;
+        }
         // Bounded, so statistics and shutdown are served between bursts.
         for _ in 0..1024 {
             let received = match &self.source {
@@ -286,7 +305,11 @@ impl Publisher {
         let (lut, intensity) = (&self.lut, self.params.intensity);
         out.send_cloud_with(0, lut.points(), |cloud| {
             lut.project(frame, intensity, cloud)
-        })
+        })?;
+        if out.is_open(RETURNS) {
+            out.send_returns_with(RETURNS, lut.points(), |r| returns(frame, lut, first_ts, r))?;
+        }
+        Ok(())
     }
 
     /// Scan index: from the pipeline clock at the first frame of a sensor run, then

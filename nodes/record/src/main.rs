@@ -16,7 +16,7 @@ use pylonloc_common::io::record_queue::RecordQueue;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::ros::convert;
 use pylonloc_common::ros::msgs::Header;
-use pylonloc_common::ros::pointcloud2::xyzi_cloud;
+use pylonloc_common::ros::pointcloud2::{returns_cloud, xyzi_cloud};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
 #[derive(Debug, serde::Deserialize)]
@@ -69,6 +69,8 @@ impl Stage for Record {
         PortSpec::new("gps_only", MsgKind::Estimate),
         PortSpec::new("clusters", MsgKind::Cloud),
         PortSpec::new("fix", MsgKind::TowerFix),
+        // A lidar's per-pixel fields beside `scan` (the ouster stage's `returns`).
+        PortSpec::new("returns", MsgKind::Returns),
     ];
     const OUTPUTS: &'static [PortSpec] = &[];
 
@@ -119,19 +121,25 @@ impl Stage for Record {
             stamp_ns: h.stamp_ns,
             frame_id: frame.to_owned(),
         };
+        // Organised as the header says, else one row.
+        let shape = Some((h.layout.width, h.layout.height));
         let (payload, ros) = match input.payload {
             Payload::Cloud(points) => {
-                // Organised as the header says, else one row.
-                let shape = Some((h.layout.width, h.layout.height));
                 let cloud = xyzi_cloud(header(h.frame_id.as_str()), points, shape, &mut self.bytes);
                 let points = points.len() as u32;
                 (
-                    NativePayload::Cloud { points },
+                    Some(NativePayload::Cloud { points }),
                     Some((RosType::PointCloud2, cloud.encode())),
                 )
             }
+            // Nothing replays them: the ROS form only.
+            Payload::Returns(returns) => {
+                let cloud =
+                    returns_cloud(header(h.frame_id.as_str()), returns, shape, &mut self.bytes);
+                (None, Some((RosType::PointCloud2, cloud.encode())))
+            }
             Payload::Odometry(o) => (
-                NativePayload::Odometry(*o),
+                Some(NativePayload::Odometry(*o)),
                 Some((
                     RosType::Odometry,
                     convert::to_ros_odometry(o, header(&self.world_frame), h.frame_id.as_str())
@@ -139,7 +147,7 @@ impl Stage for Record {
                 )),
             ),
             Payload::Estimate(e) => (
-                NativePayload::Estimate(Box::new(*e)),
+                Some(NativePayload::Estimate(Box::new(*e))),
                 Some((
                     RosType::Odometry,
                     convert::estimate(e, header(&self.world_frame)).encode(),
@@ -147,7 +155,7 @@ impl Stage for Record {
             ),
             // No tower, or rejected: only the native form says so.
             Payload::TowerFix(f) => (
-                NativePayload::TowerFix(*f),
+                Some(NativePayload::TowerFix(*f)),
                 convert::tower_fix(f, header(&self.world_frame))
                     .map(|pose| (RosType::PoseWithCovarianceStamped, pose.encode())),
             ),
@@ -158,7 +166,7 @@ impl Stage for Record {
                 )))
             }
         };
-        if self.native {
+        if let Some(payload) = payload.filter(|_| self.native) {
             // First, so that a replay has it when the ROS form arrives.
             let cdr = NativeRecord {
                 epoch_ns: out.epoch_ns(),
