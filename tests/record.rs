@@ -57,7 +57,26 @@ file = "{dir}/flight.mcap"
     let scan = topic("scan");
     assert_eq!(scan["type"], "sensor_msgs/msg/PointCloud2", "{file:#}");
     assert_eq!(scan["encoding"], "cdr");
-    assert_eq!(scan["count"], 50, "5 s of scans at 10 Hz");
+    // A cloud topic holds 2 scans per subscriber and drops the oldest beyond
+    // (safe overflow): a recorder starved of CPU for longer (the whole suite on 2
+    // cores) loses one, and counts it. Every scan of the 5 s at 10 Hz is in the
+    // file or among the recorder's counted gaps, never silently gone.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p.path("out/report.json")).unwrap()).unwrap();
+    let gaps = report["status"]["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "record")
+        .and_then(|s| s["totals"]["gaps"].as_u64())
+        .unwrap();
+    let scans = scan["count"].as_u64().unwrap();
+    assert_eq!(
+        scans + gaps,
+        50,
+        "scans recorded {scans}, counted lost {gaps}"
+    );
+    assert!(scans >= 47, "only {scans} of 50 scans recorded");
     assert_eq!(scan["points"], 512 * 128);
     assert_eq!(
         scan["fields"],
