@@ -115,9 +115,7 @@ fn at_most_one_percent_lost(seqs: &[u64]) {
 /// and it was never restarted. (Its downsampled clouds are best effort on a loaded
 /// machine, as every cloud input is.)
 fn assert_uav_missed_nothing(flight: &Pipeline, stderr: &str) {
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(flight.path("out/report.json")).unwrap())
-            .unwrap();
+    let report = flight.final_report();
     assert_eq!(
         Pipeline::stage(&report["status"], "bridge")["restarts"],
         0,

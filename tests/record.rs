@@ -61,14 +61,9 @@ file = "{dir}/flight.mcap"
     // (safe overflow): a recorder starved of CPU for longer (the whole suite on 2
     // cores) loses one, and counts it. Every scan of the 5 s at 10 Hz is in the
     // file or among the recorder's counted gaps, never silently gone.
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(p.path("out/report.json")).unwrap()).unwrap();
-    let gaps = report["status"]["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == "record")
-        .and_then(|s| s["totals"]["gaps"].as_u64())
+    let report = p.final_report();
+    let gaps = Pipeline::stage(&report["status"], "record")["totals"]["gaps"]
+        .as_u64()
         .unwrap();
     let scans = scan["count"].as_u64().unwrap();
     assert_eq!(

@@ -29,15 +29,8 @@ fn every_stage_runs_in_its_own_process_and_every_scan_arrives() {
     assert!(stopped.status.success(), "{}", stopped.stderr);
     assert_contiguous(&p.seq_log());
     // The final report names every stage with its latency.
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(p.path("out/report.json")).unwrap()).unwrap();
-    let sink = report["status"]["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == "sink")
-        .unwrap()
-        .clone();
+    let report = p.final_report();
+    let sink = Pipeline::stage(&report["status"], "sink");
     assert!(sink["stats"]["latency_samples"].as_u64().unwrap() >= 20);
     assert!(sink["stats"]["latency_p50_us"].as_f64().unwrap() > 0.0);
     assert_eq!(sink["totals"]["gaps"].as_u64(), Some(0));

@@ -143,6 +143,14 @@ impl Pipeline {
             .flatten()
     }
 
+    /// The launcher's end-of-run report (`out/report.json`), once it has exited.
+    pub fn final_report(&self) -> serde_json::Value {
+        let path = self.path("out/report.json");
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        serde_json::from_str(&text).unwrap()
+    }
+
     pub fn stage<'a>(status: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
         status["stages"]
             .as_array()
