@@ -37,7 +37,8 @@ fn comparable(r: &NativeRecord) -> Vec<u8> {
 const RECORD: &str = r#"
 [stages.record]
 executable = "record"
-inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only", clusters = "clusters", fix = "fix" }
+inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only", clusters = "clusters", fix = "fix", scan_done = "scan_done" }
+outputs = { recorded = "recorded" }
 [stages.record.params]
 file = "{dir}/flight.mcap"
 "#;
@@ -45,8 +46,18 @@ file = "{dir}/flight.mcap"
 #[test]
 fn a_recorded_flight_replayed_in_lockstep_repeats_the_live_estimates_bit_for_bit() {
     // A generous lockstep timeout: a scan released before the pipeline answered the
-    // last one would change the order fuse sees, on a loaded machine.
+    // last one would change the order fuse sees, on a loaded machine. Paced by the
+    // recorder's `recorded`, so that a recorder starved of CPU (the suite's load)
+    // slows the flight instead of losing estimates.
     let live = main_launch_file(&[
+        (
+            "scan_done = \"estimate\"",
+            "scan_done = \"estimate\"\nrecorded = \"estimate\"",
+        ),
+        (
+            "inputs = { done = \"scan_done\" }",
+            "inputs = { done = \"recorded\" }",
+        ),
         (
             "set = []",
             "set = [\"duration_s=6\", \"lidar.columns=512\"]",
@@ -68,7 +79,7 @@ fn a_recorded_flight_replayed_in_lockstep_repeats_the_live_estimates_bit_for_bit
     let replay = format!(
         r#"[stages.replay]
 executable = "replay"
-inputs = {{ done = "scan_done" }}
+inputs = {{ done = "recorded" }}
 outputs = {{ scan = "scan", gps = "gps", fcu = "fcu" }}
 ends_run = true
 [stages.replay.params]

@@ -54,9 +54,13 @@ struct Record {
     bytes: Vec<u8>,
 }
 
+/// The input after the recorded ones, and the output that passes it on.
+const SCAN_DONE: usize = 8;
+const RECORDED: usize = 0;
+
 /// Topic index of a port's native form: after every port's ROS topic.
 const fn native_topic(port: usize) -> usize {
-    Record::INPUTS.len() + port
+    SCAN_DONE + port
 }
 
 impl Stage for Record {
@@ -71,8 +75,14 @@ impl Stage for Record {
         PortSpec::new("fix", MsgKind::TowerFix),
         // A lidar's per-pixel fields beside `scan` (the ouster stage's `returns`).
         PortSpec::new("returns", MsgKind::Returns),
+        // Not recorded: fuse's answer to a scan, passed on to `recorded` once written.
+        // Last, so it is taken only when every input above is drained.
+        PortSpec::new("scan_done", MsgKind::Estimate),
     ];
-    const OUTPUTS: &'static [PortSpec] = &[];
+    /// A lockstep source paced by `recorded` instead of `scan_done` never runs ahead of
+    /// the recorder: a recorder starved of CPU then slows the flight instead of
+    /// losing the estimates of a scan period from its full input buffers.
+    const OUTPUTS: &'static [PortSpec] = &[PortSpec::optional("recorded", MsgKind::Estimate)];
 
     fn new(p: Params) -> Result<Self, StageError> {
         if p.file.is_empty() {
@@ -94,7 +104,7 @@ impl Stage for Record {
             });
         }
         let prefix = p.prefix.trim_end_matches('/');
-        let ros: Vec<String> = Self::INPUTS
+        let ros: Vec<String> = Self::INPUTS[..SCAN_DONE]
             .iter()
             .map(|s| format!("{prefix}/{}", s.name))
             .collect();
@@ -113,6 +123,12 @@ impl Stage for Record {
     }
 
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if input.port == SCAN_DONE {
+            return match input.payload {
+                Payload::Estimate(e) if out.is_open(RECORDED) => out.send(RECORDED, *e),
+                _ => Ok(()),
+            };
+        }
         let h = input.header;
         let queue = self.queue.as_mut().expect("until stop");
         let dropped =
