@@ -11,7 +11,7 @@ use std::time::Duration;
 use pylonloc_common::io::log;
 use pylonloc_common::io::native::{self, NativeRecord};
 use pylonloc_common::msg::Trace;
-use support::{main_launch_file, Pipeline};
+use support::{main_launch_file, Pipeline, PACED_BY_RECORDER, RECORD_STAGE};
 
 /// The native records of `topic` in an MCAP file, in file order.
 fn native_records(path: &Path, topic: &str) -> Vec<NativeRecord> {
@@ -34,36 +34,22 @@ fn comparable(r: &NativeRecord) -> Vec<u8> {
     r.encode().unwrap()
 }
 
-const RECORD: &str = r#"
-[stages.record]
-executable = "record"
-inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only", clusters = "clusters", fix = "fix", scan_done = "scan_done" }
-outputs = { recorded = "recorded" }
-[stages.record.params]
-file = "{dir}/flight.mcap"
-"#;
-
 #[test]
 fn a_recorded_flight_replayed_in_lockstep_repeats_the_live_estimates_bit_for_bit() {
     // A generous lockstep timeout: a scan released before the pipeline answered the
     // last one would change the order fuse sees, on a loaded machine. Paced by the
     // recorder's `recorded`, so that a recorder starved of CPU (the suite's load)
     // slows the flight instead of losing estimates.
+    let [recorded_topic, paced] = PACED_BY_RECORDER;
     let live = main_launch_file(&[
-        (
-            "scan_done = \"estimate\"",
-            "scan_done = \"estimate\"\nrecorded = \"estimate\"",
-        ),
-        (
-            "inputs = { done = \"scan_done\" }",
-            "inputs = { done = \"recorded\" }",
-        ),
+        recorded_topic,
+        paced,
         (
             "set = []",
             "set = [\"duration_s=6\", \"lidar.columns=512\"]",
         ),
         ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 3000"),
-        ("\n[stages.eval]", &format!("{RECORD}\n[stages.eval]")),
+        ("\n[stages.eval]", &format!("{RECORD_STAGE}\n[stages.eval]")),
     ]);
     let mut p = Pipeline::spawn("lockstep-live", &live, &[]);
     let status = p.wait_exit(Duration::from_secs(300));

@@ -9,22 +9,18 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use support::{main_launch_file, Pipeline};
+use support::{main_launch_file, Pipeline, PACED_BY_RECORDER, RECORD_STAGE};
 
 #[test]
 fn a_recorded_flight_reads_back_in_mcap_and_rosbags_with_the_estimates_of_the_run() {
     let Some(python) = support::python_with(&["mcap", "mcap_ros2", "rosbags"]) else {
         return;
     };
-    let record = r#"
-[stages.record]
-executable = "record"
-inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only", clusters = "clusters", fix = "fix" }
-[stages.record.params]
-file = "{dir}/flight.mcap"
-
-[stages.eval]"#;
+    let record = format!("{RECORD_STAGE}\n[stages.eval]");
+    let [recorded_topic, paced] = PACED_BY_RECORDER;
     let toml = main_launch_file(&[
+        recorded_topic,
+        paced,
         (
             "set = []",
             "set = [\"duration_s=5\", \"lidar.columns=512\"]",
@@ -32,7 +28,7 @@ file = "{dir}/flight.mcap"
         // The sim waits for the last answer, so every estimate is out before the
         // run ends, on a loaded machine too.
         ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 3000"),
-        ("\n[stages.eval]", record),
+        ("\n[stages.eval]", &record),
     ]);
     let mut p = Pipeline::spawn("record", &toml, &[]);
     let status = p.wait_exit(Duration::from_secs(300));
@@ -57,21 +53,12 @@ file = "{dir}/flight.mcap"
     let scan = topic("scan");
     assert_eq!(scan["type"], "sensor_msgs/msg/PointCloud2", "{file:#}");
     assert_eq!(scan["encoding"], "cdr");
-    // A cloud topic holds 2 scans per subscriber and drops the oldest beyond
-    // (safe overflow): a recorder starved of CPU for longer (the whole suite on 2
-    // cores) loses one, and counts it. Every scan of the 5 s at 10 Hz is in the
-    // file or among the recorder's counted gaps, never silently gone.
+    // Paced by the recorder, so none of the 5 s at 10 Hz is lost from its 2-deep
+    // cloud buffer however starved it is; it counts no gap either.
     let report = p.final_report();
-    let gaps = Pipeline::stage(&report["status"], "record")["totals"]["gaps"]
-        .as_u64()
-        .unwrap();
-    let scans = scan["count"].as_u64().unwrap();
-    assert_eq!(
-        scans + gaps,
-        50,
-        "scans recorded {scans}, counted lost {gaps}"
-    );
-    assert!(scans >= 47, "only {scans} of 50 scans recorded");
+    let gaps = &Pipeline::stage(&report["status"], "record")["totals"]["gaps"];
+    assert_eq!(scan["count"], 50, "scans recorded, counted lost {gaps}");
+    assert_eq!(gaps, 0);
     assert_eq!(scan["points"], 512 * 128);
     assert_eq!(
         scan["fields"],

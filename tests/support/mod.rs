@@ -425,6 +425,32 @@ pub fn main_launch_file(replace: &[(&str, &str)]) -> String {
     toml
 }
 
+/// A `record` stage writing the simulated flight's topics to `{dir}/flight.mcap`,
+/// passing fuse's `scan_done` on as `recorded`.
+pub const RECORD_STAGE: &str = r#"
+[stages.record]
+executable = "record"
+inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only", clusters = "clusters", fix = "fix", scan_done = "scan_done" }
+outputs = { recorded = "recorded" }
+[stages.record.params]
+file = "{dir}/flight.mcap"
+"#;
+
+/// `main_launch_file` replacements that pace the lockstep simulator by the
+/// recorder's `recorded` (with `RECORD_STAGE`): a recorder starved of CPU under the
+/// suite's load then slows the flight instead of losing messages from its full
+/// input buffers, so the file holds every one.
+pub const PACED_BY_RECORDER: [(&str, &str); 2] = [
+    (
+        "scan_done = \"estimate\"",
+        "scan_done = \"estimate\"\nrecorded = \"estimate\"",
+    ),
+    (
+        "inputs = { done = \"scan_done\" }",
+        "inputs = { done = \"recorded\" }",
+    ),
+];
+
 /// source -> relay -> sink, full-size clouds at `rate_hz`.
 pub fn chain(rate_hz: f64, extra_source_params: &str) -> String {
     format!(
