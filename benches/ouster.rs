@@ -1,6 +1,8 @@
 //! The ouster driver's work per frame, split: assembling a frame from its packets
 //! (receive copy included) and projecting it into an organised cloud, for each
-//! lidar profile at 2048x128 (goal: both together <= 2 ms). `cargo bench --bench ouster`.
+//! lidar profile at 2048x128 (goal: both together <= 2 ms); then the same with the
+//! `returns` output connected (every field decoded, per-pixel returns filled).
+//! `cargo bench --bench ouster`.
 
 use pylonloc_common::ouster::encode::{frame_packets, plain_sensor};
 use pylonloc_common::ouster::timing::time_frames;
@@ -17,7 +19,9 @@ fn median_ms(samples: &[f64]) -> f64 {
 
 fn main() {
     let (columns, beams, frames) = (2048, 128, 300);
-    println!("profile | assemble p50 ms | project p50 ms | both p50 ms ({columns}x{beams}, {frames} frames)");
+    println!(
+        "profile | assemble p50 ms | project p50 ms | cloud p50 ms | with returns: assemble | returns fill | all p50 ms ({columns}x{beams}, {frames} frames)"
+    );
     for profile in LidarProfile::ALL {
         let info = plain_sensor(profile, columns, beams);
         // Ranges 1-100 m with a tenth of the pixels without a return.
@@ -31,18 +35,16 @@ fn main() {
             })
             .collect();
         let packets = frame_packets(&info, 0, 0, &ranges);
-        let t = time_frames(&info, &packets, frames, &|| 0).expect("frames");
-        let both: Vec<f64> = t
-            .assemble_ms
-            .iter()
-            .zip(&t.project_ms)
-            .map(|(a, p)| a + p)
-            .collect();
+        let cloud = time_frames(&info, &packets, frames, false, &|| 0).expect("frames");
+        let all = time_frames(&info, &packets, frames, true, &|| 0).expect("frames");
         println!(
-            "{profile} | {:.3} | {:.3} | {:.3}",
-            median_ms(&t.assemble_ms),
-            median_ms(&t.project_ms),
-            median_ms(&both)
+            "{profile} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3}",
+            median_ms(&cloud.assemble_ms),
+            median_ms(&cloud.project_ms),
+            median_ms(&cloud.total_ms().collect::<Vec<_>>()),
+            median_ms(&all.assemble_ms),
+            median_ms(&all.returns_ms),
+            median_ms(&all.total_ms().collect::<Vec<_>>()),
         );
     }
 }

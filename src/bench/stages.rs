@@ -104,9 +104,8 @@ fn ouster(scans: &[TimedScan]) -> Result<Vec<StageRow>, String> {
             })
             .collect();
         let packets = frame_packets(&info, 0, 0, &ranges);
-        let t = time_frames(&info, &packets, scans.len().max(2) * 5, &allocations)?;
-        let ms = t.assemble_ms.iter().zip(&t.project_ms).map(|(a, p)| a + p);
-        let q = Quantiles::of(ms);
+        let t = time_frames(&info, &packets, scans.len().max(2) * 5, false, &allocations)?;
+        let q = Quantiles::of(t.total_ms());
         rows.push(StageRow {
             points: columns * beams,
             scans: q.n,

@@ -1,33 +1,52 @@
 //! The driver's work per frame, timed as the ouster stage does it: each packet
 //! copied into a receive buffer (as recv() does, so it is read from cache) and
-//! assembled, then the finished frame projected. For `pylonloc bench` and
-//! `cargo bench --bench ouster`.
+//! assembled, then the finished frame projected, and with `returns` connected its
+//! per-pixel fields filled. For `pylonloc bench` and `cargo bench --bench ouster`.
 
 use std::time::Instant;
 
 use super::packet::LidarProfile;
-use super::{Field, FrameAssembler, Intensity, SensorInfo, XyzLut};
-use crate::msg::PointXYZI;
+use super::{returns, Field, FrameAssembler, Intensity, SensorInfo, XyzLut};
+use crate::msg::{LidarReturn, PointXYZI};
 
-/// Per frame: assembling ms, projecting ms, heap allocations (from `allocations`).
+/// Per frame: assembling ms, projecting ms, filling the returns ms (zero without),
+/// heap allocations (from `allocations`).
 #[derive(Debug, Clone, Default)]
 pub struct DriverTimes {
     pub assemble_ms: Vec<f64>,
     pub project_ms: Vec<f64>,
+    pub returns_ms: Vec<f64>,
     pub allocations: Vec<u64>,
 }
 
+impl DriverTimes {
+    /// The whole work of each frame.
+    pub fn total_ms(&self) -> impl Iterator<Item = f64> + '_ {
+        self.assemble_ms
+            .iter()
+            .zip(&self.project_ms)
+            .zip(&self.returns_ms)
+            .map(|((a, p), r)| a + p + r)
+    }
+}
+
 /// Sends one frame's `packets` `frames` times with the next frame id each time.
-/// The first frame warms caches and is not recorded.
+/// The first frame warms caches and is not recorded. `with_returns`: as the stage
+/// with its `returns` output connected (every field decoded, and filled in).
 pub fn time_frames(
     info: &SensorInfo,
     packets: &[Vec<u8>],
     frames: usize,
+    with_returns: bool,
     allocations: &dyn Fn() -> u64,
 ) -> Result<DriverTimes, String> {
     let mut assembler = FrameAssembler::with_fields(info, &[Field::Reflectivity]);
+    if with_returns {
+        assembler.set_fields(&[Field::Reflectivity, Field::Signal, Field::NearIr]);
+    }
     let lut = XyzLut::new(info);
     let mut cloud = vec![PointXYZI::default(); lut.points()];
+    let mut pixels = vec![LidarReturn::default(); if with_returns { lut.points() } else { 0 }];
     let mut recv_buf = vec![0u8; 65_536];
     let mut times = DriverTimes::default();
     for k in 0..frames {
@@ -44,14 +63,20 @@ pub fn time_frames(
                 .push(buf, &mut |f| {
                     let assembled = t.elapsed();
                     lut.project(f, Intensity::Reflectivity, &mut cloud);
-                    projected = Some((assembled, t.elapsed() - assembled));
+                    let both = t.elapsed();
+                    if with_returns {
+                        returns(f, &lut, f.timestamp[0], &mut pixels);
+                    }
+                    projected = Some((assembled, both - assembled, t.elapsed() - both));
                 })
                 .map_err(|e| e.to_string())?;
         }
-        let (assembled, projecting) = projected.ok_or("the packets did not make a frame")?;
+        let (assembled, projecting, filling) =
+            projected.ok_or("the packets did not make a frame")?;
         if k > 0 {
             times.assemble_ms.push(assembled.as_secs_f64() * 1e3);
             times.project_ms.push(projecting.as_secs_f64() * 1e3);
+            times.returns_ms.push(filling.as_secs_f64() * 1e3);
             times.allocations.push(allocations() - a);
         }
     }

@@ -107,6 +107,19 @@ impl XyzLut {
         row * self.width + (col + self.shift[row]) % self.width
     }
 
+    /// The destaggered cloud's slots of staggered row `row`, in staggered column order:
+    /// destaggering is a rotation of the row (column `col` lands at `col + shift`),
+    /// so the row is two straight runs of `out` (`points()` long).
+    pub fn destaggered_row<'a, T>(
+        &self,
+        row: usize,
+        out: &'a mut [T],
+    ) -> impl Iterator<Item = &'a mut T> {
+        let base = row * self.width;
+        let (tail, head) = out[base..base + self.width].split_at_mut(self.shift[row]);
+        head.iter_mut().chain(tail.iter_mut())
+    }
+
     /// Writes the organised, destaggered cloud of `frame` into `out` (`points()` long):
     /// metres in the sensor frame, NaN where there is no return, the column did not
     /// arrive or the sensor marked it invalid.
@@ -130,11 +143,7 @@ impl XyzLut {
             let values = &source[base..base + w];
             let directions = &self.direction[base..base + w];
             let offsets = &self.offset[base..base + w];
-            // Destaggering is a rotation of the row: the staggered column `col` lands
-            // at `col + shift`, so the row is two straight runs of the output.
-            let shift = self.shift[row];
-            let (tail, head) = out[base..base + w].split_at_mut(shift);
-            let runs = head.iter_mut().chain(tail.iter_mut());
+            let runs = self.destaggered_row(row, out);
             for ((((dest, &r), &v), d), o) in
                 runs.zip(ranges).zip(values).zip(directions).zip(offsets)
             {
