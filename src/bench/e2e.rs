@@ -67,7 +67,7 @@ pub fn run(settings: &Settings, work: &Path) -> Result<E2e, String> {
         &out,
         &domain_name,
         settings.e2e_seconds,
-        &["sim.pacing=lockstep"],
+        &["sim.pacing=lockstep", "sim.render_ahead=false"],
         || {
             shm_peak = shm_peak.max(shm_bytes(&domain));
             Duration::from_millis(250)

@@ -31,6 +31,11 @@ struct Params {
     /// seq is k or later), or after `lockstep_timeout_ms`.
     pacing: Pacing,
     lockstep_timeout_ms: u64,
+    /// Render scan k+1 on a worker thread while the pipeline handles scan k (the
+    /// flight runs faster). `false`, lockstep only: render it once scan k is
+    /// answered, so that the ray casting never competes with the pipeline for the
+    /// cores, as no LiDAR driver would (latency benchmarks).
+    render_ahead: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
@@ -48,6 +53,7 @@ impl Default for Params {
             frame_id: "uav1/os_sensor".into(),
             pacing: Pacing::Realtime,
             lockstep_timeout_ms: 200,
+            render_ahead: true,
         }
     }
 }
@@ -67,6 +73,7 @@ struct SimStage {
     next_scan: u64,
     pacing: Pacing,
     lockstep_timeout: Duration,
+    render_ahead: bool,
     /// Lockstep after a restart: until then, wait for the pipeline's last answer
     /// (the `done` topic's history) before starting the flight from the beginning.
     resume_until: Option<Instant>,
@@ -87,6 +94,14 @@ impl Stage for SimStage {
     ];
 
     fn new(params: Params) -> Result<Self, StageError> {
+        if !params.render_ahead && params.pacing == Pacing::Realtime {
+            return Err(StageError::InvalidParam {
+                key: "render_ahead",
+                reason: "false needs pacing = \"lockstep\": in real time a scan must be \
+                         ready when it is due"
+                    .into(),
+            });
+        }
         let sim = pylonloc_common::sim::load_with_overrides(
             std::path::Path::new(&params.scenario),
             &params.set,
@@ -114,6 +129,7 @@ impl Stage for SimStage {
             next_scan: 0,
             pacing: params.pacing,
             lockstep_timeout: Duration::from_millis(params.lockstep_timeout_ms.max(1)),
+            render_ahead: params.render_ahead,
             resume_until: (params.pacing == Pacing::Lockstep && is_restart())
                 .then(|| Instant::now() + RESUME_WAIT),
         })
@@ -330,7 +346,9 @@ impl SimStage {
             return Ok(());
         }
         let points = self.worker.take(scan);
-        self.worker.request(scan + 1);
+        if self.render_ahead {
+            self.worker.request(scan + 1);
+        }
         let start = self.sim.scan_time(scan);
         let p = self.sim.reported_sensor_pose(start);
         let (roll, pitch, yaw) = p.rotation.euler_angles();
