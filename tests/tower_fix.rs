@@ -99,6 +99,63 @@ fn the_real_tower_model_is_found_from_every_side_and_range_despite_a_bad_prior()
 }
 
 #[test]
+fn once_a_scan_has_a_fix_another_tower_is_searched_only_when_asked() {
+    if !have_data() {
+        return;
+    }
+    let scenario = repo("scenarios/emi.toml");
+    let sim = Simulation::load(&scenario).unwrap();
+    let mut points = vec![PointXYZI::default(); sim.lidar.points_per_scan()];
+    let not_searched = "not searched: a larger candidate gave the fix";
+    let run = |points: &[PointXYZI], prior: &Pose, search_after_fix: bool| {
+        let mut params = PerceiveParams::default();
+        params.icp.search_after_fix = search_after_fix;
+        let mut localizer = TowerLocalizer::new(TowerMap::load(&scenario).unwrap(), params.icp);
+        perceive(points, prior, &mut localizer, &params)
+    };
+    let mut checked = 0;
+    // The EMI flight sees two towers at once on parts of its orbits.
+    for k in (0..sim.scans()).step_by(20) {
+        sim.scan_into(k, &mut points);
+        let prior = Pose::from_isometry(&sim.sensor_pose(sim.scan_time(k)));
+        let quick = run(&points, &prior, false);
+        let outcomes = |r: &pylonloc_common::perception::perceive::PerceiveReport| {
+            r.candidates
+                .iter()
+                .filter_map(|c| c.icp.clone())
+                .collect::<Vec<_>>()
+        };
+        let skipped: Vec<_> = outcomes(&quick)
+            .into_iter()
+            .filter(|o| o.rejected == Some(not_searched))
+            .collect();
+        if skipped.is_empty() {
+            continue;
+        }
+        assert!(quick.fix.is_some(), "scan {k}: skipped without a fix");
+        for o in &skipped {
+            assert_eq!(o.alignments, 0, "scan {k}: {o:?}");
+        }
+        let full = run(&points, &prior, true);
+        for o in &skipped {
+            let searched = outcomes(&full)
+                .into_iter()
+                .find(|f| f.index == o.index)
+                .unwrap();
+            assert!(searched.alignments >= 5, "scan {k}: {searched:?}");
+            assert_ne!(searched.rejected, Some(not_searched));
+        }
+        // The first tower's fix is the same either way.
+        let first = |r: &pylonloc_common::perception::perceive::PerceiveReport| {
+            outcomes(r).into_iter().find_map(|o| o.fix)
+        };
+        assert_eq!(first(&quick), first(&full), "scan {k}");
+        checked += 1;
+    }
+    assert!(checked >= 3, "only {checked} scans with a second tower");
+}
+
+#[test]
 fn perceive_on_a_scan_file_reports_every_step_and_the_fix() {
     if !have_data() {
         return;

@@ -25,6 +25,12 @@ pub struct LocalizerParams {
     pub track_scans: u64,
     /// Voxel leaf the merged scans are thinned to, m.
     pub merge_leaf_m: f32,
+    /// Also search (every yaw start) for a tower without a track once a larger
+    /// candidate of the scan gave a fix. Such a search costs 10-20 ms for a second
+    /// fix of the scan, of which only one is published: on the EMI flight it was the
+    /// icp stage's whole latency tail (a far tower searched and rejected scan after
+    /// scan) and never gave the published fix.
+    pub search_after_fix: bool,
 }
 
 impl Default for LocalizerParams {
@@ -35,6 +41,7 @@ impl Default for LocalizerParams {
             densify_scans: 1,
             track_scans: 10,
             merge_leaf_m: 0.25,
+            search_after_fix: false,
         }
     }
 }
@@ -163,6 +170,13 @@ impl TowerLocalizer {
                 .get(&tower.id)
                 .filter(|(at, _)| seq.saturating_sub(*at) <= self.params.track_scans)
                 .map(|(_, t)| *t);
+            let fixed = outcomes.iter().any(|o| o.fix.is_some());
+            let may_search = !fixed || self.params.search_after_fix;
+            if track.is_none() && !may_search {
+                outcome.rejected = Some("not searched: a larger candidate gave the fix");
+                outcomes.push(outcome);
+                continue;
+            }
             // Past scans are placed by their poses corrected with the latest fix: the
             // raw prior's compass and GPS errors change from scan to scan and would
             // smear the merged tower.
@@ -193,7 +207,7 @@ impl TowerLocalizer {
                 track.as_ref(),
                 &self.params.fit,
             );
-            if track.is_some() && r.result.is_err() {
+            if track.is_some() && r.result.is_err() && may_search {
                 // Lost it: search again from the centroid before giving up.
                 let again = localize(&self.merged, prior, &tower, model, None, &self.params.fit);
                 let alignments = r.alignments + again.alignments;
