@@ -44,6 +44,44 @@ fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
     ] {
         assert!(f(k) > 0.0, "{k}");
     }
+    // Every scan's way through the stages, in latency.csv: its largest time since
+    // publication is the end-to-end figure, and the stages come in pipeline order.
+    let csv = std::fs::read_to_string(out.join("latency.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("seq,stage,wait_ms,in_stage_ms,since_publication_ms")
+    );
+    let mut scans: std::collections::BTreeMap<u64, Vec<(String, [f64; 3])>> = Default::default();
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let n = |i: usize| f[i].parse::<f64>().unwrap();
+        scans
+            .entry(f[0].parse().unwrap())
+            .or_default()
+            .push((f[1].to_owned(), [n(2), n(3), n(4)]));
+    }
+    assert_eq!(
+        scans.len() as f64,
+        f("latency_e2e_samples"),
+        "one scan per e2e sample"
+    );
+    let mut worst: f64 = 0.0;
+    for (seq, stages) in &scans {
+        let names: Vec<&str> = stages.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["filter", "segment", "icp", "fuse"], "scan {seq}");
+        let mut at = 0.0;
+        for (name, [wait, in_stage, since]) in stages {
+            at += wait + in_stage;
+            assert!(
+                (since - at).abs() < 0.01,
+                "scan {seq} {name}: {since} vs {at}"
+            );
+        }
+        worst = worst.max(at);
+    }
+    assert!((worst - f("latency_e2e_max_ms")).abs() < 0.01, "{worst}");
+
     // The TUM files evo reads, one pose per flight-controller sample.
     for name in [
         "stamped_groundtruth.txt",

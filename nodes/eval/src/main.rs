@@ -3,6 +3,7 @@
 //! figures of the run into `summary.json` in the results folder.
 
 use std::collections::BTreeMap;
+use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -80,6 +81,9 @@ struct Files {
     truth: Spill<7>,
     /// Pose, tower id, tower position.
     fixes: Spill<11>,
+    /// Per scan and stage of its trace: the wait before the stage took the message,
+    /// the time in the stage, and the time since the scan's publication.
+    latency: BufWriter<std::fs::File>,
 }
 
 impl Files {
@@ -91,6 +95,11 @@ impl Files {
             truth_tum: TumWriter::create(&dir.join("stamped_groundtruth.txt"))?,
             truth: Spill::create(&dir.join(".eval-truth.poses"))?,
             fixes: Spill::create(&dir.join(".eval-fixes.poses"))?,
+            latency: {
+                let mut w = BufWriter::new(std::fs::File::create(dir.join("latency.csv"))?);
+                writeln!(w, "seq,stage,wait_ms,in_stage_ms,since_publication_ms")?;
+                w
+            },
         })
     }
 }
@@ -112,6 +121,15 @@ struct Eval {
     compass_reacquired: u32,
     e2e: Percentiles,
     stage: BTreeMap<u32, Percentiles>,
+    /// Of the launch file's stages, by stage id.
+    names: Vec<String>,
+}
+
+fn stage_name(names: &[String], id: u32) -> String {
+    names
+        .get(id as usize)
+        .cloned()
+        .unwrap_or_else(|| format!("stage{id}"))
 }
 
 fn at(h: &Header, p: [f64; 3], rpy: [f64; 3]) -> Stamped {
@@ -157,6 +175,11 @@ impl Stage for Eval {
         };
         Ok(Self {
             out,
+            names: std::env::var(ENV_STAGE_NAMES)
+                .unwrap_or_default()
+                .split(',')
+                .map(str::to_owned)
+                .collect(),
             ..Default::default()
         })
     }
@@ -223,6 +246,24 @@ impl Stage for Eval {
                 if let (Some(first), Some(last)) = (entries.first(), entries.last()) {
                     self.e2e
                         .record_ns(last.done_ns.saturating_sub(first.done_ns));
+                    let ms = |ns: u64| ns as f64 * 1e-6;
+                    let names = std::mem::take(&mut self.names);
+                    let latency = &mut self.files().map_err(written)?.latency;
+                    let mut previous = first.done_ns;
+                    for e in &entries[1..] {
+                        writeln!(
+                            latency,
+                            "{},{},{:.3},{:.3},{:.3}",
+                            h.seq,
+                            stage_name(&names, e.stage_id),
+                            ms(e.received_ns.saturating_sub(previous)),
+                            ms(e.done_ns.saturating_sub(e.received_ns)),
+                            ms(e.done_ns.saturating_sub(first.done_ns))
+                        )
+                        .map_err(written)?;
+                        previous = e.done_ns;
+                    }
+                    self.names = names;
                 }
                 for e in entries {
                     self.stage
@@ -288,6 +329,7 @@ impl Eval {
         self.files()?;
         let mut files = self.files.take().expect("created above");
         files.truth_tum.flush()?;
+        files.latency.flush()?;
         let mut truth: Vec<Stamped> = files
             .truth
             .read_all()?
@@ -347,16 +389,8 @@ impl Eval {
         summary["latency_e2e_p99_ms"] = p99.into();
         summary["latency_e2e_max_ms"] = (self.e2e.max_us() / 1e3).into();
         summary["latency_e2e_samples"] = self.e2e.len().into();
-        let names: Vec<String> = std::env::var(ENV_STAGE_NAMES)
-            .unwrap_or_default()
-            .split(',')
-            .map(str::to_owned)
-            .collect();
         for (id, v) in &self.stage {
-            let name = names
-                .get(*id as usize)
-                .cloned()
-                .unwrap_or_else(|| format!("stage{id}"));
+            let name = stage_name(&self.names, *id);
             let [p50, p99] = p50_p99_ms(v);
             summary[format!("latency_{name}_p50_ms")] = p50.into();
             summary[format!("latency_{name}_p99_ms")] = p99.into();
