@@ -3,7 +3,7 @@
 
 mod support;
 
-use support::{chain, launch_file, main_launch_file};
+use support::{chain, launch_file};
 
 fn stderr(out: &std::process::Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
@@ -111,20 +111,6 @@ fn a_parameter_the_stage_rejects_is_reported_against_the_launch_file() {
         let key = format!("stages.source.params.{}:", to.split(' ').next().unwrap());
         assert_refused("params", from, to, &[&key, expect]);
     }
-}
-
-#[test]
-fn a_simulator_that_renders_only_when_answered_needs_lockstep_pacing() {
-    let toml = main_launch_file(&[("pacing = \"lockstep\"", "pacing = \"realtime\"")]);
-    support::assert_launch_refused(
-        "render_ahead",
-        &toml,
-        "render_ahead = false",
-        &[
-            "stages.sim.params.render_ahead:",
-            "needs pacing = \"lockstep\"",
-        ],
-    );
 }
 
 #[test]

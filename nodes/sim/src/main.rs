@@ -34,7 +34,8 @@ struct Params {
     /// Render scan k+1 on a worker thread while the pipeline handles scan k (the
     /// flight runs faster). `false`, lockstep only: render it once scan k is
     /// answered, so that the ray casting never competes with the pipeline for the
-    /// cores, as no LiDAR driver would (latency benchmarks).
+    /// cores, as no LiDAR driver would (latency benchmarks). Real time always
+    /// renders ahead.
     render_ahead: bool,
 }
 
@@ -94,14 +95,6 @@ impl Stage for SimStage {
     ];
 
     fn new(params: Params) -> Result<Self, StageError> {
-        if !params.render_ahead && params.pacing == Pacing::Realtime {
-            return Err(StageError::InvalidParam {
-                key: "render_ahead",
-                reason: "false needs pacing = \"lockstep\": in real time a scan must be \
-                         ready when it is due"
-                    .into(),
-            });
-        }
         let sim = pylonloc_common::sim::load_with_overrides(
             std::path::Path::new(&params.scenario),
             &params.set,
@@ -129,7 +122,8 @@ impl Stage for SimStage {
             next_scan: 0,
             pacing: params.pacing,
             lockstep_timeout: Duration::from_millis(params.lockstep_timeout_ms.max(1)),
-            render_ahead: params.render_ahead,
+            // In real time a scan must be ready when it is due.
+            render_ahead: params.render_ahead || params.pacing == Pacing::Realtime,
             resume_until: (params.pacing == Pacing::Lockstep && is_restart())
                 .then(|| Instant::now() + RESUME_WAIT),
         })
