@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
+use std::os::fd::{AsRawFd, OwnedFd};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::PathBuf;
 use std::process::{Command, ExitStatus, Stdio};
@@ -97,6 +98,8 @@ struct StageProc {
     hung_pid: Option<u32>,
     /// Latest report of each process this stage has had.
     stats: BTreeMap<u32, StageStats>,
+    /// What the stage's processes have published, kept across restarts and swaps.
+    watermarks: OwnedFd,
     /// The most recent process, kept after it exits so its final report stays shown.
     last_pid: Option<u32>,
     stats_reader: TopicReader,
@@ -221,6 +224,8 @@ impl Supervisor {
                 stats: BTreeMap::new(),
                 last_pid: None,
                 stats_reader,
+                watermarks: rt::create_watermark_page(&spec.name)
+                    .map_err(|e| format!("stage `{}`: its watermark page: {e}", spec.name))?,
             });
         }
         let (tx, rx) = mpsc::channel();
@@ -478,6 +483,7 @@ impl Supervisor {
             .collect();
         ids.sort();
         let names: Vec<&str> = ids.into_iter().map(|(_, n)| n).collect();
+        let watermarks = self.stages[index].watermarks.as_raw_fd();
         let mut command = Command::new(&spec.executable);
         command
             .args(&spec.args)
@@ -496,6 +502,7 @@ impl Supervisor {
             .env(rt::ENV_STATS_TOPIC, stats_topic(&self.file, spec))
             .env(rt::ENV_RESULTS, &self.out_dir)
             .env(rt::ENV_STAGE_NAMES, names.join(","))
+            .env(rt::ENV_WATERMARKS_FD, watermarks.to_string())
             .env(
                 rt::ENV_START_GATE,
                 // Only the first start waits; a restart joins a running pipeline.
@@ -520,7 +527,7 @@ impl Supervisor {
                 if libc::getppid() != launcher {
                     libc::_exit(1);
                 }
-                Ok(())
+                rt::inherit_watermark_page(watermarks)
             });
         }
         let mut child = command.spawn()?;

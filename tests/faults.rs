@@ -6,7 +6,7 @@ mod support;
 
 use std::time::{Duration, Instant};
 
-use support::{alive, chain, signal, stale_files, Pipeline};
+use support::{alive, chain, signal, stale_files, Echo, Pipeline};
 
 fn pid(status: &serde_json::Value, stage: &str) -> Option<u64> {
     Pipeline::stage(status, stage)["pid"].as_u64()
@@ -90,6 +90,42 @@ fn a_stage_stopped_and_continued_within_its_liveness_goes_on_as_the_same_process
     assert_eq!(relay_status["restarts"].as_u64(), Some(0), "{relay_status}");
     let out = p.stop();
     assert!(out.status.success(), "{}", out.stderr);
+}
+
+#[test]
+fn a_restarted_stage_does_not_publish_again_what_its_predecessor_published() {
+    // One scan every two seconds: the relay killed right after relaying scan k is
+    // back long before k + 1, and the first thing it receives is the source's
+    // history, scan k, which it must not relay a second time.
+    let mut p = Pipeline::start("no-repeats", &chain(0.5, ""), &[]);
+    let relayed = Echo::start(&p, "relayed");
+    let wait_len = |n: usize, what: &str| {
+        let start = Instant::now();
+        while relayed.len() < n {
+            assert!(start.elapsed() < Duration::from_secs(20), "{what}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    wait_len(2, "scans relayed before the kill");
+    let relay = pid(&p.status().unwrap(), "relay").unwrap();
+    wait_len(relayed.len() + 1, "a scan just relayed");
+    signal(relay as u32, libc::SIGKILL);
+    p.wait_for("the relay restarted", Duration::from_secs(10), |s| {
+        pid(s, "relay").is_some_and(|p| p != relay)
+    });
+    wait_len(relayed.len() + 2, "scans relayed after the restart");
+    let out = p.stop();
+    assert!(out.status.success(), "{}", out.stderr);
+
+    let seqs: Vec<u64> = relayed.seqs().iter().map(|(_, s)| *s).collect();
+    assert!(seqs.windows(2).all(|w| w[1] > w[0]), "a repeat: {seqs:?}");
+    // The history did reach the new relay, and was held back there.
+    assert!(
+        out.stderr
+            .contains("was published by an earlier process of this stage; not sent again"),
+        "{}",
+        out.stderr
+    );
 }
 
 #[test]

@@ -16,6 +16,7 @@ mod stage;
 mod stale;
 mod stats;
 pub mod usage;
+mod watermark;
 
 pub use env::{
     is_restart, StageEnv, ENV_CAPACITIES, ENV_CHECK, ENV_DEADLINE_MS, ENV_EPOCH_NS, ENV_INPUTS,
@@ -34,3 +35,6 @@ pub use services::{create_topic, open_event, stats_topic_name, TopicFactory};
 pub use stage::{Input, Payload, PortSpec, Stage, Tick};
 pub use stale::remove_stale_resources;
 pub use stats::Percentiles;
+pub use watermark::{
+    create_page as create_watermark_page, inherit as inherit_watermark_page, ENV_WATERMARKS_FD,
+};

@@ -1,8 +1,11 @@
+use std::cell::Cell;
+
 use iceoryx2::port::notifier::Notifier;
 
 use super::ports::{FixedMessage, OutPort};
 use super::services::Ipc;
 use super::stage::PortSpec;
+use super::watermark::Watermarks;
 use super::StageError;
 use crate::clock::monotonic_ns;
 use crate::msg::{Header, LidarReturn, MsgKind, PointXYZI, TraceEntry, CLOUD_CAPACITY};
@@ -22,6 +25,9 @@ pub struct Outputs<'a> {
     pub(crate) published: u64,
     pub(crate) finished: bool,
     pub(crate) epoch_ns: u64,
+    pub(crate) watermarks: Option<&'a Watermarks>,
+    /// Messages not sent because a process of this stage already published their seq.
+    pub(crate) repeats: &'a Cell<u64>,
 }
 
 impl Outputs<'_> {
@@ -59,6 +65,9 @@ impl Outputs<'_> {
     /// Publishes a cloud, copying `points` once into shared memory.
     pub fn send_cloud(&mut self, port: usize, points: &[PointXYZI]) -> Result<(), StageError> {
         let (out, name) = self.port(port, MsgKind::Cloud, points.len())?;
+        if !self.claim(port) {
+            return Ok(());
+        }
         out.send_cloud(|| self.stamped_header(), points)
             .map_err(|reason| StageError::Send { port: name, reason })?;
         self.notify(port);
@@ -73,6 +82,9 @@ impl Outputs<'_> {
         fill: impl FnOnce(&mut [PointXYZI]),
     ) -> Result<(), StageError> {
         let (out, name) = self.port(port, MsgKind::Cloud, len)?;
+        if !self.claim(port) {
+            return Ok(());
+        }
         out.send_cloud_with(|| self.stamped_header(), len, fill)
             .map_err(|reason| StageError::Send { port: name, reason })?;
         self.notify(port);
@@ -88,6 +100,9 @@ impl Outputs<'_> {
         fill: impl FnOnce(&mut [LidarReturn]),
     ) -> Result<(), StageError> {
         let (out, name) = self.port(port, MsgKind::Returns, len)?;
+        if !self.claim(port) {
+            return Ok(());
+        }
         out.send_returns_with(|| self.stamped_header(), len, fill)
             .map_err(|reason| StageError::Send { port: name, reason })?;
         self.notify(port);
@@ -97,6 +112,9 @@ impl Outputs<'_> {
     /// Publishes a small fixed-size message.
     pub fn send<T: FixedMessage>(&mut self, port: usize, message: T) -> Result<(), StageError> {
         let (out, name) = self.port(port, T::KIND, 1)?;
+        if !self.claim(port) {
+            return Ok(());
+        }
         let header = self.stamped_header();
         out.send_fixed(&header, message.into_value())
             .map_err(|reason| StageError::Send { port: name, reason })?;
@@ -132,6 +150,26 @@ impl Outputs<'_> {
             });
         }
         Ok((out, spec.name))
+    }
+
+    /// Whether this message's seq is new on `port` (see `watermark`); a repeat is
+    /// counted and not sent, which is no error: the message is out already.
+    fn claim(&self, port: usize) -> bool {
+        let new = self
+            .watermarks
+            .is_none_or(|w| w.claim(port, self.header.seq));
+        if !new {
+            if self.repeats.get() == 0 {
+                tracing::info!(
+                    "seq {} on `{}` was published by an earlier process of this stage; \
+                     not sent again (logged once, counted in the stop line)",
+                    self.header.seq,
+                    self.specs.get(port).map_or("?", |s| s.name)
+                );
+            }
+            self.repeats.set(self.repeats.get() + 1);
+        }
+        new
     }
 
     fn stamped_header(&self) -> Header {

@@ -1,5 +1,6 @@
 //! The event loop every stage process runs.
 
+use std::cell::Cell;
 use std::io::Write;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -16,6 +17,7 @@ use super::services::{listener, notifier, open_event, Ipc};
 use super::stage::{Input, Stage, Tick};
 use super::stats::Percentiles;
 use super::usage;
+use super::watermark::Watermarks;
 use super::{RuntimeError, StageEnv, StageError};
 use crate::clock::{monotonic_ns, realtime_ns};
 use crate::msg::{Header, MsgKind, StageStats};
@@ -150,6 +152,8 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         stats: StatsState::default(),
         ready: false,
         finished: false,
+        watermarks: Watermarks::from_env()?,
+        repeats: Cell::new(0),
     };
     tracing::info!(
         "stage `{}` (id {}) up in domain `{}`: inputs {:?}, outputs {:?}",
@@ -269,10 +273,11 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
     stage.stop();
     state.publish_stats(&stats_port, true);
     tracing::info!(
-        "stage `{}` stopping: {} received, {} published, {} gaps, {} duplicates, {} errors",
+        "stage `{}` stopping: {} received, {} published, {} not sent again, {} gaps, {} duplicates, {} errors",
         env.name,
         state.stats.received,
         state.stats.published,
+        state.repeats.get(),
         state.gaps(),
         state.duplicates(),
         state.stats.errors
@@ -394,6 +399,9 @@ struct LoopState<'a> {
     stats: StatsState,
     ready: bool,
     finished: bool,
+    /// Shared with the stage's other processes (see `watermark`).
+    watermarks: Option<Watermarks>,
+    repeats: Cell<u64>,
 }
 
 impl LoopState<'_> {
@@ -414,6 +422,8 @@ impl LoopState<'_> {
             published: 0,
             finished: false,
             epoch_ns: self.env.epoch_ns,
+            watermarks: self.watermarks.as_ref(),
+            repeats: &self.repeats,
         }
     }
 
