@@ -1,6 +1,5 @@
 //! `pylonloc`: launches the pipeline and inspects it while it runs.
 
-mod alloc_count;
 mod bench;
 mod eval_cmd;
 mod gen_tower_cmd;
@@ -27,6 +26,10 @@ use pylonloc_common::runtime::{stats_topic_name, tool_node, Payload, TopicReader
 use launch_file::LaunchFile;
 use pylonloc_common::control::{self, Request, Response};
 use supervisor::{log, Supervisor};
+
+// `pylonloc bench` reports the heap allocations per scan of each stage.
+#[global_allocator]
+static GLOBAL: pylonloc_common::alloc_count::Counting = pylonloc_common::alloc_count::Counting;
 
 #[derive(Parser)]
 #[command(

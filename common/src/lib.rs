@@ -1,6 +1,7 @@
 //! pylonloc's library: message types, the stage runtime and, as plain functions,
 //! the algorithms. Nothing outside `runtime` talks to iceoryx2.
 
+pub mod alloc_count;
 pub mod angle;
 pub mod clock;
 pub mod control;

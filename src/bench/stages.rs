@@ -13,7 +13,7 @@ use pylonloc_common::perception::timing::{simulated_scans, thinned, time_stages,
 use pylonloc_common::perception::tower_map::TowerMap;
 
 use super::{Quantiles, Settings};
-use crate::alloc_count::allocations;
+use pylonloc_common::alloc_count::allocations;
 
 /// Per stage (`filter`, `segment`, `icp`, `fuse`), one row per cloud size.
 pub type Stages = BTreeMap<String, Vec<StageRow>>;

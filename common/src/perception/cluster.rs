@@ -43,29 +43,111 @@ impl Default for ClusterParams {
     }
 }
 
+/// Clusters in one index buffer, so a scan's clusters cost no allocation once the
+/// buffers have grown: cluster `k` is `indices[spans[k]]`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Clusters {
+    indices: Vec<u32>,
+    /// (start, len) into `indices`.
+    spans: Vec<(u32, u32)>,
+}
+
+impl Clusters {
+    pub fn len(&self) -> usize {
+        self.spans.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.spans.is_empty()
+    }
+
+    pub fn get(&self, k: usize) -> &[u32] {
+        let (start, len) = self.spans[k];
+        &self.indices[start as usize..(start + len) as usize]
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = &[u32]> + '_ {
+        (0..self.len()).map(|k| self.get(k))
+    }
+
+    pub fn clear(&mut self) {
+        self.indices.clear();
+        self.spans.clear();
+    }
+
+    /// Appends a cluster of these point indices.
+    pub fn push(&mut self, indices: impl IntoIterator<Item = u32>) {
+        let start = self.indices.len() as u32;
+        self.indices.extend(indices);
+        self.spans.push((start, self.indices.len() as u32 - start));
+    }
+
+    /// Drops the last cluster.
+    pub fn pop(&mut self) {
+        if let Some((start, _)) = self.spans.pop() {
+            self.indices.truncate(start as usize);
+        }
+    }
+
+    /// Each cluster's indices ascending; clusters largest first (ties: the lowest
+    /// first index first).
+    fn sort(&mut self) {
+        for &(start, len) in &self.spans {
+            self.indices[start as usize..(start + len) as usize].sort_unstable();
+        }
+        let indices = &self.indices;
+        self.spans.sort_unstable_by_key(|&(start, len)| {
+            (std::cmp::Reverse(len), indices[start as usize])
+        });
+    }
+}
+
+/// The grid method's working buffers, kept between scans.
+#[derive(Debug, Default)]
+pub struct ClusterScratch {
+    /// (cell key, point index), sorted.
+    keyed: Vec<(u64, u32)>,
+    /// (key, first index into `keyed`) of every occupied cell.
+    cells: Vec<(u64, u32)>,
+    sets: UnionFind,
+    points_in: Vec<u32>,
+    /// The output cluster of a wanted root, then its next free place.
+    slot_of: Vec<u32>,
+    next: Vec<u32>,
+}
+
 /// Point indices of every cluster of size within [min_points, max_points], largest
 /// first (ties: the one with the lowest point index first), each in ascending index
-/// order. Non-finite points belong to no cluster.
-pub fn euclidean_clusters(points: &[PointXYZI], params: &ClusterParams) -> Vec<Vec<u32>> {
+/// order, into `out`. Non-finite points belong to no cluster.
+pub fn euclidean_clusters_into(
+    points: &[PointXYZI],
+    params: &ClusterParams,
+    scratch: &mut ClusterScratch,
+    out: &mut Clusters,
+) {
+    out.clear();
     if points.is_empty() || params.tolerance_m.is_nan() || params.tolerance_m <= 0.0 {
-        return Vec::new();
+        return;
     }
     let (r, sizes) = (params.tolerance_m, params.min_points..=params.max_points);
-    let mut clusters = match params.method {
-        ClusterMethod::Grid => grid_components(points, r, &sizes)
-            .unwrap_or_else(|| kd_tree_components(points, r, &sizes)),
-        ClusterMethod::KdTree => kd_tree_components(points, r, &sizes),
-    };
-    for c in &mut clusters {
-        c.sort_unstable();
+    let gridded =
+        params.method == ClusterMethod::Grid && grid_components(points, r, &sizes, scratch, out);
+    if !gridded {
+        kd_tree_components(points, r, &sizes, out);
     }
-    clusters.sort_by_key(|c| (std::cmp::Reverse(c.len()), c[0]));
-    clusters
+    out.sort();
+}
+
+/// As `euclidean_clusters_into`, each cluster in a Vec of its own.
+pub fn euclidean_clusters(points: &[PointXYZI], params: &ClusterParams) -> Vec<Vec<u32>> {
+    let mut out = Clusters::default();
+    euclidean_clusters_into(points, params, &mut ClusterScratch::default(), &mut out);
+    out.iter().map(<[u32]>::to_vec).collect()
 }
 
 /// Every connected component with a number of points in `sizes`, by breadth-first
 /// growth over k-d tree radius queries.
-fn kd_tree_components(points: &[PointXYZI], r: f32, sizes: &Sizes) -> Vec<Vec<u32>> {
+fn kd_tree_components(points: &[PointXYZI], r: f32, sizes: &Sizes, out: &mut Clusters) {
     let finite: Vec<u32> = (0..points.len() as u32)
         .filter(|&i| points[i as usize].is_finite())
         .collect();
@@ -77,11 +159,10 @@ fn kd_tree_components(points: &[PointXYZI], r: f32, sizes: &Sizes) -> Vec<Vec<u3
         })
         .collect();
     let Ok(tree) = ImmutableKdTree::<f32, 3>::new_from_slice(&coords) else {
-        return Vec::new();
+        return;
     };
     let r2 = r * r;
     let mut visited = vec![false; coords.len()];
-    let mut components = Vec::new();
     let mut queue = Vec::new();
     for seed in 0..coords.len() {
         if visited[seed] {
@@ -107,10 +188,9 @@ fn kd_tree_components(points: &[PointXYZI], r: f32, sizes: &Sizes) -> Vec<Vec<u3
                 });
         }
         if sizes.contains(&queue.len()) {
-            components.push(queue.iter().map(|&k| finite[k as usize]).collect());
+            out.push(queue.iter().map(|&k| finite[k as usize]));
         }
     }
-    components
 }
 
 type Sizes = std::ops::RangeInclusive<usize>;
@@ -118,10 +198,34 @@ type Sizes = std::ops::RangeInclusive<usize>;
 /// Bits per axis of a packed cell key.
 const AXIS_BITS: u32 = 21;
 
+/// Key offsets of the 12 columns with a greater (x, y) within two cells.
+const COLUMNS: [i64; 12] = {
+    let mut columns = [0i64; 12];
+    let (mut k, mut dx) = (0, 0i64);
+    while dx <= 2 {
+        let mut dy = -2i64;
+        while dy <= 2 {
+            if dx > 0 || dy > 0 {
+                columns[k] = (dx << (2 * AXIS_BITS)) + (dy << AXIS_BITS);
+                k += 1;
+            }
+            dy += 1;
+        }
+        dx += 1;
+    }
+    columns
+};
+
 /// Every connected component with a number of points in `sizes`, by union-find
-/// over cells of side r/sqrt(3); `None` when the cloud spans more cells than a key
-/// packs (then the k-d tree serves).
-fn grid_components(points: &[PointXYZI], r: f32, sizes: &Sizes) -> Option<Vec<Vec<u32>>> {
+/// over cells of side r/sqrt(3), into `out`; false when the cloud spans more cells
+/// than a key packs (then the k-d tree serves).
+fn grid_components(
+    points: &[PointXYZI],
+    r: f32,
+    sizes: &Sizes,
+    scratch: &mut ClusterScratch,
+    out: &mut Clusters,
+) -> bool {
     // A hair under r/sqrt(3): two points of one cell are always within r.
     let side = r / 3f32.sqrt() * (1.0 - 1e-6);
     let finite = || points.iter().enumerate().filter(|(_, p)| p.is_finite());
@@ -134,36 +238,44 @@ fn grid_components(points: &[PointXYZI], r: f32, sizes: &Sizes) -> Option<Vec<Ve
         }
     }
     if lo[0] > hi[0] {
-        return Some(Vec::new());
+        return true;
     }
     // Cell coordinates from 2 to 2^21 - 3, so that a neighbour offset of +-2
     // never carries into or borrows from the next axis of the key.
     let limit = ((1u64 << AXIS_BITS) - 6) as f64;
     if (0..3).any(|a| ((hi[a] as f64 - lo[a] as f64) / side as f64) >= limit) {
-        return None;
+        return false;
     }
     let cell_of = |p: &PointXYZI| -> [u64; 3] {
         let c = |v: f32, a: usize| ((v as f64 - lo[a] as f64) / side as f64) as u64 + 2;
         [c(p.x, 0), c(p.y, 1), c(p.z, 2)]
     };
     let pack = |c: [u64; 3]| (c[0] << (2 * AXIS_BITS)) | (c[1] << AXIS_BITS) | c[2];
+    let ClusterScratch {
+        keyed,
+        cells,
+        sets,
+        points_in,
+        slot_of,
+        next,
+    } = scratch;
     // Points sorted by cell: each occupied cell is one run.
-    let mut keyed: Vec<(u64, u32)> = finite()
-        .map(|(i, p)| (pack(cell_of(p)), i as u32))
-        .collect();
+    keyed.clear();
+    keyed.extend(finite().map(|(i, p)| (pack(cell_of(p)), i as u32)));
     keyed.sort_unstable();
-    let mut cells: Vec<(u64, u32)> = Vec::new(); // (key, first index into `keyed`)
+    cells.clear();
     for (k, &(key, _)) in keyed.iter().enumerate() {
         if cells.last().is_none_or(|&(last, _)| last != key) {
             cells.push((key, k as u32));
         }
     }
+    let (keyed, cells) = (&*keyed, &*cells);
     let run = |c: usize| {
         let start = cells[c].1 as usize;
         let end = cells.get(c + 1).map_or(keyed.len(), |n| n.1 as usize);
         &keyed[start..end]
     };
-    let mut sets = UnionFind::new(cells.len());
+    sets.reset(cells.len());
     let r2 = r * r;
     let near = |a: &[(u64, u32)], b: &[(u64, u32)]| {
         a.iter().any(|&(_, i)| {
@@ -186,19 +298,14 @@ fn grid_components(points: &[PointXYZI], r: f32, sizes: &Sizes) -> Option<Vec<Ve
     // columns with a greater (x, y). Keys are sorted by (x, y, z), so each of those
     // ranges starts at a key that only grows from one cell to the next, and is
     // found by a cursor that only moves forward: no hashing, no search.
-    let columns: Vec<i64> = (0i64..=2)
-        .flat_map(|dx| (-2i64..=2).map(move |dy| (dx, dy)))
-        .filter(|&d| d > (0, 0))
-        .map(|(dx, dy)| (dx << (2 * AXIS_BITS)) + (dy << AXIS_BITS))
-        .collect();
-    let mut cursors = vec![0usize; columns.len()];
+    let mut cursors = [0usize; COLUMNS.len()];
     for c in 0..cells.len() {
         let key = cells[c].0;
         let above = cells[c + 1..].iter().take_while(|n| n.0 - key <= 2).count();
         for n in c + 1..c + 1 + above {
-            join(&mut sets, c, n);
+            join(sets, c, n);
         }
-        for (column, cursor) in columns.iter().zip(&mut cursors) {
+        for (column, cursor) in COLUMNS.iter().zip(&mut cursors) {
             let lo = (key as i64 + column - 2) as u64;
             while *cursor < cells.len() && cells[*cursor].0 < lo {
                 *cursor += 1;
@@ -208,44 +315,60 @@ fn grid_components(points: &[PointXYZI], r: f32, sizes: &Sizes) -> Option<Vec<Ve
                 .take_while(|n| n.0 <= lo + 4)
                 .count();
             for n in *cursor..*cursor + range {
-                join(&mut sets, c, n);
+                join(sets, c, n);
             }
         }
     }
     // Points per component first: only components of a wanted size are gathered
-    // (most of a scan's components are specks).
-    let mut points_in = vec![0usize; cells.len()];
+    // (most of a scan's components are specks), each into its own stretch of
+    // `out.indices`.
+    points_in.clear();
+    points_in.resize(cells.len(), 0);
     for c in 0..cells.len() {
-        points_in[sets.find(c)] += run(c).len();
+        points_in[sets.find(c)] += run(c).len() as u32;
     }
-    let mut component_of = vec![u32::MAX; cells.len()];
-    let mut components: Vec<Vec<u32>> = Vec::new();
+    slot_of.clear();
+    slot_of.resize(cells.len(), u32::MAX);
+    next.clear();
+    let mut total = 0u32;
     for c in 0..cells.len() {
         let root = sets.find(c);
-        if !sizes.contains(&points_in[root]) {
+        if slot_of[root] == u32::MAX && sizes.contains(&(points_in[root] as usize)) {
+            slot_of[root] = out.spans.len() as u32;
+            out.spans.push((total, points_in[root]));
+            next.push(total);
+            total += points_in[root];
+        }
+    }
+    out.indices.resize(total as usize, 0);
+    for c in 0..cells.len() {
+        let slot = slot_of[sets.find(c)];
+        if slot == u32::MAX {
             continue;
         }
-        if component_of[root] == u32::MAX {
-            component_of[root] = components.len() as u32;
-            components.push(Vec::new());
+        let at = &mut next[slot as usize];
+        for &(_, i) in run(c) {
+            out.indices[*at as usize] = i;
+            *at += 1;
         }
-        components[component_of[root] as usize].extend(run(c).iter().map(|&(_, i)| i));
     }
-    Some(components)
+    true
 }
 
 /// Disjoint sets with path halving and union by size.
+#[derive(Debug, Default)]
 struct UnionFind {
     parent: Vec<u32>,
     size: Vec<u32>,
 }
 
 impl UnionFind {
-    fn new(n: usize) -> Self {
-        Self {
-            parent: (0..n as u32).collect(),
-            size: vec![1; n],
-        }
+    /// `n` singletons, in the buffers of the last use.
+    fn reset(&mut self, n: usize) {
+        self.parent.clear();
+        self.parent.extend(0..n as u32);
+        self.size.clear();
+        self.size.resize(n, 1);
     }
 
     fn find(&mut self, mut x: usize) -> usize {

@@ -2,7 +2,7 @@
 //! whose extent is a tower's. The method's segmentation step, wired from
 //! `cluster` and `pca`.
 
-use super::cluster::{euclidean_clusters, ClusterParams};
+use super::cluster::{euclidean_clusters_into, ClusterParams, ClusterScratch, Clusters};
 use super::pca::pca;
 use crate::msg::{Candidate, Candidates, PointXYZI, Verdict, MAX_CANDIDATES};
 
@@ -62,71 +62,122 @@ impl SegmentParams {
     }
 }
 
-/// Every cluster with its shape and verdict, largest first, with its point indices.
-pub fn segment(points: &[PointXYZI], params: &SegmentParams) -> Vec<(Candidate, Vec<u32>)> {
-    euclidean_clusters(points, &params.cluster)
-        .into_iter()
-        .filter_map(|idx| {
-            let idx = core(points, idx, params.core_radius_m);
-            let shape = pca(points, &idx)?;
-            let height = shape.max[2] - shape.min[2];
-            let width = (shape.max[0] - shape.min[0]).hypot(shape.max[1] - shape.min[1]);
-            let verdict =
-                if shape.tilt_rad.to_degrees() > params.max_tilt_deg && height < params.tall_m {
-                    Verdict::Tilted
-                } else if !(params.min_height_m..=params.max_height_m).contains(&height) {
-                    Verdict::WrongHeight
-                } else if width > params.max_width_m {
-                    Verdict::TooWide
-                } else {
-                    Verdict::Accepted
-                };
-            let candidate = Candidate {
-                size: idx.len() as u32,
-                verdict,
-                centroid: shape.centroid,
-                min: shape.min,
-                max: shape.max,
-                eigenvalues: shape.eigenvalues,
-                main_axis: shape.main_axis,
-                tilt_rad: shape.tilt_rad,
-                ..Default::default()
-            };
-            Some((candidate, idx))
-        })
-        .collect()
+/// One scan's segmentation: every cluster's shape and verdict, largest first, and
+/// the indices of the core points it was judged on (`cores.get(k)` for
+/// `candidates[k]`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Segmented {
+    pub candidates: Vec<Candidate>,
+    pub cores: Clusters,
 }
 
-/// The points of `idx` within `radius` (horizontally) of their median x, y.
-fn core(points: &[PointXYZI], mut idx: Vec<u32>, radius: f32) -> Vec<u32> {
-    let median = |mut v: Vec<f32>| {
-        let mid = v.len() / 2;
-        *v.select_nth_unstable_by(mid, f32::total_cmp).1
-    };
-    if idx.is_empty() || radius.is_nan() || radius <= 0.0 {
-        return idx;
+/// Buffers kept between scans, so that segmenting one costs no allocation once
+/// they have grown.
+#[derive(Debug, Default)]
+pub struct SegmentScratch {
+    cluster: ClusterScratch,
+    clusters: Clusters,
+    coordinate: Vec<f32>,
+}
+
+/// As `segment_into`, with fresh buffers.
+pub fn segment(points: &[PointXYZI], params: &SegmentParams) -> Segmented {
+    let mut out = Segmented::default();
+    segment_into(points, params, &mut SegmentScratch::default(), &mut out);
+    out
+}
+
+/// Clusters `points`, and judges each cluster's core by its shape, into `out`.
+pub fn segment_into(
+    points: &[PointXYZI],
+    params: &SegmentParams,
+    scratch: &mut SegmentScratch,
+    out: &mut Segmented,
+) {
+    out.candidates.clear();
+    out.cores.clear();
+    euclidean_clusters_into(
+        points,
+        &params.cluster,
+        &mut scratch.cluster,
+        &mut scratch.clusters,
+    );
+    for idx in scratch.clusters.iter() {
+        push_core(
+            points,
+            idx,
+            params.core_radius_m,
+            &mut scratch.coordinate,
+            &mut out.cores,
+        );
+        let Some(shape) = pca(points, out.cores.get(out.cores.len() - 1)) else {
+            out.cores.pop();
+            continue;
+        };
+        let height = shape.max[2] - shape.min[2];
+        let width = (shape.max[0] - shape.min[0]).hypot(shape.max[1] - shape.min[1]);
+        let verdict = if shape.tilt_rad.to_degrees() > params.max_tilt_deg && height < params.tall_m
+        {
+            Verdict::Tilted
+        } else if !(params.min_height_m..=params.max_height_m).contains(&height) {
+            Verdict::WrongHeight
+        } else if width > params.max_width_m {
+            Verdict::TooWide
+        } else {
+            Verdict::Accepted
+        };
+        out.candidates.push(Candidate {
+            size: out.cores.get(out.cores.len() - 1).len() as u32,
+            verdict,
+            centroid: shape.centroid,
+            min: shape.min,
+            max: shape.max,
+            eigenvalues: shape.eigenvalues,
+            main_axis: shape.main_axis,
+            tilt_rad: shape.tilt_rad,
+            ..Default::default()
+        });
     }
-    let mx = median(idx.iter().map(|&i| points[i as usize].x).collect());
-    let my = median(idx.iter().map(|&i| points[i as usize].y).collect());
+}
+
+/// Appends to `cores` the points of `idx` within `radius` (horizontally) of their
+/// median x, y; all of them for a radius that is not > 0.
+fn push_core(
+    points: &[PointXYZI],
+    idx: &[u32],
+    radius: f32,
+    coordinate: &mut Vec<f32>,
+    cores: &mut Clusters,
+) {
+    if idx.is_empty() || radius.is_nan() || radius <= 0.0 {
+        cores.push(idx.iter().copied());
+        return;
+    }
+    let mut median = |axis: fn(&PointXYZI) -> f32| {
+        coordinate.clear();
+        coordinate.extend(idx.iter().map(|&i| axis(&points[i as usize])));
+        let mid = coordinate.len() / 2;
+        *coordinate.select_nth_unstable_by(mid, f32::total_cmp).1
+    };
+    let (mx, my) = (median(|p| p.x), median(|p| p.y));
     let r2 = radius * radius;
-    idx.retain(|&i| {
+    cores.push(idx.iter().copied().filter(|&i| {
         let p = &points[i as usize];
         (p.x - mx).powi(2) + (p.y - my).powi(2) <= r2
-    });
-    idx
+    }));
 }
 
 /// The message form: every candidate described (up to `MAX_CANDIDATES`), the
 /// accepted ones' points concatenated into `cloud` as their `first`/`len` say.
 pub fn pack(
     points: &[PointXYZI],
-    segmented: &[(Candidate, Vec<u32>)],
+    segmented: &Segmented,
     candidates: &mut Candidates,
     cloud: &mut Vec<PointXYZI>,
 ) {
     *candidates = Candidates::default();
     cloud.clear();
-    for (c, idx) in segmented {
+    for (c, idx) in segmented.candidates.iter().zip(segmented.cores.iter()) {
         let mut c = *c;
         if c.verdict == Verdict::Accepted && candidates.count < MAX_CANDIDATES as u32 {
             c.first = cloud.len() as u32;
@@ -169,11 +220,13 @@ mod tests {
         let found = segment(&pts, &params);
         let verdict_at = |x: f32| {
             found
+                .candidates
                 .iter()
-                .find(|(c, _)| (c.centroid[0] - x).abs() < 10.0)
-                .map(|(c, _)| c.verdict)
+                .find(|c| (c.centroid[0] - x).abs() < 10.0)
+                .map(|c| c.verdict)
         };
-        assert_eq!(found.len(), 3);
+        assert_eq!(found.candidates.len(), 3);
+        assert_eq!(found.cores.len(), 3);
         assert_eq!(verdict_at(0.0), Some(Verdict::Accepted));
         assert_eq!(verdict_at(30.0), Some(Verdict::Tilted));
         assert_eq!(verdict_at(-11.0), Some(Verdict::Tilted));
@@ -186,8 +239,9 @@ mod tests {
             },
         );
         let beam = lenient
+            .candidates
             .iter()
-            .find(|(c, _)| (c.centroid[0] + 11.0).abs() < 5.0);
-        assert_eq!(beam.map(|(c, _)| c.verdict), Some(Verdict::Accepted));
+            .find(|c| (c.centroid[0] + 11.0).abs() < 5.0);
+        assert_eq!(beam.map(|c| c.verdict), Some(Verdict::Accepted));
     }
 }

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use crate::msg::{Candidates, PointXYZI, Pose};
 use crate::perception::filter::{filter_scan, FilterParams, FilterScratch};
-use crate::perception::segment::{pack, segment, SegmentParams};
+use crate::perception::segment::{pack, segment_into, SegmentParams, SegmentScratch, Segmented};
 use crate::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
 use crate::perception::tower_map::TowerMap;
 
@@ -95,6 +95,7 @@ pub fn time_stages(
     let mut filtered = Vec::new();
     let mut localizer = TowerLocalizer::new(map, LocalizerParams::default());
     let (mut candidates, mut clusters) = (Candidates::default(), Vec::new());
+    let (mut segment_scratch, mut found) = (SegmentScratch::default(), Segmented::default());
     let mut times = StageTimes::default();
     for scan in scans {
         let (roll, pitch) = (scan.prior.roll, scan.prior.pitch);
@@ -113,13 +114,13 @@ pub fn time_stages(
         times.kept += report.after_ground;
         let a = allocations();
         let t = Instant::now();
-        let found = segment(&filtered, &segment_params);
+        segment_into(&filtered, &segment_params, &mut segment_scratch, &mut found);
         pack(&filtered, &found, &mut candidates, &mut clusters);
         times.segment_ms.push(ms(t));
         times.segment_allocs.push(allocations() - a);
-        times.clusters += found.len();
+        times.clusters += found.candidates.len();
         // Conductors can chain towers into one wide cluster.
-        if let Some((big, _)) = found.first() {
+        if let Some(big) = found.candidates.first() {
             times
                 .widest_m
                 .push((big.max[0] - big.min[0]).max(big.max[1] - big.min[1]) as f64);

@@ -4,11 +4,15 @@
 use std::process::ExitCode;
 
 use pylonloc_common::msg::{Candidates, MsgKind, PointXYZI};
-use pylonloc_common::perception::segment::{pack, segment, SegmentParams};
+use pylonloc_common::perception::segment::{
+    pack, segment_into, SegmentParams, SegmentScratch, Segmented,
+};
 use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError};
 
 struct Segment {
     params: SegmentParams,
+    scratch: SegmentScratch,
+    found: Segmented,
     candidates: Candidates,
     clusters: Vec<PointXYZI>,
 }
@@ -30,6 +34,8 @@ impl Stage for Segment {
             })?;
         Ok(Self {
             params,
+            scratch: SegmentScratch::default(),
+            found: Segmented::default(),
             candidates: Candidates::default(),
             clusters: Vec::new(),
         })
@@ -40,8 +46,13 @@ impl Stage for Segment {
             .payload
             .as_cloud()
             .ok_or_else(|| StageError::BadInput("expected a cloud".into()))?;
-        let found = segment(points, &self.params);
-        pack(points, &found, &mut self.candidates, &mut self.clusters);
+        segment_into(points, &self.params, &mut self.scratch, &mut self.found);
+        pack(
+            points,
+            &self.found,
+            &mut self.candidates,
+            &mut self.clusters,
+        );
         // The shapes first: the icp stage pairs the two by seq either way.
         out.send(0, self.candidates)?;
         out.send_cloud(1, &self.clusters)

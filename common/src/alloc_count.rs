@@ -1,12 +1,14 @@
-//! A counting global allocator, so `pylonloc bench` can report heap allocations per
-//! scan of each stage: one relaxed atomic increment on top of the system allocator.
+//! A counting allocator, so `pylonloc bench` and the allocation test can count the
+//! heap allocations of a stage's work: one relaxed atomic increment on top of the
+//! system allocator. A binary opts in with
+//! `#[global_allocator] static GLOBAL: Counting = Counting;`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 
-struct Counting;
+pub struct Counting;
 
 // SAFETY: every call is forwarded unchanged to the system allocator.
 unsafe impl GlobalAlloc for Counting {
@@ -30,10 +32,8 @@ unsafe impl GlobalAlloc for Counting {
     }
 }
 
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations (and reallocations) so far, all threads of this process.
+/// Allocations (and reallocations) so far, all threads of this process; stays 0
+/// unless the process installed `Counting` as its global allocator.
 pub fn allocations() -> u64 {
     ALLOCATIONS.load(Ordering::Relaxed)
 }
