@@ -2,9 +2,10 @@
 //! GPS-only baseline and the truth to TUM files, and the accuracy and latency
 //! figures of the run into `summary.json` in the results folder.
 
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use pylonloc_common::eval::flight::{FixSample, Flight, Paired};
@@ -125,11 +126,20 @@ struct Eval {
     names: Vec<String>,
 }
 
-fn stage_name(names: &[String], id: u32) -> String {
-    names
-        .get(id as usize)
-        .cloned()
-        .unwrap_or_else(|| format!("stage{id}"))
+fn stage_name(names: &[String], id: u32) -> Cow<'_, str> {
+    names.get(id as usize).map_or_else(
+        || Cow::Owned(format!("stage{id}")),
+        |n| Cow::Borrowed(n.as_str()),
+    )
+}
+
+/// The result files, created in `out` on first use. A function of the two fields,
+/// not of the stage, so a caller can hold them and read the stage's other fields.
+fn opened<'a>(files: &'a mut Option<Files>, out: &Path) -> std::io::Result<&'a mut Files> {
+    if files.is_none() {
+        *files = Some(Files::create(out)?);
+    }
+    Ok(files.as_mut().expect("just created"))
 }
 
 fn at(h: &Header, p: [f64; 3], rpy: [f64; 3]) -> Stamped {
@@ -247,15 +257,14 @@ impl Stage for Eval {
                     self.e2e
                         .record_ns(last.done_ns.saturating_sub(first.done_ns));
                     let ms = |ns: u64| ns as f64 * 1e-6;
-                    let names = std::mem::take(&mut self.names);
-                    let latency = &mut self.files().map_err(written)?.latency;
+                    let latency = &mut opened(&mut self.files, &self.out).map_err(written)?.latency;
                     let mut previous = first.done_ns;
                     for e in &entries[1..] {
                         writeln!(
                             latency,
                             "{},{},{:.3},{:.3},{:.3}",
                             h.seq,
-                            stage_name(&names, e.stage_id),
+                            stage_name(&self.names, e.stage_id),
                             ms(e.received_ns.saturating_sub(previous)),
                             ms(e.done_ns.saturating_sub(e.received_ns)),
                             ms(e.done_ns.saturating_sub(first.done_ns))
@@ -263,7 +272,6 @@ impl Stage for Eval {
                         .map_err(written)?;
                         previous = e.done_ns;
                     }
-                    self.names = names;
                 }
                 for e in entries {
                     self.stage
@@ -319,10 +327,7 @@ impl Stage for Eval {
 
 impl Eval {
     fn files(&mut self) -> std::io::Result<&mut Files> {
-        if self.files.is_none() {
-            self.files = Some(Files::create(&self.out)?);
-        }
-        Ok(self.files.as_mut().expect("just created"))
+        opened(&mut self.files, &self.out)
     }
 
     fn write(&mut self) -> std::io::Result<()> {

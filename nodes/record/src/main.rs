@@ -54,8 +54,9 @@ struct Record {
     bytes: Vec<u8>,
 }
 
-/// The input after the recorded ones, and the output that passes it on.
-const SCAN_DONE: usize = 8;
+/// The last input, after the recorded ones (see `INPUTS`), and the output that
+/// passes it on.
+const SCAN_DONE: usize = <Record as Stage>::INPUTS.len() - 1;
 const RECORDED: usize = 0;
 
 /// Topic index of a port's native form: after every port's ROS topic.
