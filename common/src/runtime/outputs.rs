@@ -64,10 +64,9 @@ impl Outputs<'_> {
 
     /// Publishes a cloud, copying `points` once into shared memory.
     pub fn send_cloud(&mut self, port: usize, points: &[PointXYZI]) -> Result<(), StageError> {
-        let (out, name) = self.port(port, MsgKind::Cloud, points.len())?;
-        if !self.claim(port) {
+        let Some((out, name)) = self.port(port, MsgKind::Cloud, points.len())? else {
             return Ok(());
-        }
+        };
         out.send_cloud(|| self.stamped_header(), points)
             .map_err(|reason| StageError::Send { port: name, reason })?;
         self.notify(port);
@@ -81,10 +80,9 @@ impl Outputs<'_> {
         len: usize,
         fill: impl FnOnce(&mut [PointXYZI]),
     ) -> Result<(), StageError> {
-        let (out, name) = self.port(port, MsgKind::Cloud, len)?;
-        if !self.claim(port) {
+        let Some((out, name)) = self.port(port, MsgKind::Cloud, len)? else {
             return Ok(());
-        }
+        };
         out.send_cloud_with(|| self.stamped_header(), len, fill)
             .map_err(|reason| StageError::Send { port: name, reason })?;
         self.notify(port);
@@ -99,10 +97,9 @@ impl Outputs<'_> {
         len: usize,
         fill: impl FnOnce(&mut [LidarReturn]),
     ) -> Result<(), StageError> {
-        let (out, name) = self.port(port, MsgKind::Returns, len)?;
-        if !self.claim(port) {
+        let Some((out, name)) = self.port(port, MsgKind::Returns, len)? else {
             return Ok(());
-        }
+        };
         out.send_returns_with(|| self.stamped_header(), len, fill)
             .map_err(|reason| StageError::Send { port: name, reason })?;
         self.notify(port);
@@ -111,10 +108,9 @@ impl Outputs<'_> {
 
     /// Publishes a small fixed-size message.
     pub fn send<T: FixedMessage>(&mut self, port: usize, message: T) -> Result<(), StageError> {
-        let (out, name) = self.port(port, T::KIND, 1)?;
-        if !self.claim(port) {
+        let Some((out, name)) = self.port(port, T::KIND, 1)? else {
             return Ok(());
-        }
+        };
         let header = self.stamped_header();
         out.send_fixed(&header, message.into_value())
             .map_err(|reason| StageError::Send { port: name, reason })?;
@@ -122,12 +118,14 @@ impl Outputs<'_> {
         Ok(())
     }
 
+    /// The port to send on after checking kind and size; `None` when this seq was
+    /// already published on it (see `claim`), so there is nothing to send.
     fn port(
         &self,
         port: usize,
         kind: MsgKind,
         len: usize,
-    ) -> Result<(&OutPort, &'static str), StageError> {
+    ) -> Result<Option<(&OutPort, &'static str)>, StageError> {
         let (out, spec) = self
             .ports
             .get(port)
@@ -149,7 +147,7 @@ impl Outputs<'_> {
                 capacity,
             });
         }
-        Ok((out, spec.name))
+        Ok(self.claim(port).then_some((out, spec.name)))
     }
 
     /// Whether this message's seq is new on `port` (see `watermark`); a repeat is
