@@ -13,6 +13,8 @@ use pylonloc_common::perception::segment::{
     pack, segment_into, SegmentParams, SegmentScratch, Segmented,
 };
 use pylonloc_common::perception::timing::simulated_scans;
+use pylonloc_common::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
+use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::sim::scenario::data_dir;
 
 #[global_allocator]
@@ -26,7 +28,7 @@ fn counted(f: impl FnOnce()) -> u64 {
 }
 
 #[test]
-fn filter_and_segment_allocate_nothing_per_scan_once_their_buffers_have_grown() {
+fn filter_segment_and_icp_allocate_nothing_per_scan_once_their_buffers_have_grown() {
     if !data_dir().join("ctu_aerialcore").is_dir() {
         eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
         return;
@@ -38,6 +40,19 @@ fn filter_and_segment_allocate_nothing_per_scan_once_their_buffers_have_grown() 
     let mut segment_scratch = SegmentScratch::default();
     let (mut filtered, mut found) = (Vec::new(), Segmented::default());
     let (mut candidates, mut clusters) = (Candidates::default(), Vec::new());
+    // The default fits the current scan alone; merging the last scans (the
+    // original method's) has a path of its own.
+    let mut localizer = TowerLocalizer::new(
+        TowerMap::load(&scenario).unwrap(),
+        LocalizerParams::default(),
+    );
+    let mut merging = TowerLocalizer::new(
+        TowerMap::load(&scenario).unwrap(),
+        LocalizerParams {
+            densify_scans: 3,
+            ..Default::default()
+        },
+    );
     // The first pass grows every buffer to what the largest of these scans needs
     // (a stage sizes its buffers at start); the second must not allocate at all.
     let mut per_scan = Vec::new();
@@ -59,18 +74,35 @@ fn filter_and_segment_allocate_nothing_per_scan_once_their_buffers_have_grown() 
                 segment_into(&filtered, &segment, &mut segment_scratch, &mut found);
                 pack(&filtered, &found, &mut candidates, &mut clusters);
             });
-            per_scan.push((f, s, found.candidates.len()));
+            let mut fixes = 0;
+            let i = counted(|| {
+                let outcomes =
+                    localizer.update(scan.seq, &scan.prior, candidates.as_slice(), &clusters);
+                fixes = outcomes.iter().filter(|o| o.fix.is_some()).count();
+            });
+            let m = counted(|| {
+                let outcomes =
+                    merging.update(scan.seq, &scan.prior, candidates.as_slice(), &clusters);
+                fixes += outcomes.iter().filter(|o| o.fix.is_some()).count();
+            });
+            per_scan.push((f, s, i + m, found.candidates.len(), fixes));
         }
-        eprintln!("pass {pass}: (filter, segment allocations, clusters) per scan {per_scan:?}");
+        eprintln!(
+            "pass {pass}: (filter, segment, icp allocations, clusters, fixes) per scan {per_scan:?}"
+        );
     }
-    let clusters: usize = per_scan.iter().map(|s| s.2).sum();
+    // The scans must exercise the paths: clusters found and towers fixed.
+    let clusters: usize = per_scan.iter().map(|s| s.3).sum();
+    let fixes: usize = per_scan.iter().map(|s| s.4).sum();
     assert!(
-        clusters > scans.len(),
-        "{clusters} clusters in {} scans",
+        clusters > scans.len() && fixes >= scans.len(),
+        "{clusters} clusters and {fixes} fixes in {} scans",
         scans.len()
     );
     assert!(
-        per_scan.iter().all(|&(f, s, _)| f == 0 && s == 0),
+        per_scan
+            .iter()
+            .all(|&(f, s, i, _, _)| f == 0 && s == 0 && i == 0),
         "{per_scan:?}"
     );
 }

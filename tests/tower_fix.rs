@@ -122,7 +122,7 @@ fn once_a_scan_has_a_fix_another_tower_is_searched_only_when_asked() {
         let outcomes = |r: &pylonloc_common::perception::perceive::PerceiveReport| {
             r.candidates
                 .iter()
-                .filter_map(|c| c.icp.clone())
+                .filter_map(|c| c.icp)
                 .collect::<Vec<_>>()
         };
         let skipped: Vec<_> = outcomes(&quick)

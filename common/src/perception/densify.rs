@@ -38,6 +38,9 @@ struct Entry {
 pub struct Densifier {
     scans: u64,
     history: VecDeque<Entry>,
+    /// Point buffers of forgotten entries, reused by the next ones: no allocation
+    /// per scan once the history is full.
+    spare: Vec<Vec<([f64; 3], f32)>>,
 }
 
 impl Densifier {
@@ -45,21 +48,30 @@ impl Densifier {
         Self {
             scans: scans.max(1) as u64,
             history: VecDeque::new(),
+            spare: Vec::new(),
         }
     }
 
     /// Stores `points` (levelled sensor frame at `pose`) of scan `seq` under `key`,
     /// and forgets what is `scans` scans old.
     pub fn add(&mut self, seq: u64, key: u32, pose: &Pose, points: &[PointXYZI]) {
-        self.history
-            .retain(|e| e.seq + self.scans > seq && e.seq <= seq);
+        let scans = self.scans;
+        let mut i = 0;
+        while i < self.history.len() {
+            let e = &self.history[i];
+            if e.seq + scans > seq && e.seq <= seq {
+                i += 1;
+            } else {
+                self.forget(i);
+            }
+        }
+        let mut stored = self.spare.pop().unwrap_or_default();
+        stored.clear();
+        stored.extend(points.iter().map(|p| (to_world(pose, p), p.intensity)));
         self.history.push_back(Entry {
             seq,
             key,
-            points: points
-                .iter()
-                .map(|p| (to_world(pose, p), p.intensity))
-                .collect(),
+            points: stored,
         });
     }
 
@@ -84,7 +96,13 @@ impl Densifier {
     /// uncorrected prior and would smear the next merges).
     pub fn drop_last(&mut self, key: u32) {
         if let Some(i) = self.history.iter().rposition(|e| e.key == key) {
-            self.history.remove(i);
+            self.forget(i);
+        }
+    }
+
+    fn forget(&mut self, i: usize) {
+        if let Some(e) = self.history.remove(i) {
+            self.spare.push(e.points);
         }
     }
 

@@ -7,8 +7,8 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3, Matrix3x6, Matrix6, Point3, Rotation3, Translation3,
-    UnitQuaternion, Vector3, Vector6,
+    Isometry3, Matrix3, Matrix3x6, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion,
+    Vector3, Vector6,
 };
 
 use crate::msg::PointXYZI;
@@ -198,6 +198,15 @@ pub struct IcpResult {
     pub information_xy_yaw: Matrix3<f64>,
 }
 
+/// The working buffers of [`align_with`]: a caller that aligns every scan keeps
+/// one, and its steady state allocates nothing.
+#[derive(Debug, Default)]
+pub struct IcpScratch {
+    src: Vec<Vector3<f64>>,
+    pairs: Vec<(Vector3<f64>, usize)>,
+    last: Vec<Option<usize>>,
+}
+
 /// Aligns `source` to `target` starting from `init`.
 pub fn align(
     source: &[PointXYZI],
@@ -205,24 +214,38 @@ pub fn align(
     init: &Isometry3<f64>,
     params: &IcpParams,
 ) -> IcpResult {
+    align_with(source, target, init, params, &mut IcpScratch::default())
+}
+
+/// [`align`] in the buffers of `scratch`.
+pub fn align_with(
+    source: &[PointXYZI],
+    target: &IcpTarget,
+    init: &Isometry3<f64>,
+    params: &IcpParams,
+    scratch: &mut IcpScratch,
+) -> IcpResult {
     let r2 = params.max_correspondence_m * params.max_correspondence_m;
-    let src: Vec<Vector3<f64>> = source
-        .iter()
-        .filter(|p| p.is_finite())
-        .map(|p| Vector3::new(p.x as f64, p.y as f64, p.z as f64))
-        .collect();
+    let IcpScratch { src, pairs, last } = scratch;
+    src.clear();
+    src.extend(
+        source
+            .iter()
+            .filter(|p| p.is_finite())
+            .map(|p| Vector3::new(p.x as f64, p.y as f64, p.z as f64)),
+    );
+    last.clear();
+    last.resize(src.len(), None);
     let mut transform = *init;
-    let mut pairs: Vec<(Vector3<f64>, usize)> = Vec::with_capacity(src.len());
-    let mut last = vec![None; src.len()];
     let mut iterations = 0;
     let mut converged = false;
     while iterations < params.max_iterations {
         iterations += 1;
-        correspondences(&src, target, &transform, r2, &mut last, &mut pairs);
+        correspondences(src, target, &transform, r2, last, pairs);
         let step = match (params.metric, params.dof) {
-            (Metric::PointToPoint, Dof::Full) => umeyama_step(&pairs, target),
-            (Metric::PointToPoint, dof) => kabsch_2d_step(&pairs, target, dof == Dof::XyzYaw),
-            (Metric::PointToPlane, dof) => gauss_newton_step(&pairs, target, dof),
+            (Metric::PointToPoint, Dof::Full) => umeyama_step(pairs, target),
+            (Metric::PointToPoint, dof) => kabsch_2d_step(pairs, target, dof == Dof::XyzYaw),
+            (Metric::PointToPlane, dof) => gauss_newton_step(pairs, target, dof),
         };
         let Some(step) = step else { break };
         transform = step * transform;
@@ -233,13 +256,13 @@ pub fn align(
             break;
         }
     }
-    correspondences(&src, target, &transform, r2, &mut last, &mut pairs);
+    correspondences(src, target, &transform, r2, last, pairs);
     let sq: f64 = pairs
         .iter()
         .map(|(p, j)| (p - target_point(target, *j)).norm_squared())
         .sum();
     let inliers = pairs.len();
-    let (h, _) = normal_equations(&pairs, target);
+    let (h, _) = normal_equations(pairs, target);
     let idx = free(Dof::XyYaw);
     let information = Matrix3::from_fn(|r, c| h[(idx[r], idx[c])]);
     IcpResult {
@@ -406,14 +429,16 @@ fn gauss_newton_step(
     if pairs.len() < idx.len() {
         return None;
     }
-    let (h, g) = normal_equations(pairs, target);
-    let hs = DMatrix::from_fn(idx.len(), idx.len(), |r, c| h[(idx[r], idx[c])]);
-    let gs = DVector::from_fn(idx.len(), |r, _| -g[idx[r]]);
-    let solved = hs.cholesky()?.solve(&gs);
-    let mut delta = Vector6::zeros();
-    for (k, &i) in idx.iter().enumerate() {
-        delta[i] = solved[k];
+    let (mut h, mut g) = normal_equations(pairs, target);
+    // The fixed parameters' rows and columns become identity with a zero gradient:
+    // the same solution as the reduced system, without a matrix on the heap.
+    for i in (0..6).filter(|i| !idx.contains(i)) {
+        h.row_mut(i).fill(0.0);
+        h.column_mut(i).fill(0.0);
+        h[(i, i)] = 1.0;
+        g[i] = 0.0;
     }
+    let delta = h.cholesky()?.solve(&-g);
     Some(Isometry3::from_parts(
         Translation3::new(delta[0], delta[1], delta[2]),
         UnitQuaternion::from_scaled_axis(Vector3::new(delta[3], delta[4], delta[5])),

@@ -10,7 +10,7 @@ use std::f64::consts::TAU;
 
 use nalgebra::{Isometry3, Matrix3, Vector3};
 
-use super::icp::{align, xy_yaw, yaw_of, IcpParams, IcpResult};
+use super::icp::{align_with, xy_yaw, yaw_of, IcpParams, IcpResult, IcpScratch};
 use super::tower_map::{MapTower, TowerModel};
 use crate::angle::wrap;
 use crate::msg::{PointXYZI, Pose};
@@ -128,10 +128,20 @@ pub struct Outcome {
     pub alignments: u32,
 }
 
-/// Evenly spaced subset of at most `n` points.
-fn subsample(points: &[PointXYZI], n: usize) -> Vec<PointXYZI> {
+/// Evenly spaced subset of at most `n` points, into `out`.
+fn subsample_into(points: &[PointXYZI], n: usize, out: &mut Vec<PointXYZI>) {
     let step = points.len().div_ceil(n.max(1)).max(1);
-    points.iter().step_by(step).copied().collect()
+    out.clear();
+    out.extend(points.iter().step_by(step).copied());
+}
+
+/// The working buffers of [`localize`], kept by its caller across scans.
+#[derive(Debug, Default)]
+pub struct LocalizeScratch {
+    source: Vec<PointXYZI>,
+    coarse: Vec<PointXYZI>,
+    starts: Vec<Isometry3<f64>>,
+    icp: IcpScratch,
 }
 
 /// Aligns `cluster` (levelled sensor frame, prior pose `prior`) to `tower`.
@@ -142,8 +152,15 @@ pub fn localize(
     model: &TowerModel,
     track: Option<&Track>,
     params: &LocalizeParams,
+    scratch: &mut LocalizeScratch,
 ) -> Outcome {
-    let source = subsample(cluster, params.max_points);
+    let LocalizeScratch {
+        source,
+        coarse,
+        starts,
+        icp,
+    } = scratch;
+    subsample_into(cluster, params.max_points, source);
     if cluster.len() < params.min_points.max(10) {
         return Outcome {
             icp: None,
@@ -160,7 +177,7 @@ pub fn localize(
         let (dx, dy) = (x_world - tx, y_world - ty);
         xy_yaw(c * dx - s * dy, s * dx + c * dy, z0, heading - psi)
     };
-    let mut starts: Vec<Isometry3<f64>> = Vec::new();
+    starts.clear();
     if let Some(t) = track {
         starts.push(start(
             prior.x + t.offset[0],
@@ -179,7 +196,7 @@ pub fn localize(
             starts.push(xy_yaw(-(c * cx - s * cy), -(s * cx + c * cy), z0, theta));
         }
     }
-    let coarse = subsample(&source, params.coarse_points);
+    subsample_into(source, params.coarse_points, coarse);
     let coarse_params = IcpParams {
         max_correspondence_m: params.coarse_correspondence_m,
         max_iterations: params.coarse_iterations,
@@ -194,16 +211,16 @@ pub fn localize(
         .iter()
         .map(|init| {
             alignments += 1;
-            let r = align(&coarse, &model.target, init, &coarse_params);
+            let r = align_with(coarse, &model.target, init, &coarse_params, icp);
             // Judge every start at the final radius: the coarse one is forgiving.
-            let s = align(&coarse, &model.target, &r.transform, &score_params);
+            let s = align_with(coarse, &model.target, &r.transform, &score_params, icp);
             (r.transform, s.inliers)
         })
         .max_by_key(|(_, inliers)| *inliers)
         .map(|(t, _)| t)
         .unwrap_or_else(Isometry3::identity);
     alignments += 1;
-    let r = align(&source, &model.target, &best, &params.icp);
+    let r = align_with(source, &model.target, &best, &params.icp, icp);
     let result = judge(&r, prior, tower, model, params);
     Outcome {
         icp: Some(r),

@@ -71,7 +71,7 @@ pub fn perceive(
             eigenvalues: c.eigenvalues,
             accepted: c.verdict == crate::msg::Verdict::Accepted,
             verdict: c.verdict.as_str(),
-            icp: outcomes.iter().find(|o| o.index == i).cloned(),
+            icp: outcomes.iter().find(|o| o.index == i).copied(),
         })
         .collect();
     let best = outcomes.iter().filter(|o| o.fix.is_some()).min_by(|a, b| {

@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 
 use super::densify::Densifier;
-use super::localize::{localize, Fix, LocalizeParams, Rejection, Track};
+use super::localize::{localize, Fix, LocalizeParams, LocalizeScratch, Rejection, Track};
 use super::tower_map::TowerMap;
 use super::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
 use crate::msg::{Candidate, PointXYZI, Pose, Verdict};
@@ -66,7 +66,7 @@ impl LocalizerParams {
 }
 
 /// What became of one candidate.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct CandidateOutcome {
     pub index: usize,
     /// The associated map tower; `None` when no tower is within the gate.
@@ -92,6 +92,9 @@ pub struct TowerLocalizer {
     unmerged: Vec<PointXYZI>,
     merged: Vec<PointXYZI>,
     grid: VoxelScratch,
+    scratch: LocalizeScratch,
+    outcomes: Vec<CandidateOutcome>,
+    taken: Vec<u32>,
 }
 
 impl TowerLocalizer {
@@ -108,6 +111,9 @@ impl TowerLocalizer {
             unmerged: Vec::new(),
             merged: Vec::new(),
             grid: VoxelScratch::default(),
+            scratch: LocalizeScratch::default(),
+            outcomes: Vec::new(),
+            taken: Vec::new(),
         }
     }
 
@@ -119,9 +125,12 @@ impl TowerLocalizer {
         prior: &Pose,
         candidates: &[Candidate],
         clusters: &[PointXYZI],
-    ) -> Vec<CandidateOutcome> {
-        let mut outcomes = Vec::new();
-        let mut taken = Vec::new();
+    ) -> &[CandidateOutcome] {
+        // Kept across scans, as the alignment buffers are: no allocation per scan.
+        let outcomes = &mut self.outcomes;
+        let taken = &mut self.taken;
+        outcomes.clear();
+        taken.clear();
         for (index, c) in candidates.iter().enumerate() {
             if c.verdict != Verdict::Accepted {
                 continue;
@@ -206,10 +215,19 @@ impl TowerLocalizer {
                 model,
                 track.as_ref(),
                 &self.params.fit,
+                &mut self.scratch,
             );
             if track.is_some() && r.result.is_err() && may_search {
                 // Lost it: search again from the centroid before giving up.
-                let again = localize(&self.merged, prior, &tower, model, None, &self.params.fit);
+                let again = localize(
+                    &self.merged,
+                    prior,
+                    &tower,
+                    model,
+                    None,
+                    &self.params.fit,
+                    &mut self.scratch,
+                );
                 let alignments = r.alignments + again.alignments;
                 r = again;
                 r.alignments = alignments;

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use pylonloc_common::msg::{Candidates, FixStatus, MsgKind, PointXYZI, TowerFix};
+use pylonloc_common::perception::localize::Fix;
 use pylonloc_common::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
 use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
@@ -93,23 +94,17 @@ impl Stage for Icp {
         let outcomes = self
             .localizer
             .update(seq, &prior, candidates.as_slice(), &self.points);
-        // One message per scan (downstream stages de-duplicate by seq): the best
-        // constrained fix if any tower gave one, else why there is none.
-        let best = outcomes
-            .iter()
-            .filter_map(|o| Some((o, o.fix?, o.tower_id?)))
-            .min_by(|a, b| {
-                let trace = |f: &pylonloc_common::perception::localize::Fix| {
-                    f.covariance[0] + f.covariance[4]
-                };
-                trace(&a.1).total_cmp(&trace(&b.1))
-            });
-        for (o, _, _) in outcomes
-            .iter()
-            .filter_map(|o| Some((o, o.rejected?, o.tower_id?)))
-        {
+        for o in outcomes.iter().filter(|o| o.rejected.is_some()) {
             tracing::debug!("seq {seq}: tower {:?}: {:?}", o.tower_id, o.rejected);
         }
+        // One message per scan (downstream stages de-duplicate by seq): the best
+        // constrained fix if any tower gave one, else why there is none.
+        let trace = |f: &Fix| f.covariance[0] + f.covariance[4];
+        let best = outcomes
+            .iter()
+            .filter_map(|o| Some((*o, o.fix?, o.tower_id?)))
+            .min_by(|a, b| trace(&a.1).total_cmp(&trace(&b.1)));
+        let fitted = outcomes.iter().any(|o| o.fitness_m2.is_some());
         let message = match best {
             Some((o, fix, tower_id)) => TowerFix {
                 status: FixStatus::Valid,
@@ -134,7 +129,7 @@ impl Stage for Icp {
                 heading_ambiguity: fix.heading_ambiguity,
             },
             None => TowerFix {
-                status: if outcomes.iter().any(|o| o.fitness_m2.is_some()) {
+                status: if fitted {
                     FixStatus::Rejected
                 } else {
                     FixStatus::NoTower
