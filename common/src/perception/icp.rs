@@ -11,6 +11,7 @@ use nalgebra::{
     Vector3, Vector6,
 };
 
+use super::nearest::{Lookup, NearestGrid};
 use crate::msg::PointXYZI;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
@@ -85,6 +86,9 @@ impl IcpParams {
 pub struct IcpTarget {
     points: Vec<[f32; 3]>,
     tree: ImmutableKdTree<f32, 3>,
+    /// Lookups within [`GRID_REACH_M`]; the tree answers wider radii and clouds
+    /// too large for a grid.
+    grid: Option<NearestGrid>,
     weights: Vec<Matrix3<f64>>,
     /// Squared half distance from each point to its nearest other point: any
     /// location that close to the point has it as its nearest target point.
@@ -94,6 +98,10 @@ pub struct IcpTarget {
 /// Share of the cross-directions kept in a weight matrix, so that no direction is
 /// entirely free and the normal equations stay regular.
 const WEIGHT_FLOOR: f64 = 0.05;
+
+/// Reach of the nearest-neighbour grid, m: the default coarse radius of the tower
+/// search, so every correspondence of the default pipeline is a grid lookup.
+pub const GRID_REACH_M: f32 = 3.0;
 
 impl IcpTarget {
     /// `None` for an empty cloud or one with non-finite points.
@@ -124,9 +132,11 @@ impl IcpTarget {
                 )
             })
             .unzip();
+        let grid = NearestGrid::new(&points, &tree, GRID_REACH_M);
         Some(Self {
             points,
             tree,
+            grid,
             weights,
             clearance2,
         })
@@ -140,14 +150,23 @@ impl IcpTarget {
         self.points.is_empty()
     }
 
-    /// The nearest target point of `p`, as (index, squared distance).
-    fn nearest(&self, p: &[f32; 3]) -> (usize, f32) {
-        let nn = self
-            .tree
-            .query(p)
-            .nearest_one::<SquaredEuclidean<f32>>()
-            .execute();
-        (nn.item as usize, nn.distance)
+    /// The nearest target point of `p`, as (index, squared distance), when one
+    /// may be within squared radius `r2` (a farther one may be returned too).
+    fn nearest_within(&self, p: &[f32; 3], r2: f32) -> Option<(usize, f32)> {
+        match &self.grid {
+            Some(grid) if grid.covers(r2) => match grid.nearest(&self.points, p) {
+                Lookup::Nearest(j, d2) => Some((j, d2)),
+                Lookup::Beyond => None,
+            },
+            _ => {
+                let nn = self
+                    .tree
+                    .query(p)
+                    .nearest_one::<SquaredEuclidean<f32>>()
+                    .execute();
+                Some((nn.item as usize, nn.distance))
+            }
+        }
     }
 }
 
@@ -313,7 +332,11 @@ fn correspondences(
         let (j, d2) = match kept {
             Some(found) => found,
             None => {
-                let (j, _) = target.nearest(&[p.x as f32, p.y as f32, p.z as f32]);
+                let q = [p.x as f32, p.y as f32, p.z as f32];
+                *last = None;
+                let Some((j, _)) = target.nearest_within(&q, r2) else {
+                    continue;
+                };
                 *last = Some(j);
                 (j, (p - target_point(target, j)).norm_squared())
             }

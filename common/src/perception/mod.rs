@@ -10,6 +10,7 @@ pub mod icp;
 pub mod level;
 pub mod localize;
 pub mod model;
+pub mod nearest;
 pub mod pca;
 pub mod perceive;
 pub mod segment;
