@@ -55,16 +55,14 @@ impl Densifier {
     /// Stores `points` (levelled sensor frame at `pose`) of scan `seq` under `key`,
     /// and forgets what is `scans` scans old.
     pub fn add(&mut self, seq: u64, key: u32, pose: &Pose, points: &[PointXYZI]) {
-        let scans = self.scans;
-        let mut i = 0;
-        while i < self.history.len() {
-            let e = &self.history[i];
-            if e.seq + scans > seq && e.seq <= seq {
-                i += 1;
-            } else {
-                self.forget(i);
+        let (scans, spare) = (self.scans, &mut self.spare);
+        self.history.retain_mut(|e| {
+            let keep = e.seq + scans > seq && e.seq <= seq;
+            if !keep {
+                spare.push(std::mem::take(&mut e.points));
             }
-        }
+            keep
+        });
         let mut stored = self.spare.pop().unwrap_or_default();
         stored.clear();
         stored.extend(points.iter().map(|p| (to_world(pose, p), p.intensity)));
@@ -95,13 +93,8 @@ impl Densifier {
     /// Forgets the newest scan under `key` (one that gave no fix is placed by an
     /// uncorrected prior and would smear the next merges).
     pub fn drop_last(&mut self, key: u32) {
-        if let Some(i) = self.history.iter().rposition(|e| e.key == key) {
-            self.forget(i);
-        }
-    }
-
-    fn forget(&mut self, i: usize) {
-        if let Some(e) = self.history.remove(i) {
+        let newest = self.history.iter().rposition(|e| e.key == key);
+        if let Some(e) = newest.and_then(|i| self.history.remove(i)) {
             self.spare.push(e.points);
         }
     }

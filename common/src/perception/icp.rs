@@ -150,12 +150,12 @@ impl IcpTarget {
         self.points.is_empty()
     }
 
-    /// The nearest target point of `p`, as (index, squared distance), when one
-    /// may be within squared radius `r2` (a farther one may be returned too).
-    fn nearest_within(&self, p: &[f32; 3], r2: f32) -> Option<(usize, f32)> {
+    /// The nearest target point of `p`, when one may be within squared radius
+    /// `r2` (a farther one may be returned too).
+    fn nearest_within(&self, p: &[f32; 3], r2: f32) -> Option<usize> {
         match &self.grid {
             Some(grid) if grid.covers(r2) => match grid.nearest(&self.points, p) {
-                Lookup::Nearest(j, d2) => Some((j, d2)),
+                Lookup::Nearest(j, _) => Some(j),
                 Lookup::Beyond => None,
             },
             _ => {
@@ -164,7 +164,7 @@ impl IcpTarget {
                     .query(p)
                     .nearest_one::<SquaredEuclidean<f32>>()
                     .execute();
-                Some((nn.item as usize, nn.distance))
+                Some(nn.item as usize)
             }
         }
     }
@@ -332,12 +332,8 @@ fn correspondences(
         let (j, d2) = match kept {
             Some(found) => found,
             None => {
-                let q = [p.x as f32, p.y as f32, p.z as f32];
-                *last = None;
-                let Some((j, _)) = target.nearest_within(&q, r2) else {
-                    continue;
-                };
-                *last = Some(j);
+                *last = target.nearest_within(&[p.x as f32, p.y as f32, p.z as f32], r2);
+                let Some(j) = *last else { continue };
                 (j, (p - target_point(target, j)).norm_squared())
             }
         };

@@ -160,7 +160,6 @@ pub fn localize(
         starts,
         icp,
     } = scratch;
-    subsample_into(cluster, params.max_points, source);
     if cluster.len() < params.min_points.max(10) {
         return Outcome {
             icp: None,
@@ -168,6 +167,7 @@ pub fn localize(
             alignments: 0,
         };
     }
+    subsample_into(cluster, params.max_points, source);
     let [tx, ty, tz] = tower.position;
     let psi = tower.yaw;
     // The sensor's height in the tower frame: 3-DOF keeps it.

@@ -123,11 +123,6 @@ impl NearestGrid {
             Lookup::Nearest(best.0, best.1)
         }
     }
-
-    /// Listed points over all cells, for reports.
-    pub fn listed(&self) -> usize {
-        self.listed.len()
-    }
 }
 
 #[cfg(test)]
