@@ -7,8 +7,10 @@ use pylonloc_common::io::cloud_file;
 use pylonloc_common::io::mesh::read_triangles;
 use pylonloc_common::io::pcd::{write_xyzi, Viewpoint};
 use pylonloc_common::msg::PointXYZI;
+use pylonloc_common::perception::bounds;
 use pylonloc_common::perception::cluster::{euclidean_clusters, ClusterParams};
 use pylonloc_common::perception::ground::{remove_ground_into, GroundParams};
+use pylonloc_common::perception::icp::IcpTarget;
 use pylonloc_common::perception::model::{
     downsample_to, estimate_symmetry, level_and_center, sample_mesh, to_points, transformed,
 };
@@ -114,21 +116,15 @@ pub fn info(model: &Path) -> Result<String, String> {
         .into_iter()
         .filter(|p| p.is_finite())
         .collect();
-    if points.is_empty() {
-        return Err(format!("{}: no finite points", model.display()));
-    }
-    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-    for p in &points {
-        for (a, v) in [p.x, p.y, p.z].into_iter().enumerate() {
-            lo[a] = lo[a].min(v);
-            hi[a] = hi[a].max(v);
-        }
-    }
+    let (lo, hi) = bounds(points.iter().map(PointXYZI::xyz))
+        .ok_or_else(|| format!("{}: no finite points", model.display()))?;
     let thinned = downsample_to(
         &points,
         pylonloc_common::perception::tower_map::MODEL_POINTS,
     );
-    let (symmetry, matches) = estimate_symmetry(&thinned);
+    let (symmetry, matches) = IcpTarget::new(&thinned, 10).map_or((1, Vec::new()), |target| {
+        estimate_symmetry(&thinned, &target)
+    });
     let json = serde_json::json!({
         "file": model.display().to_string(),
         "points": points.len(),

@@ -21,6 +21,10 @@ impl PointXYZI {
         Self { x, y, z, intensity }
     }
 
+    pub fn xyz(&self) -> [f32; 3] {
+        [self.x, self.y, self.z]
+    }
+
     /// NaN or infinite coordinates mark missing returns in organised clouds.
     pub fn is_finite(&self) -> bool {
         self.x.is_finite() && self.y.is_finite() && self.z.is_finite()

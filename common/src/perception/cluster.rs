@@ -12,6 +12,7 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
+use super::bounds;
 use crate::msg::PointXYZI;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
@@ -229,17 +230,9 @@ fn grid_components(
     // A hair under r/sqrt(3): two points of one cell are always within r.
     let side = r / 3f32.sqrt() * (1.0 - 1e-6);
     let finite = || points.iter().enumerate().filter(|(_, p)| p.is_finite());
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for (_, p) in finite() {
-        for (a, v) in [p.x, p.y, p.z].into_iter().enumerate() {
-            lo[a] = lo[a].min(v);
-            hi[a] = hi[a].max(v);
-        }
-    }
-    if lo[0] > hi[0] {
+    let Some((lo, hi)) = bounds(finite().map(|(_, p)| p.xyz())) else {
         return true;
-    }
+    };
     // Cell coordinates from 2 to 2^21 - 3, so that a neighbour offset of +-2
     // never carries into or borrows from the next axis of the key.
     let limit = ((1u64 << AXIS_BITS) - 6) as f64;

@@ -27,3 +27,20 @@ pub fn preallocated<T: Clone>(len: usize, fill: T) -> Vec<T> {
     v.clear();
     v
 }
+
+/// The axis-aligned bounds (min, max) of `points`; `None` when there are none.
+///
+/// ```
+/// use pylonloc_common::perception::bounds;
+/// assert_eq!(bounds([[1.0, 5.0, -1.0], [0.0, 6.0, 2.0]]), Some(([0.0, 5.0, -1.0], [1.0, 6.0, 2.0])));
+/// assert_eq!(bounds(std::iter::empty()), None);
+/// ```
+pub fn bounds(points: impl IntoIterator<Item = [f32; 3]>) -> Option<([f32; 3], [f32; 3])> {
+    points.into_iter().fold(None, |b, p| {
+        let (lo, hi) = b.unwrap_or((p, p));
+        Some((
+            [0, 1, 2].map(|a| lo[a].min(p[a])),
+            [0, 1, 2].map(|a| hi[a].max(p[a])),
+        ))
+    })
+}

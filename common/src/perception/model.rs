@@ -138,10 +138,9 @@ pub struct SelfMatch {
 
 /// The n-fold rotational symmetry about the vertical (4, 2 or 1) found by aligning
 /// the model with itself turned by pi/2 and pi, and the matches behind the verdict.
-pub fn estimate_symmetry(model: &[PointXYZI]) -> (u32, Vec<SelfMatch>) {
-    let Some(target) = IcpTarget::new(model, 10) else {
-        return (1, Vec::new());
-    };
+/// `target` is the model's own ICP target (`IcpTarget::new(model, ..)`), which the
+/// caller has built anyway.
+pub fn estimate_symmetry(model: &[PointXYZI], target: &IcpTarget) -> (u32, Vec<SelfMatch>) {
     // "Matches" means most points land within a few point spacings of the model.
     let spacing = mean_spacing(model);
     let params = IcpParams {
@@ -151,7 +150,7 @@ pub fn estimate_symmetry(model: &[PointXYZI]) -> (u32, Vec<SelfMatch>) {
     };
     let mut matches = Vec::new();
     let mut symmetric = |angle: f64| {
-        let r = align(model, &target, &xy_yaw(0.0, 0.0, 0.0, angle), &params);
+        let r = align(model, target, &xy_yaw(0.0, 0.0, 0.0, angle), &params);
         // Sliding back to identity is not a symmetry.
         let stayed = (wrap(yaw_of(&r.transform) - angle)).abs() < 0.2;
         let m = SelfMatch {
@@ -236,13 +235,17 @@ mod tests {
         pts
     }
 
+    fn symmetry(model: &[PointXYZI]) -> u32 {
+        estimate_symmetry(model, &IcpTarget::new(model, 10).unwrap()).0
+    }
+
     #[test]
     fn symmetry_of_cross_and_single_arm_towers() {
-        assert_eq!(estimate_symmetry(&danube_like(true)).0, 4);
+        assert_eq!(symmetry(&danube_like(true)), 4);
         let mut two = danube_like(false);
         two.retain(|p| !(11.9..13.1).contains(&p.z));
-        assert_eq!(estimate_symmetry(&two).0, 2);
-        assert_eq!(estimate_symmetry(&danube_like(false)).0, 1);
+        assert_eq!(symmetry(&two), 2);
+        assert_eq!(symmetry(&danube_like(false)), 1);
     }
 
     #[test]

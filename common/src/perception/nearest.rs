@@ -11,6 +11,8 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
+use super::bounds;
+
 /// Edge of a grid cell, m: smaller cells list fewer points each, but more cells
 /// cost memory and build time.
 const CELL_M: f32 = 0.5;
@@ -41,18 +43,11 @@ impl NearestGrid {
     /// The grid over `points` (indexed by `tree`) for queries up to `reach_m` from
     /// them; `None` when that grid would be too large.
     pub fn new(points: &[[f32; 3]], tree: &ImmutableKdTree<f32, 3>, reach_m: f32) -> Option<Self> {
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in points {
-            for a in 0..3 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
-            }
-        }
+        let (lo, hi) = bounds(points.iter().copied())?;
         let origin = lo.map(|v| v - reach_m);
         let dims = [0, 1, 2].map(|a| ((hi[a] - lo[a] + 2.0 * reach_m) / CELL_M) as usize + 1);
         let cells = dims.iter().try_fold(1usize, |n, &d| n.checked_mul(d))?;
-        if points.is_empty() || cells > MAX_CELLS {
+        if cells > MAX_CELLS {
             return None;
         }
         let h = CELL_M * 3f32.sqrt() / 2.0;

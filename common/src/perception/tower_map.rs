@@ -111,7 +111,7 @@ impl TowerModel {
         let symmetry = match symmetry {
             Some(0) => return Err("symmetry must be >= 1".into()),
             Some(n) => n,
-            None => estimate_symmetry(&points).0,
+            None => estimate_symmetry(&points, &target).0,
         };
         Ok(Self {
             name: name.to_owned(),
