@@ -64,7 +64,7 @@ impl Outputs<'_> {
 
     /// Publishes a cloud, copying `points` once into shared memory.
     pub fn send_cloud(&mut self, port: usize, points: &[PointXYZI]) -> Result<(), StageError> {
-        let Some((out, name)) = self.port(port, MsgKind::Cloud, points.len())? else {
+        let Some((out, name)) = self.claim_port(port, MsgKind::Cloud, points.len())? else {
             return Ok(());
         };
         out.send_cloud(|| self.stamped_header(), points)
@@ -80,7 +80,7 @@ impl Outputs<'_> {
         len: usize,
         fill: impl FnOnce(&mut [PointXYZI]),
     ) -> Result<(), StageError> {
-        let Some((out, name)) = self.port(port, MsgKind::Cloud, len)? else {
+        let Some((out, name)) = self.claim_port(port, MsgKind::Cloud, len)? else {
             return Ok(());
         };
         out.send_cloud_with(|| self.stamped_header(), len, fill)
@@ -97,7 +97,7 @@ impl Outputs<'_> {
         len: usize,
         fill: impl FnOnce(&mut [LidarReturn]),
     ) -> Result<(), StageError> {
-        let Some((out, name)) = self.port(port, MsgKind::Returns, len)? else {
+        let Some((out, name)) = self.claim_port(port, MsgKind::Returns, len)? else {
             return Ok(());
         };
         out.send_returns_with(|| self.stamped_header(), len, fill)
@@ -108,7 +108,7 @@ impl Outputs<'_> {
 
     /// Publishes a small fixed-size message.
     pub fn send<T: FixedMessage>(&mut self, port: usize, message: T) -> Result<(), StageError> {
-        let Some((out, name)) = self.port(port, T::KIND, 1)? else {
+        let Some((out, name)) = self.claim_port(port, T::KIND, 1)? else {
             return Ok(());
         };
         let header = self.stamped_header();
@@ -118,9 +118,10 @@ impl Outputs<'_> {
         Ok(())
     }
 
-    /// The port to send on after checking kind and size; `None` when this seq was
-    /// already published on it (see `claim`), so there is nothing to send.
-    fn port(
+    /// The port to send on after checking kind and size, with this seq claimed on
+    /// it; `None` when it was already published there (see `claim`), so there is
+    /// nothing to send.
+    fn claim_port(
         &self,
         port: usize,
         kind: MsgKind,
