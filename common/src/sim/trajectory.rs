@@ -224,10 +224,17 @@ impl Trajectory {
     pub fn state(&self, t: f64) -> FlightState {
         let position = self.lerp(&self.positions, t);
         let h = 1.0 / SAMPLE_HZ;
-        let velocity =
-            (self.lerp(&self.positions, t + h) - self.lerp(&self.positions, t - h)) / (2.0 * h);
-        let v_next = (self.lerp(&self.positions, t + 2.0 * h) - position) / (2.0 * h);
-        let v_prev = (position - self.lerp(&self.positions, t - 2.0 * h)) / (2.0 * h);
+        // The differences are taken inside the flight: a stencil clamped at an end
+        // sees the UAV stop dead there, an acceleration of v/2h that tilted the
+        // first scan's attitude by 86 deg. The flight starts and ends in motion.
+        let end = self.duration_s();
+        let inside = |t: f64, reach: f64| t.clamp(reach, (end - reach).max(reach));
+        let p = |t: f64| self.lerp(&self.positions, t);
+        let tv = inside(t, h);
+        let velocity = (p(tv + h) - p(tv - h)) / (2.0 * h);
+        let ta = inside(t, 2.0 * h);
+        let v_next = (p(ta + 2.0 * h) - p(ta)) / (2.0 * h);
+        let v_prev = (p(ta) - p(ta - 2.0 * h)) / (2.0 * h);
         let acc = (v_next - v_prev) / (2.0 * h);
         let yaw = self.lerp_scalar(t);
         // Coordinated flight: the thrust vector tilts into the acceleration.
@@ -338,6 +345,29 @@ mod tests {
                 s.pitch
             );
             assert!(s.pitch > 0.0);
+        }
+    }
+
+    #[test]
+    fn the_attitude_at_either_end_of_a_flight_is_the_one_next_to_it() {
+        let legs = [OrbitLeg {
+            radius_m: 15.0,
+            height_m: 12.0,
+            duration_s: 20.0,
+        }];
+        let tr = Trajectory::orbit(V3d::zeros(), 3.0, &legs, 6.0, 0.0, 10.0, 90.0);
+        let end = tr.duration_s();
+        for (at, near) in [(0.0, 0.05), (end, end - 0.05)] {
+            let (a, b) = (tr.state(at), tr.state(near));
+            assert!(
+                (a.roll - b.roll).abs() < 0.01 && (a.pitch - b.pitch).abs() < 0.01,
+                "t={at}: roll {} pitch {} against {} {}",
+                a.roll,
+                a.pitch,
+                b.roll,
+                b.pitch
+            );
+            assert!((a.velocity - b.velocity).norm() < 0.05, "t={at}");
         }
     }
 
