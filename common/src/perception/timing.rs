@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use crate::msg::{Candidates, PointXYZI, Pose};
 use crate::perception::filter::{filter_scan, FilterParams, FilterScratch};
+use crate::perception::model::transformed;
 use crate::perception::segment::{pack, segment_into, SegmentParams, SegmentScratch, Segmented};
 use crate::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
 use crate::perception::tower_map::TowerMap;
@@ -40,18 +41,27 @@ pub struct StageTimes {
 
 /// `n` scans spread evenly over the flight of `scenario`, each the union of
 /// `sweeps` consecutive scans (0.1 s apart: a denser cloud of the same scene, as a
-/// sensor with more columns or a merge of sweeps gives).
+/// sensor with more columns or a merge of sweeps gives). Later sweeps are moved
+/// into the first one's sensor frame by the true poses, as a motion-compensated
+/// merge does: unmoved, a UAV that tilts between them leaves two grounds, and
+/// ground removal rightly takes neither for the lowest surface.
 pub fn simulated_scans(scenario: &Path, n: u64, sweeps: u64) -> Result<Vec<TimedScan>, String> {
     let sim = crate::sim::load_with_overrides(scenario, &[]).map_err(|e| e.to_string())?;
     let sweeps = sweeps.max(1);
     let step = (sim.scans().saturating_sub(sweeps) / n.max(1)).max(1);
     let per_scan = sim.lidar.points_per_scan();
+    let pose = |k: u64| sim.sensor_pose(sim.scan_time(k)).cast::<f64>();
     Ok((0..n.max(1))
         .map(|i| {
             let k = i * step;
             let mut points = vec![PointXYZI::default(); per_scan * sweeps as usize];
             for (j, chunk) in points.chunks_mut(per_scan).enumerate() {
-                sim.scan_into(k + j as u64, chunk);
+                let later = k + j as u64;
+                sim.scan_into(later, chunk);
+                if later != k {
+                    let moved = transformed(chunk, &(pose(k).inverse() * pose(later)));
+                    chunk.copy_from_slice(&moved);
+                }
             }
             TimedScan {
                 points,
