@@ -331,7 +331,12 @@ params = { seq_log = "{dir}/seq.log" }
 
 #[test]
 fn a_spinning_stage_receives_every_scan_in_order() {
-    let launch = chain(20.0, "").replace(
+    // The spinning sink keeps a core busy, which leaves the source and the relay one
+    // core between them on a 2-core machine running other tests: at 20 Hz, a relay
+    // starved for 100 ms overflowed its two-scan buffer (safe overflow, a gap) and
+    // failed CI once. At 5 Hz the buffer covers 400 ms, and the sink still spins
+    // through each whole period.
+    let launch = chain(5.0, "").replace(
         "[stages.sink.params]",
         "spin_us = 200000\n[stages.sink.params]",
     );
