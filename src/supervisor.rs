@@ -38,6 +38,9 @@ const STARTUP_GRACE: Duration = Duration::from_secs(30);
 const GATE_TIMEOUT: Duration = Duration::from_secs(10);
 const GATE_POLL: Duration = Duration::from_millis(10);
 const DRAIN: Duration = Duration::from_millis(1000);
+/// At most one warning per stage this often about the scans it lost, so a
+/// starved pipeline says so in the launcher's log without flooding it.
+const GAP_WARNING_INTERVAL: Duration = Duration::from_secs(10);
 
 enum Event {
     Exited {
@@ -103,6 +106,9 @@ struct StageProc {
     /// The most recent process, kept after it exits so its final report stays shown.
     last_pid: Option<u32>,
     stats_reader: TopicReader,
+    /// The gaps already warned about, and when.
+    gaps_warned: u64,
+    gap_warning_at: Option<Instant>,
 }
 
 impl StageProc {
@@ -224,6 +230,8 @@ impl Supervisor {
                 stats: BTreeMap::new(),
                 last_pid: None,
                 stats_reader,
+                gaps_warned: 0,
+                gap_warning_at: None,
                 watermarks: rt::create_watermark_page(&spec.name)
                     .map_err(|e| format!("stage `{}`: its watermark page: {e}", spec.name))?,
             });
@@ -386,7 +394,36 @@ impl Supervisor {
             }
         }
         self.poll_stats();
+        self.warn_of_gaps(now);
         self.kill_hung(now);
+    }
+
+    /// The real-time pipeline drops a scan rather than queue it when a stage falls
+    /// behind (CPU starvation, a hung or restarting stage upstream): the run goes on,
+    /// but whoever watches the launcher must learn that scans are being lost.
+    fn warn_of_gaps(&mut self, now: Instant) {
+        for s in &mut self.stages {
+            if s.gap_warning_at
+                .is_some_and(|at| now < at + GAP_WARNING_INTERVAL)
+            {
+                continue;
+            }
+            let gaps = s.totals().gaps;
+            if gaps <= s.gaps_warned {
+                continue;
+            }
+            log(&format!(
+                "`{}` lost {} input scan(s){} (sequence gaps: dropped upstream, or overwritten in its full queue while it fell behind); `pylonloc status` counts them per stage",
+                s.spec.name,
+                gaps - s.gaps_warned,
+                s.gap_warning_at.map_or(String::new(), |at| format!(
+                    " in the last {:.0} s",
+                    now.duration_since(at).as_secs_f64()
+                )),
+            ));
+            s.gaps_warned = gaps;
+            s.gap_warning_at = Some(now);
+        }
     }
 
     /// A process whose heartbeat stopped is stopped, deadlocked or stuck in its work:

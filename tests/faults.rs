@@ -67,6 +67,12 @@ fn a_stopped_stage_is_noticed_by_its_silence_killed_and_restarted() {
     let lost: u64 = seqs.windows(2).map(|w| w[1] - w[0] - 1).sum();
     assert!(lost > 0, "a second of silence at 20 Hz loses scans");
     assert!(lost <= 20 * 4, "lost {lost} scans: more than the hang");
+    // And the launcher's log says so, not only `pylonloc status`.
+    assert!(
+        out.stderr.contains("`sink` lost "),
+        "no warning of the lost scans: {}",
+        out.stderr
+    );
 }
 
 #[test]
