@@ -1,7 +1,8 @@
 //! The ouster driver's work per frame, split: assembling a frame from its packets
 //! (receive copy included) and projecting it into an organised cloud, for each
-//! lidar profile at 2048x128 (goal: both together <= 2 ms); then the same with the
-//! `returns` output connected (every field decoded, per-pixel returns filled).
+//! lidar profile at 512, 1024 and 2048 columns of 128 beams (goal at 2048x128: both
+//! together <= 2 ms); then the same with the `returns` output connected (every
+//! field decoded, per-pixel returns filled).
 //! `cargo bench --bench ouster`.
 
 use pylonloc_common::ouster::encode::{frame_packets, plain_sensor};
@@ -18,11 +19,14 @@ fn median_ms(samples: &[f64]) -> f64 {
 }
 
 fn main() {
-    let (columns, beams, frames) = (2048, 128, 300);
+    let (beams, frames) = (128, 300);
     println!(
-        "profile | assemble p50 ms | project p50 ms | cloud p50 ms | with returns: assemble | returns fill | all p50 ms ({columns}x{beams}, {frames} frames)"
+        "profile | columns | assemble p50 ms | project p50 ms | cloud p50 ms | with returns: assemble | returns fill | all p50 ms ({beams} beams, {frames} frames)"
     );
-    for profile in LidarProfile::ALL {
+    for (profile, columns) in LidarProfile::ALL
+        .into_iter()
+        .flat_map(|p| [512, 1024, 2048].map(|c| (p, c)))
+    {
         let info = plain_sensor(profile, columns, beams);
         // Ranges 1-100 m with a tenth of the pixels without a return.
         let ranges: Vec<u32> = (0..columns * beams)
@@ -38,7 +42,7 @@ fn main() {
         let cloud = time_frames(&info, &packets, frames, false, &|| 0).expect("frames");
         let all = time_frames(&info, &packets, frames, true, &|| 0).expect("frames");
         println!(
-            "{profile} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3}",
+            "{profile} | {columns} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3}",
             median_ms(&cloud.assemble_ms),
             median_ms(&cloud.project_ms),
             median_ms(&cloud.total_ms().collect::<Vec<_>>()),
