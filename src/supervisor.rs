@@ -106,9 +106,8 @@ struct StageProc {
     /// The most recent process, kept after it exits so its final report stays shown.
     last_pid: Option<u32>,
     stats_reader: TopicReader,
-    /// The gaps already warned about, and when.
-    gaps_warned: u64,
-    gap_warning_at: Option<Instant>,
+    /// When the last warning of lost scans was logged, and the gaps it covered.
+    gap_warning: Option<(Instant, u64)>,
 }
 
 impl StageProc {
@@ -230,8 +229,7 @@ impl Supervisor {
                 stats: BTreeMap::new(),
                 last_pid: None,
                 stats_reader,
-                gaps_warned: 0,
-                gap_warning_at: None,
+                gap_warning: None,
                 watermarks: rt::create_watermark_page(&spec.name)
                     .map_err(|e| format!("stage `{}`: its watermark page: {e}", spec.name))?,
             });
@@ -403,26 +401,24 @@ impl Supervisor {
     /// but whoever watches the launcher must learn that scans are being lost.
     fn warn_of_gaps(&mut self, now: Instant) {
         for s in &mut self.stages {
-            if s.gap_warning_at
-                .is_some_and(|at| now < at + GAP_WARNING_INTERVAL)
-            {
+            let (last, warned) = s.gap_warning.map_or((None, 0), |(at, g)| (Some(at), g));
+            if last.is_some_and(|at| now < at + GAP_WARNING_INTERVAL) {
                 continue;
             }
             let gaps = s.totals().gaps;
-            if gaps <= s.gaps_warned {
+            if gaps <= warned {
                 continue;
             }
             log(&format!(
                 "`{}` lost {} input scan(s){} (sequence gaps: dropped upstream, or overwritten in its full queue while it fell behind); `pylonloc status` counts them per stage",
                 s.spec.name,
-                gaps - s.gaps_warned,
-                s.gap_warning_at.map_or(String::new(), |at| format!(
+                gaps - warned,
+                last.map_or(String::new(), |at| format!(
                     " in the last {:.0} s",
                     now.duration_since(at).as_secs_f64()
                 )),
             ));
-            s.gaps_warned = gaps;
-            s.gap_warning_at = Some(now);
+            s.gap_warning = Some((now, gaps));
         }
     }
 
