@@ -2,7 +2,10 @@
 //! altitude and azimuth, the column's encoder angle, the beam origin's offset from
 //! the lidar origin, then the lidar-to-sensor transform), so a frame is projected
 //! with one multiply-add per coordinate from a table built once per sensor, as
-//! ouster-sdk's XYZLut does. The cloud comes out destaggered: every row shifted by
+//! ouster-sdk's XYZLut does. The offset splits into the beam distance along the
+//! pixel's direction and a part that depends on the column only, so the table holds
+//! one direction per pixel (12 B, not 24): the projection streams it, and at
+//! 2048x128 its size is what the projection's time follows. The cloud comes out destaggered: every row shifted by
 //! `pixel_shift_by_row` so a column of the image looks in one direction.
 
 use core::f64::consts::TAU;
@@ -38,9 +41,12 @@ impl Intensity {
 pub struct XyzLut {
     width: usize,
     height: usize,
-    /// Per staggered pixel: metres per mm of range, and the offset in metres.
+    /// Per staggered pixel: metres per mm of range.
     direction: Vec<[f32; 3]>,
-    offset: Vec<[f32; 3]>,
+    /// Per staggered column: the offset in metres the beam origin's distance leaves.
+    column_offset: Vec<[f32; 3]>,
+    /// The beam origin's distance from the lidar origin, mm along the direction.
+    beam_distance_mm: f32,
     /// Per row: the destaggering shift, in 0..width.
     shift: Vec<usize>,
 }
@@ -60,8 +66,17 @@ impl XyzLut {
         let translation: Vector3<f64> = info.lidar_to_sensor.fixed_view::<3, 1>(0, 3).into();
         const MM: f64 = 1e-3;
 
+        // A pixel's offset (R o + t) with o = (cos e bx, sin e bx, bz) - bd d is the
+        // column's (R (cos e bx, sin e bx, bz) + t) minus bd times its direction R d.
+        let column_offset = (0..w)
+            .map(|col| {
+                let encoder = TAU - col as f64 * TAU / w as f64;
+                let c = Vector3::new(encoder.cos() * beam_x, encoder.sin() * beam_x, beam_z);
+                let o = (rotation * c + translation) * MM;
+                [o.x as f32, o.y as f32, o.z as f32]
+            })
+            .collect();
         let mut direction = vec![[0.0; 3]; w * h];
-        let mut offset = vec![[0.0; 3]; w * h];
         for row in 0..h {
             let azimuth = -info.beam_azimuth_deg[row].to_radians();
             let altitude = info.beam_altitude_deg[row].to_radians();
@@ -72,16 +87,8 @@ impl XyzLut {
                     (encoder + azimuth).sin() * altitude.cos(),
                     altitude.sin(),
                 );
-                let o = Vector3::new(
-                    encoder.cos() * beam_x - d.x * beam_distance,
-                    encoder.sin() * beam_x - d.y * beam_distance,
-                    -d.z * beam_distance + beam_z,
-                );
                 let d = rotation * d * MM;
-                let o = (rotation * o + translation) * MM;
-                let i = row * w + col;
-                direction[i] = [d.x as f32, d.y as f32, d.z as f32];
-                offset[i] = [o.x as f32, o.y as f32, o.z as f32];
+                direction[row * w + col] = [d.x as f32, d.y as f32, d.z as f32];
             }
         }
         let shift = info
@@ -93,7 +100,8 @@ impl XyzLut {
             width: w,
             height: h,
             direction,
-            offset,
+            column_offset,
+            beam_distance_mm: beam_distance as f32,
             shift,
         }
     }
@@ -142,14 +150,16 @@ impl XyzLut {
             let ranges = &frame.range_mm[base..base + w];
             let values = &source[base..base + w];
             let directions = &self.direction[base..base + w];
-            let offsets = &self.offset[base..base + w];
             let runs = self.destaggered_row(row, out);
-            for ((((dest, &r), &v), d), o) in
-                runs.zip(ranges).zip(values).zip(directions).zip(offsets)
+            for ((((dest, &r), &v), d), o) in runs
+                .zip(ranges)
+                .zip(values)
+                .zip(directions)
+                .zip(&self.column_offset)
             {
                 // Plain multiply-add: f32::mul_add is a libm call without an FMA
                 // target feature, and took projection from 0.5 to 3 ms a frame.
-                let rf = r as f32;
+                let rf = r as f32 - self.beam_distance_mm;
                 let p = PointXYZI::new(
                     rf * d[0] + o[0],
                     rf * d[1] + o[1],
@@ -218,6 +228,66 @@ mod tests {
         assert!(p.y.abs() < 1e-4 && (p.z - 10.0 * 10f32.to_radians().sin()).abs() < 1e-4);
         let q = cloud[128];
         assert!(q.x.abs() < 1e-3 && q.y < -9.8, "{q:?}");
+    }
+
+    #[test]
+    fn points_follow_the_vendor_formula_with_beam_offset_and_a_mounting_transform() {
+        // An OS-0-128's beam origin (15.806 mm out, 0 up) and lidar-to-sensor transform
+        // (turned half a revolution, 36.18 mm up), with the beams spread in azimuth.
+        let (w, h) = (1024, 16);
+        let mut info = info(w, h);
+        info.beam_azimuth_deg = (0..h).map(|r| 1.5 - 0.4 * r as f64).collect();
+        info.beam_to_lidar[(0, 3)] = 15.806;
+        info.beam_to_lidar[(2, 3)] = 2.5;
+        info.lidar_to_sensor = nalgebra::Matrix4::new(
+            -1.0, 0.0, 0.0, 0.0, //
+            0.0, -1.0, 0.0, 0.0, //
+            0.0, 0.0, 1.0, 36.18, //
+            0.0, 0.0, 0.0, 1.0,
+        );
+        let lut = XyzLut::new(&info);
+        let mut frame = Frame::new(w, h, w);
+        frame.valid.fill(true);
+        for (i, r) in frame.range_mm.iter_mut().enumerate() {
+            *r = 300 + (i as u32 * 7919) % 120_000;
+        }
+        let mut cloud = vec![PointXYZI::default(); lut.points()];
+        lut.project(&frame, Intensity::Reflectivity, &mut cloud);
+
+        // ouster-sdk's make_xyz_lut, per pixel in f64.
+        let (bx, bz) = (15.806, 2.5);
+        let n = f64::hypot(bx, bz);
+        let m = info.lidar_to_sensor;
+        let mut worst = 0.0f64;
+        for row in 0..h {
+            for col in 0..w {
+                let encoder = TAU - col as f64 * TAU / w as f64;
+                let azimuth = -info.beam_azimuth_deg[row].to_radians();
+                let altitude = info.beam_altitude_deg[row].to_radians();
+                let d = Vector3::new(
+                    (encoder + azimuth).cos() * altitude.cos(),
+                    (encoder + azimuth).sin() * altitude.cos(),
+                    altitude.sin(),
+                );
+                let o = Vector3::new(
+                    encoder.cos() * bx - d.x * n,
+                    encoder.sin() * bx - d.y * n,
+                    -d.z * n + bz,
+                );
+                let r = f64::from(frame.range_mm[row * w + col]);
+                let lidar = d * r + o;
+                let sensor = m.fixed_view::<3, 3>(0, 0) * lidar + m.fixed_view::<3, 1>(0, 3);
+                let expected = sensor * 1e-3;
+                let p = cloud[lut.destaggered_index(row, col)];
+                let got = Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
+                worst = worst.max((got - expected).norm());
+            }
+        }
+        // f32 resolves 120 m to about 8 um.
+        assert!(
+            worst < 5e-5,
+            "worst point {worst} m from the vendor formula"
+        );
     }
 
     #[test]
