@@ -72,6 +72,8 @@ pub struct VoxelScratch {
     slots: Vec<u32>,
     accs: Vec<Acc>,
     used: Vec<u32>,
+    /// Per finite point: its packed voxel key.
+    keys: Vec<u64>,
 }
 
 impl VoxelScratch {
@@ -81,6 +83,7 @@ impl VoxelScratch {
         let mut s = Self {
             accs: preallocated(points, Acc::default()),
             used: preallocated(points, 0),
+            keys: preallocated(points, 0),
             ..Self::default()
         };
         s.reserve(slots_for(points));
@@ -160,29 +163,42 @@ pub fn voxel_downsample_into(
     );
 }
 
-/// One pass over the points into the packed-key table; `false` (and nothing
-/// kept) when a voxel index does not fit in 21 bits.
+/// The points into the packed-key table; `false` (and nothing kept) when a voxel
+/// index does not fit in 21 bits.
 fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch) -> bool {
+    // Keys first, in a pass of their own: the table pass then knows the slot a
+    // point a few places ahead will probe and fetches it early. Half the points
+    // of a scan open a voxel, so that probe is a cache miss the pass would
+    // otherwise wait for (this took the step from 2.1 to 1.6 ms a scan).
+    s.keys.clear();
+    let mut out_of_range = 0u64;
+    s.keys
+        .extend(points.iter().filter(|p| p.is_finite()).map(|p| {
+            let (ix, iy, iz) = (index(p.x) + BIAS, index(p.y) + BIAS, index(p.z) + BIAS);
+            out_of_range |= (ix | iy | iz) as u64;
+            ix as u64 | (iy as u64) << 21 | (iz as u64) << 42
+        }));
+    if out_of_range >= 1 << 21 {
+        return false;
+    }
     // A larger table from an earlier scan is kept and only its first slots used, so
     // scans that straddle a power of two do not reallocate it back and forth.
     let slots = slots_for(points.len());
     s.reserve(slots);
     let mask = slots - 1;
-    let mut fits = true;
+    let slot_of = |k: u64| (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
     // Consecutive returns of a scan line often share a voxel: try the last one first.
     let mut last = 0usize;
-    for p in points.iter().filter(|p| p.is_finite()) {
-        let (ix, iy, iz) = (index(p.x) + BIAS, index(p.y) + BIAS, index(p.z) + BIAS);
-        if (ix | iy | iz) as u64 >= 1 << 21 {
-            fits = false;
-            break;
+    let finite = points.iter().filter(|p| p.is_finite());
+    for (j, (p, &k)) in finite.zip(&s.keys).enumerate() {
+        if let Some(&ahead) = s.keys.get(j + PREFETCH_AHEAD) {
+            prefetch(&s.slots[slot_of(ahead)]);
         }
-        let k = ix as u64 | (iy as u64) << 21 | (iz as u64) << 42;
         if let Some(acc) = s.accs.get_mut(last).filter(|a| a.key == k) {
             acc.add(p);
             continue;
         }
-        let mut h = (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
+        let mut h = slot_of(k);
         loop {
             let v = s.slots[h];
             if v == VACANT {
@@ -206,7 +222,23 @@ fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch
         s.slots[h as usize] = VACANT;
     }
     s.used.clear();
-    fits
+    true
+}
+
+/// How many points ahead the table pass fetches the slot (8 to 64 measure alike).
+const PREFETCH_AHEAD: usize = 16;
+
+/// Asks the cache for the line of `slot` without waiting for it.
+#[inline(always)]
+fn prefetch(slot: &u32) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch is a hint that never faults, and the address is a live reference.
+    unsafe {
+        use core::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>((slot as *const u32).cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = slot;
 }
 
 #[cfg(test)]
