@@ -99,8 +99,16 @@ fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
     assert!(report.contains("horizontal ATE RMSE"), "{report}");
     assert!(report.contains("relative error over"), "{report}");
 
-    // The valid fixes themselves against ground truth at their capture stamps.
+    // The valid fixes themselves against ground truth at their stamps: when the
+    // sweep passed the tower. Taken at the scan's stamp instead, the main job's
+    // fixes were 0.19 m and 2.4 deg off (the UAV turns and flies 2.5 m/s); now
+    // 0.12 m and 0.34 deg, and this short flight's 0.07 m and 0.25 deg.
     assert!(f("fix_error_m") < 1.0, "fix error {} m", f("fix_error_m"));
+    assert!(
+        f("fix_heading_error_deg") < 1.0,
+        "fix heading error {} deg",
+        f("fix_heading_error_deg")
+    );
     let errors = &summary["errors"];
     for e in ["fused", "gps_only"] {
         for axis in ["x_m", "y_m", "z_m", "heading_deg"] {

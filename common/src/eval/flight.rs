@@ -111,12 +111,13 @@ pub struct FlightErrors {
     pub relative_lengths_m: Vec<f64>,
     pub fused: Errors,
     pub gps_only: Errors,
-    /// The valid tower fixes against ground truth at their scans' capture stamps.
+    /// The valid tower fixes against ground truth at their stamps (when the sweep
+    /// passed the tower).
     pub fixes: Errors,
 }
 
 impl Flight {
-    /// Fixes paired with the truth sample nearest their capture stamp (the
+    /// Fixes paired with the truth sample nearest their stamp (the
     /// truth comes at 100 Hz, so within 5 ms).
     pub fn fixes_paired(&self) -> Vec<Paired> {
         let poses: Vec<Stamped> = self.fixes.iter().map(|f| f.pose).collect();

@@ -27,7 +27,8 @@ pub struct Header {
 
 /// Organised clouds are `height` rows (beams) of `width` columns, row-major, with
 /// NaN for missing returns, as ouster-ros publishes them. Column c was captured at
-/// `stamp_ns + c * sweep_ns / width`.
+/// `stamp_ns + c * sweep_ns / width`. Clouds cut from a sweep (filtered, clusters)
+/// keep `sweep_ns` with zero width and height.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
 )]
@@ -47,6 +48,22 @@ impl CloudLayout {
         }
         let col = (index % self.width as usize) as u64;
         col * self.sweep_ns / self.width as u64
+    }
+
+    /// When the sweep looked along the sensor-frame direction `(x, y)`: ns after the
+    /// stamp, 0 when the sweep time is unknown. A spinning lidar's point knows its
+    /// time by its azimuth, also after voxels and clusters have lost its column. In
+    /// Ouster's convention (ouster-sdk, and the simulated OS0) column 0 looks along
+    /// -x of the sensor frame and the columns turn clockwise seen from above, so the
+    /// sweep reaches azimuth a at the fraction (pi - a) / 2pi of its turn.
+    pub fn direction_time_ns(&self, x: f32, y: f32) -> u64 {
+        if self.sweep_ns == 0 || !(x.is_finite() && y.is_finite()) || (x == 0.0 && y == 0.0) {
+            return 0;
+        }
+        let turn =
+            (core::f64::consts::PI - f64::from(y).atan2(f64::from(x))) / core::f64::consts::TAU;
+        // rem_euclid of 1.0 itself is 0: the last column stays inside the sweep.
+        (turn.rem_euclid(1.0) * self.sweep_ns as f64) as u64
     }
 }
 
@@ -138,6 +155,50 @@ impl Trace {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_time_of_a_direction_is_the_time_of_the_simulated_column_looking_there() {
+        use crate::sim::beams::BeamTable;
+        use crate::sim::lidar::{Lidar, LidarConfig};
+        let lidar = Lidar::new(LidarConfig::default(), BeamTable::nominal());
+        let w = lidar.width();
+        let layout = CloudLayout {
+            width: 0,
+            height: 0,
+            sweep_ns: 100_000_000,
+        };
+        let column_ns = layout.sweep_ns / w as u64;
+        // Beam 64 looks near the horizon; its azimuth offset (a few columns at most)
+        // is the only difference allowed.
+        for col in (0..w).step_by(w / 16).chain([w - 1]) {
+            let (_, dir) = lidar.ray_in_sensor(64, col);
+            let t = layout.direction_time_ns(dir.x, dir.y) as i64;
+            let expected = (col as u64 * column_ns) as i64;
+            let wrapped = (t - expected).rem_euclid(layout.sweep_ns as i64);
+            let off = wrapped.min(layout.sweep_ns as i64 - wrapped);
+            assert!(
+                off <= 8 * column_ns as i64,
+                "column {col}: {t} ns, expected {expected}"
+            );
+        }
+        assert_eq!(
+            CloudLayout::default().direction_time_ns(1.0, 0.0),
+            0,
+            "unknown sweep"
+        );
+        assert_eq!(layout.direction_time_ns(f32::NAN, 0.0), 0);
+        // Straight behind (-x) is the start, +y a quarter turn later, +x half.
+        for ((x, y), ns) in [
+            ((-1.0, 0.0), 0),
+            ((-1.0, -0.0), 0),
+            ((0.0, 1.0), 25_000_000),
+            ((1.0, 0.0), 50_000_000),
+            ((0.0, -1.0), 75_000_000),
+        ] {
+            let t = layout.direction_time_ns(x, y);
+            assert!(t.abs_diff(ns) <= 1, "({x}, {y}): {t} ns, expected {ns}");
+        }
+    }
 
     #[test]
     fn trace_keeps_capacity_entries_and_counts_the_rest() {

@@ -56,7 +56,12 @@ impl Stage for Filter {
             );
         }
         let header = out.header_mut();
-        header.layout = CloudLayout::default();
+        // No longer organised, but icp still needs the sweep time to tell when the
+        // tower was seen (`CloudLayout::direction_time_ns`).
+        header.layout = CloudLayout {
+            sweep_ns: header.layout.sweep_ns,
+            ..CloudLayout::default()
+        };
         let frame = format!("{}_untilted", header.frame_id.as_str());
         header.frame_id = FrameId::new(&frame);
         out.send_cloud(0, &self.out)

@@ -15,7 +15,9 @@ struct Params {
     filter: FusionParams,
     /// How far back a late measurement may be applied, s.
     history_s: f64,
-    /// A fix describes the middle of its scan's sweep: its stamp plus this, s.
+    /// Added to a fix's stamp, s. icp stamps a fix when the sweep passed the tower
+    /// if the scan says its sweep time; a source that does not (a replayed bag)
+    /// leaves the scan's stamp, and 0.05 takes the middle of a 10 Hz sweep.
     fix_time_offset_s: f64,
     /// The estimate's frame (pose) and child frame (twist), as the MRS system names them.
     frame_id: String,
@@ -27,7 +29,7 @@ impl Default for Params {
         Self {
             filter: FusionParams::default(),
             history_s: 1.0,
-            fix_time_offset_s: 0.05,
+            fix_time_offset_s: 0.0,
             frame_id: "uav1/pylonloc_origin".into(),
             child_frame_id: "uav1/fcu".into(),
         }

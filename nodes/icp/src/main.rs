@@ -1,5 +1,6 @@
 //! The icp stage: tower candidates (shapes and points, paired by seq) in, tower
-//! fixes out: one message per scan, the best valid fix or why there is none.
+//! fixes out: one message per scan, the best valid fix or why there is none. A
+//! valid fix is stamped when the sweep passed the tower.
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -105,6 +106,14 @@ impl Stage for Icp {
             .filter_map(|o| Some((*o, o.fix?, o.tower_id?)))
             .min_by(|a, b| trace(&a.1).total_cmp(&trace(&b.1)));
         let fitted = outcomes.iter().any(|o| o.fitness_m2.is_some());
+        if let Some((o, _, _)) = best {
+            // The fix is where the sensor was when its sweep passed the tower, not at
+            // the scan's stamp (its first column): at 2.5 m/s the difference is up to
+            // 0.25 m. The stamp says when, so fusion and evaluation use that time.
+            let [x, y, _] = candidates.as_slice()[o.index].centroid;
+            let seen = input.header.layout.direction_time_ns(x, y);
+            out.header_mut().stamp_ns = input.header.stamp_ns.saturating_add(seen);
+        }
         let message = match best {
             Some((o, fix, tower_id)) => TowerFix {
                 status: FixStatus::Valid,
