@@ -4,8 +4,8 @@
 //! with one multiply-add per coordinate from a table built once per sensor, as
 //! ouster-sdk's XYZLut does. The offset splits into the beam distance along the
 //! pixel's direction and a part that depends on the column only, so the table holds
-//! one direction per pixel (12 B, not 24): the projection streams it, and at
-//! 2048x128 its size is what the projection's time follows. The cloud comes out destaggered: every row shifted by
+//! one direction per pixel (12 B, not 24: 3 MB at 2048x128; the projection took as
+//! long with the larger one). The cloud comes out destaggered: every row shifted by
 //! `pixel_shift_by_row` so a column of the image looks in one direction.
 
 use core::f64::consts::TAU;

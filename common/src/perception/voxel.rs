@@ -169,7 +169,7 @@ fn packed(points: &[PointXYZI], index: impl Fn(f32) -> i64, s: &mut VoxelScratch
     // Keys first, in a pass of their own: the table pass then knows the slot a
     // point a few places ahead will probe and fetches it early. Half the points
     // of a scan open a voxel, so that probe is a cache miss the pass would
-    // otherwise wait for (this took the step from 2.1 to 1.6 ms a scan).
+    // otherwise wait for (right after the body crop, 2.7 ms a scan became 2.2).
     s.keys.clear();
     let mut out_of_range = 0u64;
     s.keys

@@ -106,37 +106,38 @@ impl Stage for Icp {
             .filter_map(|o| Some((*o, o.fix?, o.tower_id?)))
             .min_by(|a, b| trace(&a.1).total_cmp(&trace(&b.1)));
         let fitted = outcomes.iter().any(|o| o.fitness_m2.is_some());
-        if let Some((o, _, _)) = best {
-            // The fix is where the sensor was when its sweep passed the tower, not at
-            // the scan's stamp (its first column): at 2.5 m/s the difference is up to
-            // 0.25 m. The stamp says when, so fusion and evaluation use that time.
-            let [x, y, _] = candidates.as_slice()[o.index].centroid;
-            let seen = input.header.layout.direction_time_ns(x, y);
-            out.header_mut().stamp_ns = input.header.stamp_ns.saturating_add(seen);
-        }
         let message = match best {
-            Some((o, fix, tower_id)) => TowerFix {
-                status: FixStatus::Valid,
-                tower_id,
-                tower_position: self
-                    .localizer
-                    .map
-                    .towers
-                    .iter()
-                    .find(|t| t.id == tower_id)
-                    .map_or([f64::NAN; 3], |t| t.position),
-                converged: o.converged.unwrap_or(false),
-                iterations: o.iterations.unwrap_or(0),
-                num_inliers: (o.inlier_fraction.unwrap_or(0.0) * o.densified_points as f64) as u32,
-                x: fix.position[0],
-                y: fix.position[1],
-                z: fix.position[2],
-                yaw: fix.heading,
-                covariance: fix.covariance,
-                fitness: o.fitness_m2.unwrap_or(f64::MAX),
-                inlier_fraction: o.inlier_fraction.unwrap_or(0.0),
-                heading_ambiguity: fix.heading_ambiguity,
-            },
+            Some((o, fix, tower_id)) => {
+                // The fix is where the sensor was when its sweep passed the tower, not
+                // at the scan's stamp (its first column): at 2.5 m/s the difference is
+                // up to 0.25 m. The stamp says when, so fusion and evaluation use it.
+                let [x, y, _] = candidates.as_slice()[o.index].centroid;
+                let seen = input.header.layout.direction_time_ns(x, y);
+                out.header_mut().stamp_ns = input.header.stamp_ns.saturating_add(seen);
+                TowerFix {
+                    status: FixStatus::Valid,
+                    tower_id,
+                    tower_position: self
+                        .localizer
+                        .map
+                        .towers
+                        .iter()
+                        .find(|t| t.id == tower_id)
+                        .map_or([f64::NAN; 3], |t| t.position),
+                    converged: o.converged.unwrap_or(false),
+                    iterations: o.iterations.unwrap_or(0),
+                    num_inliers: (o.inlier_fraction.unwrap_or(0.0) * o.densified_points as f64)
+                        as u32,
+                    x: fix.position[0],
+                    y: fix.position[1],
+                    z: fix.position[2],
+                    yaw: fix.heading,
+                    covariance: fix.covariance,
+                    fitness: o.fitness_m2.unwrap_or(f64::MAX),
+                    inlier_fraction: o.inlier_fraction.unwrap_or(0.0),
+                    heading_ambiguity: fix.heading_ambiguity,
+                }
+            }
             None => TowerFix {
                 status: if fitted {
                     FixStatus::Rejected
