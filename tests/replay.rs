@@ -219,13 +219,17 @@ seq_log = "{{dir}}/seq.log"
 #[test]
 fn the_replay_stage_publishes_every_scan_with_the_flight_controller_pose() {
     let dir = tempfile::tempdir().unwrap();
-    for (kind, pacing) in [("ros1-bz2", "lockstep"), ("mcap", "realtime")] {
+    // A ROS cloud does not say how long its sweep took: only `sweep_s` does.
+    for (kind, pacing, sweep, sweep_ns) in [
+        ("ros1-bz2", "lockstep", "sweep_s = 0.1", 100_000_000.0),
+        ("mcap", "realtime", "", 0.0),
+    ] {
         let Some(path) = write_log(dir.path(), kind, 8) else {
             return;
         };
         let mut p = Pipeline::spawn(
             &format!("replay-{kind}"),
-            &replay_launch(&path, pacing, ""),
+            &replay_launch(&path, pacing, sweep),
             &[],
         );
         let status = p.wait_exit(Duration::from_secs(60));
@@ -254,6 +258,7 @@ fn the_replay_stage_publishes_every_scan_with_the_flight_controller_pose() {
             );
             assert_eq!((l[5], l[6]), (-5.0, 30.0), "{kind}");
             assert!((l[7] - 0.1).abs() < 1e-9, "{kind}: yaw {}", l[7]);
+            assert_eq!(l[8], sweep_ns, "{kind}: sweep time of scan {k}");
         }
         assert!(
             out.stderr
@@ -265,7 +270,8 @@ fn the_replay_stage_publishes_every_scan_with_the_flight_controller_pose() {
 }
 
 #[test]
-fn a_topic_of_the_wrong_type_is_skipped_with_its_name_and_a_missing_file_stops_the_start() {
+fn a_topic_of_the_wrong_type_is_skipped_with_its_name_and_a_bad_sweep_or_missing_file_stops_the_start(
+) {
     let dir = tempfile::tempdir().unwrap();
     let Some(path) = write_log(dir.path(), "ros1", 3) else {
         return;
@@ -290,18 +296,26 @@ fn a_topic_of_the_wrong_type_is_skipped_with_its_name_and_a_missing_file_stops_t
     );
     assert!(out.stderr.contains("6 messages skipped"), "{}", out.stderr);
 
-    let missing = dir.path().join("nowhere.bag");
-    let mut p = Pipeline::spawn(
-        "replay-missing",
-        &replay_launch(&missing, "lockstep", ""),
-        &[],
+    // A sweep time that is no lidar's rotation stops the start, by name.
+    let e = failed_start(
+        "replay-bad-sweep",
+        &replay_launch(&path, "lockstep", "sweep_s = 1.5"),
     );
+    assert!(
+        e.contains("sweep_s") && e.contains("1.5 is not a lidar's rotation"),
+        "{e}"
+    );
+
+    let missing = dir.path().join("nowhere.bag");
+    let e = failed_start("replay-missing", &replay_launch(&missing, "lockstep", ""));
+    assert!(e.contains(&missing.display().to_string()), "{e}");
+}
+
+/// The stderr of a pipeline that must not start.
+fn failed_start(name: &str, launch: &str) -> String {
+    let mut p = Pipeline::spawn(name, launch, &[]);
     let status = p.wait_exit(Duration::from_secs(60));
     let out = p.stop_exited();
-    assert!(!status.success());
-    assert!(
-        out.stderr.contains(&missing.display().to_string()),
-        "{}",
-        out.stderr
-    );
+    assert!(!status.success(), "{name} started: {}", out.stderr);
+    out.stderr
 }

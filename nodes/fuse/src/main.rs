@@ -16,8 +16,9 @@ struct Params {
     /// How far back a late measurement may be applied, s.
     history_s: f64,
     /// Added to a fix's stamp, s. icp stamps a fix when the sweep passed the tower
-    /// if the scan says its sweep time; a source that does not (a replayed bag)
-    /// leaves the scan's stamp, and 0.05 takes the middle of a 10 Hz sweep.
+    /// if the scan says its sweep time; a source that does not (a replayed ROS
+    /// bag without replay's `sweep_s`) leaves the scan's stamp, and 0.05 takes the
+    /// middle of a 10 Hz sweep.
     fix_time_offset_s: f64,
     /// The estimate's frame (pose) and child frame (twist), as the MRS system names them.
     frame_id: String,

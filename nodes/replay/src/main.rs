@@ -42,6 +42,12 @@ struct Params {
     origin: Option<[f64; 3]>,
     /// Frame id of the published scans ("" keeps the recorded one).
     frame_id: String,
+    /// One rotation of the lidar, s, for clouds stamped when their sweep began with
+    /// column 0 along -x of the cloud's frame, turning clockwise (an Ouster cloud in
+    /// its sensor frame, as ouster-ros stamps it): icp then stamps a fix when the
+    /// sweep passed the tower. 0: unknown, fixes keep the scan's stamp. A ROS cloud
+    /// does not say it, and a recording of pylonloc's own carries its live value.
+    sweep_s: f64,
     pacing: Pacing,
     /// Real-time speed factor (2 = twice as fast).
     rate: f64,
@@ -65,6 +71,7 @@ impl Default for Params {
             navsat_topic: "/uav1/hw_api/gnss".into(),
             origin: None,
             frame_id: String::new(),
+            sweep_s: 0.0,
             pacing: Pacing::Realtime,
             rate: 1.0,
             lockstep_timeout_ms: 200,
@@ -82,6 +89,8 @@ struct Replay {
     pacing: Pacing,
     rate: f64,
     frame_id: Option<FrameId>,
+    /// A ROS cloud's sweep time, on the log's clock.
+    sweep_ns: u64,
     lockstep_timeout: Duration,
     /// Log time of the first message and the wall-clock moment it was replayed.
     start: Option<(u64, Instant)>,
@@ -135,6 +144,15 @@ impl Stage for Replay {
                 format!("{} is not a positive factor", p.rate),
             ));
         }
+        if !(0.0..1.0).contains(&p.sweep_s) {
+            return Err(invalid(
+                "sweep_s",
+                format!(
+                    "{} is not a lidar's rotation time in s (0 for unknown, else below 1)",
+                    p.sweep_s
+                ),
+            ));
+        }
         let origin = match p.origin {
             Some([lat, lon, h]) if lat.abs() <= 90.0 && lon.abs() <= 180.0 => {
                 Some(LocalFrame::new(lat, lon, h))
@@ -164,14 +182,16 @@ impl Stage for Replay {
             pylonloc_common::msg::CLOUD_CAPACITY * 64,
         )
         .map_err(|e| invalid("file", e.to_string()))?;
+        let rate = if p.pacing == Pacing::Lockstep {
+            1.0
+        } else {
+            p.rate
+        };
         Ok(Self {
             source,
             pacing: p.pacing,
-            rate: if p.pacing == Pacing::Lockstep {
-                1.0
-            } else {
-                p.rate
-            },
+            rate,
+            sweep_ns: (p.sweep_s * 1e9).round() as u64,
             frame_id: (!p.frame_id.is_empty()).then(|| FrameId::new(&p.frame_id)),
             lockstep_timeout: Duration::from_millis(p.lockstep_timeout_ms.max(1)),
             start: None,
@@ -357,7 +377,7 @@ impl Replay {
                         out.header_mut().layout = CloudLayout {
                             width: shape.width,
                             height: shape.height,
-                            sweep_ns: 0,
+                            sweep_ns: self.on_pipeline_clock(self.sweep_ns),
                         };
                     }
                 }
@@ -385,6 +405,15 @@ impl Replay {
             }
         }
         Ok(())
+    }
+
+    /// A duration of the log on the pipeline clock, which runs `rate` times faster.
+    fn on_pipeline_clock(&self, ns: u64) -> u64 {
+        if self.rate == 1.0 {
+            ns
+        } else {
+            (ns as f64 / self.rate).round() as u64
+        }
     }
 
     fn header(
@@ -415,10 +444,15 @@ impl Replay {
         n: Recorded,
         frame: Option<FrameId>,
     ) {
+        let layout = CloudLayout {
+            sweep_ns: self.on_pipeline_clock(n.header.layout.sweep_ns),
+            ..n.header.layout
+        };
         let h: &mut Header = out.header_mut();
         *h = Header {
             stamp_ns,
             frame_id: frame.unwrap_or(n.header.frame_id),
+            layout,
             trace: Trace::default(),
             ..n.header
         };

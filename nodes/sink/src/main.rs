@@ -1,5 +1,6 @@
 //! Consumes clouds. With `seq_log` set it appends one line per cloud
-//! (`seq points latency_us stamp_ns x y z yaw`, the pose of the header), so tests can check exactly what arrived; with
+//! (`seq points latency_us stamp_ns x y z yaw sweep_ns`: the header's pose and
+//! its layout's sweep time), so tests can check exactly what arrived; with
 //! `dump_dir` it also writes every cloud there as `<seq>.pcd` (binary, organised).
 
 use std::fs::File;
@@ -73,14 +74,15 @@ impl Stage for Sink {
             let (h, p) = (&input.header, &input.header.pose);
             writeln!(
                 log,
-                "{} {} {latency_us:.3} {} {} {} {} {}",
+                "{} {} {latency_us:.3} {} {} {} {} {} {}",
                 h.seq,
                 points.len(),
                 h.stamp_ns,
                 p.x,
                 p.y,
                 p.z,
-                p.yaw
+                p.yaw,
+                h.layout.sweep_ns
             )?;
             // A killed sink must not lose what it already logged.
             log.flush()?;
