@@ -94,6 +94,12 @@ fn the_quick_bench_writes_a_complete_report() {
     for stage in ["sim", "filter", "segment", "icp", "fuse", "eval"] {
         positive(&bench["rss_mb"][stage], &format!("rss_mb.{stage}"));
     }
+    // Every stage's private memory is part of its resident set, never all of it
+    // (its shared-memory pages and the executable's are resident too).
+    for st in e2e["stages"].as_array().unwrap() {
+        let private = positive(&st["private_mb"], "private_mb");
+        assert!(private < st["rss_mb"].as_f64().unwrap(), "{st}");
+    }
 
     // The bridge: every estimate topic went over zenoh, with its latency.
     let topics = bench["bridge"]["topics"].as_array().unwrap();

@@ -46,6 +46,19 @@ pub struct StageCost {
     /// Resident memory after warm-up (100 messages) and its growth since then.
     pub warm_rss_mb: f64,
     pub rss_growth_percent: f64,
+    /// Its private part (heap, stacks) at the end and its growth since warm-up:
+    /// the rest grows when a larger message first touches more of a pool's pages.
+    pub private_mb: f64,
+    pub private_growth_percent: f64,
+}
+
+/// Growth from `from` to `to`, percent (0 when nothing was measured).
+fn growth_percent(from: f64, to: f64) -> f64 {
+    if from > 0.0 {
+        100.0 * (to - from) / from
+    } else {
+        0.0
+    }
 }
 
 pub fn run(settings: &Settings, work: &Path) -> Result<E2e, String> {
@@ -95,11 +108,9 @@ pub fn run(settings: &Settings, work: &Path) -> Result<E2e, String> {
             rss_mb: now / 1024.0,
             peak_rss_mb: kb("peak_rss_kb") / 1024.0,
             warm_rss_mb: warm / 1024.0,
-            rss_growth_percent: if warm > 0.0 {
-                100.0 * (now - warm) / warm
-            } else {
-                0.0
-            },
+            rss_growth_percent: growth_percent(warm, now),
+            private_mb: kb("private_kb") / 1024.0,
+            private_growth_percent: growth_percent(kb("warm_private_kb"), kb("private_kb")),
             stage: name,
         });
     }

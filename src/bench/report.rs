@@ -260,13 +260,13 @@ pub fn markdown(b: &Bench) -> String {
         verdict(e.p50_ms <= 10.0),
         verdict(e.p99_ms <= 20.0)
     );
-    let _ = writeln!(md, "| stage | in stage p50 / p99 ms | per message p50 / p99 ms | received | CPU s | CPU % | RSS MiB | peak | after warm-up | growth |");
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "| stage | in stage p50 / p99 ms | per message p50 / p99 ms | received | CPU s | CPU % | RSS MiB | peak | after warm-up | growth | private MiB | private growth |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     let ms = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
     for st in &e.stages {
         let _ = writeln!(
             md,
-            "| {} | {} / {} | {:.3} / {:.3} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:+.1} % |",
+            "| {} | {} / {} | {:.3} / {:.3} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:+.1} % | {:.1} | {:+.1} % |",
             st.stage,
             ms(st.p50_ms),
             ms(st.p99_ms),
@@ -278,9 +278,15 @@ pub fn markdown(b: &Bench) -> String {
             st.rss_mb,
             st.peak_rss_mb,
             st.warm_rss_mb,
-            st.rss_growth_percent
+            st.rss_growth_percent,
+            st.private_mb,
+            st.private_growth_percent
         );
     }
+    let _ = writeln!(
+        md,
+        "\nGrowth is since the stage had handled 100 messages. In one flight it includes the flight's high-water mark: buffers sized by the largest scan or cluster so far, and pool pages first touched by a larger message (the part of RSS that is not private). The leak test is the soak over 10,000 scans and more (`cargo bench --bench soak`)."
+    );
     let _ = writeln!(
         md,
         "\nShared memory: {:.1} MiB reserved (worst case of every topic), {:.1} MiB touched at most during the run.",

@@ -38,10 +38,15 @@ pub struct StageStats {
     pub latency_max_us: f64,
     pub latency_samples: u64,
     /// Resident memory of the process now, its peak, and at the first report after
-    /// warm-up (100 messages handled): growth after warm-up is a leak.
+    /// warm-up (100 messages handled).
     pub rss_kb: u64,
     pub peak_rss_kb: u64,
     pub warm_rss_kb: u64,
+    /// The private part of it (`RssAnon`: heap, stacks) now and after warm-up: its
+    /// growth is a leak's sign. The rest of RSS also grows when a stage first
+    /// touches more pages of a preallocated shared-memory pool (a larger message).
+    pub private_kb: u64,
+    pub warm_private_kb: u64,
     /// CPU time (user + system) over the process's life, seconds.
     pub cpu_s: f64,
     /// Set in the last report a stage sends before it exits.

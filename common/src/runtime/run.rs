@@ -383,7 +383,7 @@ struct StatsState {
     last_report_ns: u64,
     process: Percentiles,
     latency: Percentiles,
-    warm_rss_kb: u64,
+    warm: usage::Memory,
 }
 
 /// Messages handled before the resident size counts as warmed up (buffers grown,
@@ -622,12 +622,12 @@ impl LoopState<'_> {
         self.stats.received_at_last_report = self.stats.received;
         self.stats.published_at_last_report = self.stats.published;
         self.stats.last_report_ns = now;
-        let rss_kb = usage::rss_kb();
+        let memory = usage::memory();
         let (peak_rss_kb, cpu_s) = usage::peak_rss_kb_and_cpu_s();
-        if self.stats.warm_rss_kb == 0
+        if self.stats.warm.rss_kb == 0
             && self.stats.received + self.stats.published >= WARM_UP_MESSAGES
         {
-            self.stats.warm_rss_kb = rss_kb;
+            self.stats.warm = memory;
         }
         let s = &self.stats;
         let [process_p50_us, process_p99_us] = s.process.quantiles_us([0.5, 0.99]);
@@ -651,9 +651,11 @@ impl LoopState<'_> {
             latency_p99_us,
             latency_max_us: s.latency.max_us(),
             latency_samples: s.latency.len() as u64,
-            rss_kb,
+            rss_kb: memory.rss_kb,
             peak_rss_kb,
-            warm_rss_kb: s.warm_rss_kb,
+            warm_rss_kb: s.warm.rss_kb,
+            private_kb: memory.private_kb,
+            warm_private_kb: s.warm.private_kb,
             cpu_s,
             final_report,
         };
