@@ -450,6 +450,53 @@ mod tests {
         (frames, asm.stats)
     }
 
+    /// Every lidar profile at every column count and beam count the sensors have:
+    /// a frame written as packets comes out of the assembler as the image it was
+    /// written from, and projects to points at its ranges.
+    #[test]
+    fn every_profile_mode_and_beam_count_decodes_to_its_image() {
+        use super::super::encode::{frame_packets, plain_sensor};
+        use super::super::{Intensity, XyzLut};
+        use crate::msg::PointXYZI;
+        for profile in LidarProfile::ALL {
+            for columns in [512, 1024, 2048] {
+                for beams in [32, 64, 128] {
+                    let case = format!("{profile} {columns}x{beams}");
+                    let info = plain_sensor(profile, columns, beams);
+                    // Multiples of 8 mm (RNG15's unit) from 1 m to 200 m, none alike
+                    // in a row or a column.
+                    let ranges: Vec<u32> = (0..columns * beams)
+                        .map(|i| 1000 + 8 * ((i as u32 * 7919) % 24_875))
+                        .collect();
+                    let mut asm = FrameAssembler::new(&info);
+                    let mut frames = Vec::new();
+                    for p in frame_packets(&info, 3, 0, &ranges) {
+                        asm.push(&p, &mut |f| frames.push(f.clone())).unwrap();
+                    }
+                    assert_eq!(frames.len(), 1, "{case}");
+                    let f = &frames[0];
+                    assert!(f.is_complete() && f.valid.iter().all(|&v| v), "{case}");
+                    assert_eq!(f.range_mm, ranges, "{case}");
+                    let reflectivity: Vec<u16> =
+                        ranges.iter().map(|r| (r / 100 % 256) as u16).collect();
+                    assert_eq!(f.reflectivity, reflectivity, "{case}");
+
+                    let lut = XyzLut::new(&info);
+                    let mut cloud = vec![PointXYZI::default(); lut.points()];
+                    lut.project(f, Intensity::Reflectivity, &mut cloud);
+                    for (i, (p, r)) in cloud.iter().zip(&ranges).enumerate() {
+                        let norm = (p.x * p.x + p.y * p.y + p.z * p.z).sqrt();
+                        let r = *r as f32 / 1000.0;
+                        assert!(
+                            (norm - r).abs() < 1e-4 * r,
+                            "{case} pixel {i}: {norm} m, not {r}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn in_order_frames_are_complete_at_their_last_packet() {
         let w = writer(7);
