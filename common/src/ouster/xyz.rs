@@ -144,40 +144,97 @@ impl XyzLut {
             Intensity::Signal => &frame.signal,
             Intensity::NearIr => &frame.near_ir,
         };
-        let nan = f32::NAN;
-        for row in 0..self.height {
-            let base = row * w;
-            let ranges = &frame.range_mm[base..base + w];
-            let values = &source[base..base + w];
-            let directions = &self.direction[base..base + w];
-            let runs = self.destaggered_row(row, out);
-            for ((((dest, &r), &v), d), o) in runs
-                .zip(ranges)
-                .zip(values)
-                .zip(directions)
-                .zip(&self.column_offset)
-            {
-                // Plain multiply-add: f32::mul_add is a libm call without an FMA
-                // target feature, and took projection from 0.5 to 3 ms a frame.
-                let rf = r as f32 - self.beam_distance_mm;
-                let p = PointXYZI::new(
-                    rf * d[0] + o[0],
-                    rf * d[1] + o[1],
-                    rf * d[2] + o[2],
-                    f32::from(v),
-                );
-                *dest = if r == 0 {
-                    PointXYZI::new(nan, nan, nan, 0.0)
-                } else {
-                    p
-                };
-            }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            unsafe { self.project_rows_avx2(frame, source, out) };
+        } else {
+            self.project_rows(frame, source, out);
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.project_rows(frame, source, out);
+        let nan = f32::NAN;
         // Columns that are missing or marked invalid by the sensor (rare) have no returns.
         for col in (0..w).filter(|&c| !frame.valid[c]) {
             for row in 0..self.height {
                 out[self.destaggered_index(row, col)] = PointXYZI::new(nan, nan, nan, 0.0);
             }
+        }
+    }
+
+    /// `project_rows` with 256-bit vectors, bit for bit the same points (the same IEEE
+    /// operations, no fused multiply-add). With it and the straight runs, projecting
+    /// a 2048x128 frame in `cargo bench --bench ouster` went from 0.55 to 0.41 ms
+    /// (medians of three runs side by side; the straight runs alone: 0.47 ms).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn project_rows_avx2(&self, frame: &Frame, source: &[u16], out: &mut [PointXYZI]) {
+        self.project_rows(frame, source, out);
+    }
+
+    /// Every row as two straight runs of the destaggered cloud (see
+    /// `destaggered_row`), so the compiler can vectorise the loop over a run.
+    #[inline(always)]
+    fn project_rows(&self, frame: &Frame, source: &[u16], out: &mut [PointXYZI]) {
+        let w = self.width;
+        for row in 0..self.height {
+            let base = row * w;
+            let shift = self.shift[row];
+            // Staggered columns ..w - shift land at shift.., the rest at ..shift.
+            let (wrapped, straight) = out[base..base + w].split_at_mut(shift);
+            let k = w - shift;
+            let pixels = base..base + w;
+            let (ranges, values) = (&frame.range_mm[pixels.clone()], &source[pixels.clone()]);
+            let directions = &self.direction[pixels];
+            let offsets = &self.column_offset;
+            self.project_run(
+                straight,
+                &ranges[..k],
+                &values[..k],
+                &directions[..k],
+                &offsets[..k],
+            );
+            self.project_run(
+                wrapped,
+                &ranges[k..],
+                &values[k..],
+                &directions[k..],
+                &offsets[k..],
+            );
+        }
+    }
+
+    /// One run of pixels of a row into as many points.
+    #[inline(always)]
+    fn project_run(
+        &self,
+        out: &mut [PointXYZI],
+        ranges: &[u32],
+        values: &[u16],
+        directions: &[[f32; 3]],
+        offsets: &[[f32; 3]],
+    ) {
+        let n = out.len();
+        // Equal lengths up front, so the loop below has no bounds checks.
+        let (ranges, values, directions, offsets) =
+            (&ranges[..n], &values[..n], &directions[..n], &offsets[..n]);
+        let nan = f32::NAN;
+        for i in 0..n {
+            let (r, d, o) = (ranges[i], directions[i], offsets[i]);
+            // Plain multiply-add: f32::mul_add is a libm call without an FMA
+            // target feature, and took projection from 0.5 to 3 ms a frame.
+            let rf = r as f32 - self.beam_distance_mm;
+            let p = PointXYZI::new(
+                rf * d[0] + o[0],
+                rf * d[1] + o[1],
+                rf * d[2] + o[2],
+                f32::from(values[i]),
+            );
+            out[i] = if r == 0 {
+                PointXYZI::new(nan, nan, nan, 0.0)
+            } else {
+                p
+            };
         }
     }
 }
@@ -287,6 +344,44 @@ mod tests {
         assert!(
             worst < 5e-5,
             "worst point {worst} m from the vendor formula"
+        );
+    }
+
+    #[test]
+    fn vector_and_plain_projections_give_the_same_points() {
+        // `project` takes the AVX2 path on any CPU of the last decade (this one's).
+        #[cfg(target_arch = "x86_64")]
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 here: project compared with itself");
+        }
+        let info = info(1024, 32);
+        let lut = XyzLut::new(&info);
+        let mut frame = Frame::new(1024, 32, 1024);
+        frame.valid.fill(true);
+        for (i, (r, v)) in frame
+            .range_mm
+            .iter_mut()
+            .zip(&mut frame.reflectivity)
+            .enumerate()
+        {
+            *r = if i % 11 == 0 {
+                0
+            } else {
+                300 + (i as u32 * 7919) % 120_000
+            };
+            *v = (i % 256) as u16;
+        }
+        let mut plain = vec![PointXYZI::default(); lut.points()];
+        lut.project_rows(&frame, &frame.reflectivity, &mut plain);
+        let mut cloud = vec![PointXYZI::default(); lut.points()];
+        lut.project(&frame, Intensity::Reflectivity, &mut cloud);
+        let bits = |p: &PointXYZI| [p.x, p.y, p.z, p.intensity].map(f32::to_bits);
+        for (i, (a, b)) in plain.iter().zip(&cloud).enumerate() {
+            assert_eq!(bits(a), bits(b), "point {i}");
+        }
+        assert_eq!(
+            plain.iter().filter(|p| !p.is_finite()).count(),
+            32 * 1024 / 11 + 1
         );
     }
 
