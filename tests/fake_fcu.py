@@ -1,6 +1,7 @@
 """A flight controller as pymavlink (an independent MAVLink implementation) speaks it:
-streams GPS_RAW_INT (5 Hz), ATTITUDE and LOCAL_POSITION_NED (50 Hz) to pylonloc's fcu
-stage, with garbage and a CRC-corrupted message among them, and collects the ODOMETRY
+streams GPS_RAW_INT (5 Hz), ATTITUDE, LOCAL_POSITION_NED and GLOBAL_POSITION_INT
+(50 Hz) to pylonloc's fcu stage (its estimator's local origin 30 m south and 40 m west
+of the map's, as a flight controller's is wherever it started), with garbage and a CRC-corrupted message among them, and collects the ODOMETRY
 messages the stage sends back. Prints a JSON summary on stdout.
 
 usage: fake_fcu.py STAGE_PORT SECONDS LAT LON ALT     (UDP datagrams to the stage)
@@ -88,7 +89,11 @@ yaw_ned = math.radians(30.0)
 while time.time() - start < seconds:
     t_ms = int((time.time() - start) * 1000)
     send(mav.attitude_encode(t_ms, 0.01, -0.02, yaw_ned, 0.0, 0.0, 0.0))
-    send(mav.local_position_ned_encode(t_ms, 20.0, 10.0, -5.0, 0.0, 0.0, 0.0))
+    # 20 m north and 10 m east of the map's origin is (50, 50) in the estimator's frame.
+    send(mav.local_position_ned_encode(t_ms, 50.0, 50.0, -5.0, 0.0, 0.0, 0.0))
+    send(mav.global_position_int_encode(
+        t_ms, int(gps_lat * 1e7), int(gps_lon * 1e7), int((alt + 5.0) * 1000), 5000,
+        0, 0, 0, int(math.degrees(yaw_ned) * 100)))
     if k % 10 == 0:
         send(mav.gps_raw_int_encode(
             t_ms * 1000, 3, int(gps_lat * 1e7), int(gps_lon * 1e7), int(alt * 1000),

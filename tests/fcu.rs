@@ -100,8 +100,14 @@ fn telemetry_from_a_pymavlink_flight_controller_comes_back_as_odometry() {
     wait_for_fcu(&mut p);
     let fc = Command::new(&python)
         .args(fc_args(&port.to_string()))
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
+    // The flight controller's odometry, as the other stages read it, while it flies.
+    std::thread::sleep(Duration::from_secs(2));
+    let echoed = p.cli(&["echo", "fcu", "-n", "1", "--json"]);
+    let fc = fc.wait_with_output().unwrap();
     assert!(
         fc.status.success(),
         "{}",
@@ -110,6 +116,28 @@ fn telemetry_from_a_pymavlink_flight_controller_comes_back_as_odometry() {
     let summary: serde_json::Value = serde_json::from_slice(&fc.stdout).unwrap();
     let stopped = p.stop();
     check(&summary, &stopped.stderr, "holds no valid MAVLink message");
+
+    // 20 m north, 10 m east, 5 m up in the map's frame (ENU), from GLOBAL_POSITION_INT,
+    // although the estimator's LOCAL_POSITION_NED says (50, 50): its own origin.
+    let line = String::from_utf8_lossy(&echoed.stdout);
+    let fcu: serde_json::Value = serde_json::from_str(line.trim()).unwrap_or_else(|e| {
+        panic!(
+            "echo fcu: {e}: {line} {}",
+            String::from_utf8_lossy(&echoed.stderr)
+        )
+    });
+    let o = &fcu["payload"];
+    let at = |k: &str| o[k].as_f64().unwrap_or_else(|| panic!("no {k} in {fcu}"));
+    assert!(
+        (at("x") - 10.0).abs() < 0.5 && (at("y") - 20.0).abs() < 0.5 && (at("z") - 5.0).abs() < 0.1,
+        "flight-controller odometry not in the map's frame: {fcu}"
+    );
+    assert!(
+        stopped.stderr.contains("global_position: ")
+            && !stopped.stderr.contains("global_position: 0,"),
+        "GLOBAL_POSITION_INT not counted:\n{}",
+        stopped.stderr
+    );
 }
 
 /// A byte stream, not datagrams: frames arrive split and joined, the broken one

@@ -15,6 +15,10 @@ use crate::msg::{Estimate, Odometry, OdometrySource};
 /// horizontal 1-sigma when the receiver does not report `h_acc`.
 const UERE_M: f64 = 2.5;
 
+/// How long the last GLOBAL_POSITION_INT stands for the position (PX4 and
+/// ArduPilot stream it at 5-50 Hz), ms of the flight controller's clock.
+const GLOBAL_POSITION_HOLD_MS: u32 = 1000;
+
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FcuParams {
@@ -42,6 +46,10 @@ pub struct FcuCounts {
     pub gps_without_fix: u64,
     pub attitude: u64,
     pub local_position: u64,
+    pub global_position: u64,
+    /// GLOBAL_POSITION_INT before the local frame was known, or without a position
+    /// (latitude and longitude 0: the flight controller's estimator has no origin).
+    pub global_position_unused: u64,
     /// Messages pylonloc does not use (HEARTBEAT, SYS_STATUS, ...).
     pub other: u64,
 }
@@ -57,8 +65,12 @@ pub enum Telemetry {
 pub struct FcuLink {
     params: FcuParams,
     frame: Option<LocalFrame>,
-    /// ENU position and velocity from LOCAL_POSITION_NED / ODOMETRY.
+    /// ENU position and velocity from LOCAL_POSITION_NED / ODOMETRY: the flight
+    /// controller's local frame, whose origin is its estimator's, not the map's.
     local: Option<([f64; 3], [f64; 3])>,
+    /// ENU position and velocity from GLOBAL_POSITION_INT, in the map's frame, and
+    /// its time since the flight controller's boot, ms.
+    global: Option<([f64; 3], [f64; 3], u32)>,
     pub counts: FcuCounts,
 }
 
@@ -70,6 +82,7 @@ impl FcuLink {
                 .map(|[lat, lon, alt]| LocalFrame::new(lat, lon, alt)),
             params,
             local: None,
+            global: None,
             counts: FcuCounts::default(),
         }
     }
@@ -132,11 +145,36 @@ impl FcuLink {
                 ));
                 None
             }
+            MavMessage::GLOBAL_POSITION_INT(g) => {
+                let Some(frame) = self.frame.filter(|_| g.lat != 0 || g.lon != 0) else {
+                    self.counts.global_position_unused += 1;
+                    return None;
+                };
+                self.counts.global_position += 1;
+                let position = frame.enu(
+                    f64::from(g.lat) * 1e-7,
+                    f64::from(g.lon) * 1e-7,
+                    f64::from(g.alt) * 1e-3,
+                );
+                let velocity = ned_to_enu([g.vx, g.vy, g.vz].map(|v| f64::from(v) * 0.01));
+                self.global = Some((position, velocity, g.time_boot_ms));
+                None
+            }
             MavMessage::ATTITUDE(a) => {
                 self.counts.attitude += 1;
                 let [roll, pitch, heading] =
                     attitude_ned_to_enu([a.roll, a.pitch, a.yaw].map(f64::from));
-                let ([x, y, z], [vx, vy, vz]) = self.local.unwrap_or_default();
+                // The geodetic position is in the map's frame whatever origin the
+                // flight controller's estimator chose; its local position is in the
+                // map's frame only if the two origins agree. A geodetic position
+                // that stopped coming (the estimator lost it) is not held.
+                let fresh = self
+                    .global
+                    .filter(|&(_, _, t)| a.time_boot_ms.abs_diff(t) <= GLOBAL_POSITION_HOLD_MS);
+                let ([x, y, z], [vx, vy, vz]) = fresh
+                    .map(|(p, v, _)| (p, v))
+                    .or(self.local)
+                    .unwrap_or_default();
                 Some(Telemetry::FlightController(Odometry {
                     source: OdometrySource::FlightController,
                     x,
@@ -234,5 +272,107 @@ pub fn vision_message(est: &Estimate, time_usec: u64, kind: VisionMessage) -> Ma
                 ..Default::default()
             })
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use mavlink::dialects::common::{
+        ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, LOCAL_POSITION_NED_DATA,
+    };
+
+    use super::*;
+
+    const ORIGIN: [f64; 3] = [50.08, 14.42, 300.0];
+
+    fn link() -> FcuLink {
+        FcuLink::new(FcuParams {
+            origin: Some(ORIGIN),
+            ..Default::default()
+        })
+    }
+
+    fn odometry(link: &mut FcuLink) -> Odometry {
+        match link.ingest(&MavMessage::ATTITUDE(ATTITUDE_DATA::default())) {
+            Some(Telemetry::FlightController(o)) => o,
+            other => panic!("ATTITUDE gave {other:?}"),
+        }
+    }
+
+    /// The flight controller's estimator started 30 m south and 40 m west of the
+    /// map's origin, so its local frame is offset from the map's.
+    fn local_position(link: &mut FcuLink) {
+        let l = LOCAL_POSITION_NED_DATA {
+            x: 50.0,
+            y: 50.0,
+            z: -5.0,
+            vx: 1.0,
+            ..Default::default()
+        };
+        assert!(link.ingest(&MavMessage::LOCAL_POSITION_NED(l)).is_none());
+    }
+
+    #[test]
+    fn the_geodetic_position_places_the_odometry_in_the_map_frame() {
+        let mut link = link();
+        local_position(&mut link);
+        // Without GLOBAL_POSITION_INT, the local frame is all there is.
+        let o = odometry(&mut link);
+        assert_eq!([o.x, o.y, o.z], [50.0, 50.0, 5.0]);
+        assert_eq!([o.vx, o.vy], [0.0, 1.0]);
+
+        // 20 m north, 10 m east and 5 m above the origin, flying north at 1 m/s.
+        let frame = LocalFrame::new(ORIGIN[0], ORIGIN[1], ORIGIN[2]);
+        let (lat, lon) = (ORIGIN[0] + 20.0 / 111_250.0, ORIGIN[1] + 10.0 / 71_500.0);
+        let [east, north, up] = frame.enu(
+            (lat * 1e7).round() * 1e-7,
+            (lon * 1e7).round() * 1e-7,
+            305.0,
+        );
+        let g = GLOBAL_POSITION_INT_DATA {
+            lat: (lat * 1e7).round() as i32,
+            lon: (lon * 1e7).round() as i32,
+            alt: 305_000,
+            relative_alt: 5_000,
+            vx: 100,
+            ..Default::default()
+        };
+        assert!(link.ingest(&MavMessage::GLOBAL_POSITION_INT(g)).is_none());
+        local_position(&mut link);
+        let o = odometry(&mut link);
+        assert!(
+            (o.x - east).abs() < 1e-9 && (o.y - north).abs() < 1e-9,
+            "{o:?}"
+        );
+        assert!((o.z - up).abs() < 1e-9 && (up - 5.0).abs() < 0.01, "{o:?}");
+        assert!((east - 10.0).abs() < 0.2 && (north - 20.0).abs() < 0.2);
+        assert_eq!([o.vx, o.vy, o.vz], [0.0, 1.0, 0.0]);
+        assert_eq!(
+            (link.counts.global_position, link.counts.local_position),
+            (1, 2)
+        );
+    }
+
+    #[test]
+    fn a_geodetic_position_without_a_frame_or_a_fix_is_set_aside() {
+        // No origin configured and no 3D GPS fix yet: no frame to put it in.
+        let mut link = FcuLink::new(FcuParams::default());
+        let g = GLOBAL_POSITION_INT_DATA {
+            lat: 500_800_000,
+            lon: 144_200_000,
+            ..Default::default()
+        };
+        link.ingest(&MavMessage::GLOBAL_POSITION_INT(g));
+        // Latitude and longitude 0: the estimator has no global position.
+        let mut link2 = self::link();
+        link2.ingest(&MavMessage::GLOBAL_POSITION_INT(
+            GLOBAL_POSITION_INT_DATA::default(),
+        ));
+        local_position(&mut link2);
+        let o = odometry(&mut link2);
+        assert_eq!([o.x, o.y], [50.0, 50.0], "the local position stays in use");
+        assert_eq!(link.counts.global_position_unused, 1);
+        assert_eq!(link2.counts.global_position_unused, 1);
+        assert_eq!(link2.counts.global_position, 0);
     }
 }

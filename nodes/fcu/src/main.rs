@@ -1,8 +1,9 @@
 //! The flight controller's MAVLink link over UDP (PX4, ArduPilot, or a MAVLink
-//! router) or a serial port: GPS_RAW_INT, ATTITUDE and LOCAL_POSITION_NED / ODOMETRY
-//! in, published as `gps` and `fcu` odometry in the local ENU frame; every fused
-//! estimate out as the flight controller's external-vision input. Sending never
-//! blocks: a full socket or serial buffer drops the estimate (counted).
+//! router) or a serial port: GPS_RAW_INT, ATTITUDE, GLOBAL_POSITION_INT and
+//! LOCAL_POSITION_NED / ODOMETRY in, published as `gps` and `fcu` odometry in the
+//! local ENU frame; every fused estimate out as the flight controller's
+//! external-vision input. Sending never blocks: a full socket or serial buffer drops
+//! the estimate (counted).
 
 mod link;
 
