@@ -1,7 +1,9 @@
 """A flight controller as pymavlink (an independent MAVLink implementation) speaks it:
 streams GPS_RAW_INT (5 Hz), ATTITUDE, LOCAL_POSITION_NED and GLOBAL_POSITION_INT
 (50 Hz) to pylonloc's fcu stage (its estimator's local origin 30 m south and 40 m west
-of the map's, as a flight controller's is wherever it started), with garbage and a CRC-corrupted message among them, and collects the ODOMETRY
+of the map's, as a flight controller's is wherever it started), the GPS with a
+realistic error (a slowly wandering bias of about 1 m and 0.3 m of noise per fix,
+seeded; the estimator's GLOBAL_POSITION_INT has the true position), with garbage and a CRC-corrupted message among them, and collects the ODOMETRY
 messages the stage sends back. Prints a JSON summary on stdout.
 
 usage: fake_fcu.py STAGE_PORT SECONDS LAT LON ALT     (UDP datagrams to the stage)
@@ -12,6 +14,7 @@ usage: fake_fcu.py STAGE_PORT SECONDS LAT LON ALT     (UDP datagrams to the stag
 import json
 import math
 import os
+import random
 import socket
 import sys
 import time
@@ -83,8 +86,18 @@ start = time.time()
 k = 0
 # North 20 m, east 10 m of the origin (1 deg latitude = 111,195 m on the sphere
 # pymavlink does not model; the stage uses WGS84, so the test allows 0.5 m).
-gps_lat = lat + 20.0 / 111_195.0
-gps_lon = lon + 10.0 / (111_195.0 * math.cos(math.radians(lat)))
+M_PER_DEG = 111_195.0
+
+
+def geodetic(north, east):
+    return lat + north / M_PER_DEG, lon + east / (M_PER_DEG * math.cos(math.radians(lat)))
+
+
+gps_lat, gps_lon = geodetic(20.0, 10.0)
+# GPS error: a first-order Gauss-Markov bias (1 m, 60 s) and white noise (0.3 m).
+rng = random.Random(7)
+bias = [rng.gauss(0.0, 1.0), rng.gauss(0.0, 1.0)]
+fixes = []
 yaw_ned = math.radians(30.0)
 while time.time() - start < seconds:
     t_ms = int((time.time() - start) * 1000)
@@ -95,8 +108,14 @@ while time.time() - start < seconds:
         t_ms, int(gps_lat * 1e7), int(gps_lon * 1e7), int((alt + 5.0) * 1000), 5000,
         0, 0, 0, int(math.degrees(yaw_ned) * 100)))
     if k % 10 == 0:
+        dt, tau = 0.2, 60.0
+        bias = [b * math.exp(-dt / tau) + rng.gauss(0.0, math.sqrt(1 - math.exp(-2 * dt / tau)))
+                for b in bias]
+        north, east = (20.0 + bias[0] + rng.gauss(0.0, 0.3), 10.0 + bias[1] + rng.gauss(0.0, 0.3))
+        fixes.append((north, east))
+        fix_lat, fix_lon = geodetic(north, east)
         send(mav.gps_raw_int_encode(
-            t_ms * 1000, 3, int(gps_lat * 1e7), int(gps_lon * 1e7), int(alt * 1000),
+            t_ms * 1000, 3, round(fix_lat * 1e7), round(fix_lon * 1e7), int(alt * 1000),
             120, 180, 0, 0, 12, alt_ellipsoid=0, h_acc=1500, v_acc=2500))
     if k == 25:
         transmit(b"not mavlink at all")
@@ -122,4 +141,6 @@ while time.time() - start < seconds:
                     "cov_y": msg.pose_covariance[6],
                     "src": [parser.srcSystem if hasattr(parser, "srcSystem") else None],
                 })
-print(json.dumps({"odometry": len(received), "last": received[-1] if received else None}))
+gps_mean = [sum(f[i] for f in fixes) / max(len(fixes), 1) for i in (0, 1)]
+print(json.dumps({"odometry": len(received), "last": received[-1] if received else None,
+                  "gps_fixes": len(fixes), "gps_mean_ned": gps_mean}))

@@ -64,10 +64,16 @@ fn check(summary: &serde_json::Value, stderr: &str, damage: &str) {
     );
     let last = &summary["last"];
     let (x, y) = (last["x"].as_f64().unwrap(), last["y"].as_f64().unwrap());
-    // GPS 20 m north, 10 m east of the origin: NED (20, 10).
+    // GPS about 20 m north, 10 m east of the origin, off by its error: the estimate
+    // (no tower fixes here) follows what the receiver said, in NED.
+    let [n, e] = [0, 1].map(|i| summary["gps_mean_ned"][i].as_f64().unwrap());
     assert!(
-        (x - 20.0).abs() < 0.5 && (y - 10.0).abs() < 0.5,
-        "NED position {x}, {y}"
+        (n - 20.0).abs() > 0.3 || (e - 10.0).abs() > 0.3,
+        "the GPS error is too small to tell: {summary}"
+    );
+    assert!(
+        (x - n).abs() < 0.5 && (y - e).abs() < 0.5,
+        "NED position {x}, {y}; the GPS said {n}, {e} on average"
     );
     let yaw = last["yaw_deg"].as_f64().unwrap();
     assert!(
