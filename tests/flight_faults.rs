@@ -30,18 +30,50 @@ struct Outage {
     to: Instant,
 }
 
-/// Kills `stage` with SIGKILL and waits until a new process of it runs.
-fn kill_and_wait(p: &Pipeline, stage: &'static str) -> Outage {
+/// The launcher's restart back-off (launch.toml: `backoff_ms = 100`, doubling with
+/// every failure in a row; a process that ran 10 s resets the row).
+struct Backoff {
+    /// Per stage: failures in a row, and when its current process was started.
+    row: std::collections::HashMap<&'static str, (u32, Instant)>,
+}
+
+impl Backoff {
+    fn new() -> Self {
+        Self {
+            row: Default::default(),
+        }
+    }
+
+    /// The back-off of the restart after killing `stage` now, and counts the kill.
+    fn kill(&mut self, stage: &'static str) -> Duration {
+        let now = Instant::now();
+        let (row, started) = self.row.entry(stage).or_insert((0, now));
+        if now.duration_since(*started) >= Duration::from_secs(10) {
+            *row = 0;
+        }
+        let backoff = Duration::from_millis((100u64 << *row).min(5000));
+        *row += 1;
+        *started = now + backoff;
+        backoff
+    }
+}
+
+/// Kills `stage` with SIGKILL and waits until a new process of it runs: at once, by
+/// its exit (not by the silence that `liveness_ms` notices, 3 s), after the back-off.
+fn kill_and_wait(p: &Pipeline, stage: &'static str, backoff: &mut Backoff) -> Outage {
     let old = pid(&p.status().unwrap(), stage).unwrap();
+    let wait = backoff.kill(stage);
     signal(old as u32, libc::SIGKILL);
     let from = Instant::now();
-    p.wait_for(&format!("{stage} restarted"), Duration::from_secs(5), |s| {
-        pid(s, stage).is_some_and(|p| p != old)
-    });
+    p.wait_for(
+        &format!("{stage} restarted"),
+        Duration::from_secs(10),
+        |s| pid(s, stage).is_some_and(|p| p != old),
+    );
     let restarted = from.elapsed();
     assert!(
-        restarted < Duration::from_secs(1),
-        "{stage}: restarted after {restarted:?}"
+        restarted < wait + Duration::from_secs(1),
+        "{stage}: restarted after {restarted:?}, its back-off {wait:?}"
     );
     p.wait_for(&format!("{stage} running"), Duration::from_secs(20), |s| {
         Pipeline::stage(s, stage)["state"] == "running"
@@ -99,8 +131,9 @@ fn each_stage_killed_in_turn_during_a_lockstep_flight_loses_only_its_downtime() 
     wait_more(&fixes, 20, "fixes before the first kill");
 
     let mut outages = Vec::new();
+    let mut backoff = Backoff::new();
     for stage in ["filter", "segment", "icp", "fuse", "sim"] {
-        outages.push(kill_and_wait(&p, stage));
+        outages.push(kill_and_wait(&p, stage, &mut backoff));
         wait_more(&fixes, 20, &format!("fixes after {stage} came back"));
     }
     let status = p.status().unwrap();
@@ -302,13 +335,14 @@ fn random_stages_killed_repeatedly_during_a_real_time_flight() {
     let stages = ["sim", "filter", "segment", "icp", "fuse"];
     let mut state = seed | 1;
     let mut outages = Vec::new();
+    let mut backoff = Backoff::new();
     for _ in 0..6 {
         // xorshift: a different order every run, reproducible from the seed.
         state ^= state << 13;
         state ^= state >> 7;
         state ^= state << 17;
         let stage = stages[(state % stages.len() as u64) as usize];
-        outages.push(kill_and_wait(&p, stage));
+        outages.push(kill_and_wait(&p, stage, &mut backoff));
         wait_more(&fixes, 10, &format!("fixes after {stage} came back"));
     }
     let out = p.stop();
