@@ -100,11 +100,7 @@ impl FcuLink {
                     return None;
                 }
                 self.counts.gps += 1;
-                let (lat, lon, alt) = (
-                    f64::from(g.lat) * 1e-7,
-                    f64::from(g.lon) * 1e-7,
-                    f64::from(g.alt) * 1e-3,
-                );
+                let [lat, lon, alt] = geodetic(g.lat, g.lon, g.alt);
                 let frame = *self
                     .frame
                     .get_or_insert_with(|| LocalFrame::new(lat, lon, alt));
@@ -151,11 +147,8 @@ impl FcuLink {
                     return None;
                 };
                 self.counts.global_position += 1;
-                let position = frame.enu(
-                    f64::from(g.lat) * 1e-7,
-                    f64::from(g.lon) * 1e-7,
-                    f64::from(g.alt) * 1e-3,
-                );
+                let [lat, lon, alt] = geodetic(g.lat, g.lon, g.alt);
+                let position = frame.enu(lat, lon, alt);
                 let velocity = ned_to_enu([g.vx, g.vy, g.vz].map(|v| f64::from(v) * 0.01));
                 self.global = Some((position, velocity, g.time_boot_ms));
                 None
@@ -197,6 +190,15 @@ impl FcuLink {
             }
         }
     }
+}
+
+/// MAVLink's integer position (degE7, degE7, mm AMSL) in degrees and metres.
+fn geodetic(lat: i32, lon: i32, alt_mm: i32) -> [f64; 3] {
+    [
+        f64::from(lat) * 1e-7,
+        f64::from(lon) * 1e-7,
+        f64::from(alt_mm) * 1e-3,
+    ]
 }
 
 /// Which message carries the estimate to the flight controller.

@@ -115,17 +115,28 @@ impl XyzLut {
         row * self.width + (col + self.shift[row]) % self.width
     }
 
-    /// The destaggered cloud's slots of staggered row `row`, in staggered column order:
-    /// destaggering is a rotation of the row (column `col` lands at `col + shift`),
-    /// so the row is two straight runs of `out` (`points()` long).
+    /// The destaggered cloud's slots of staggered row `row` (`out` is `points()`
+    /// long) as two straight runs: destaggering is a rotation of the row (column
+    /// `col` lands at `col + shift`), so staggered columns `..w - shift` fill the
+    /// first run and the rest the second.
+    pub fn destaggered_runs<'a, T>(
+        &self,
+        row: usize,
+        out: &'a mut [T],
+    ) -> (&'a mut [T], &'a mut [T]) {
+        let base = row * self.width;
+        let (wrapped, straight) = out[base..base + self.width].split_at_mut(self.shift[row]);
+        (straight, wrapped)
+    }
+
+    /// The same slots one by one, in staggered column order.
     pub fn destaggered_row<'a, T>(
         &self,
         row: usize,
         out: &'a mut [T],
     ) -> impl Iterator<Item = &'a mut T> {
-        let base = row * self.width;
-        let (tail, head) = out[base..base + self.width].split_at_mut(self.shift[row]);
-        head.iter_mut().chain(tail.iter_mut())
+        let (straight, wrapped) = self.destaggered_runs(row, out);
+        straight.iter_mut().chain(wrapped.iter_mut())
     }
 
     /// Writes the organised, destaggered cloud of `frame` into `out` (`points()` long):
@@ -172,18 +183,15 @@ impl XyzLut {
         self.project_rows(frame, source, out);
     }
 
-    /// Every row as two straight runs of the destaggered cloud (see
-    /// `destaggered_row`), so the compiler can vectorise the loop over a run.
+    /// Every row as its two straight runs of the destaggered cloud
+    /// (`destaggered_runs`), so the compiler can vectorise the loop over a run.
     #[inline(always)]
     fn project_rows(&self, frame: &Frame, source: &[u16], out: &mut [PointXYZI]) {
         let w = self.width;
         for row in 0..self.height {
-            let base = row * w;
-            let shift = self.shift[row];
-            // Staggered columns ..w - shift land at shift.., the rest at ..shift.
-            let (wrapped, straight) = out[base..base + w].split_at_mut(shift);
-            let k = w - shift;
-            let pixels = base..base + w;
+            let (straight, wrapped) = self.destaggered_runs(row, out);
+            let k = straight.len();
+            let pixels = row * w..(row + 1) * w;
             let (ranges, values) = (&frame.range_mm[pixels.clone()], &source[pixels.clone()]);
             let directions = &self.direction[pixels];
             let offsets = &self.column_offset;
