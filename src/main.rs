@@ -5,6 +5,7 @@ mod eval_cmd;
 mod gen_tower_cmd;
 mod launch_file;
 mod model_cmd;
+use pylonloc_common::perception::model::FromScanParams;
 mod pcap_replay;
 mod perceive_cmd;
 mod preflight;
@@ -65,13 +66,26 @@ enum ModelCmd {
         /// Keep only x0,y0,z0,x1,y1,z1 (world frame) before segmenting.
         #[arg(long, allow_hyphen_values = true)]
         crop: Option<String>,
-        #[arg(long, default_value_t = 1000)]
+        /// Keep only the points of this class (labelled .npy files: TS40K's
+        /// supports are 15).
+        #[arg(long)]
+        class: Option<u32>,
+        /// Keep the conductors and earth wires hanging from the tower (cut by default).
+        #[arg(long)]
+        keep_conductors: bool,
+        /// Points kept (the map loader thins a model to its own spacing).
+        #[arg(long, default_value_t = pylonloc_common::perception::model::FROM_SCAN_POINTS)]
         points: usize,
         #[arg(long)]
         out: PathBuf,
     },
     /// Extent, point count and rotational symmetry of a model, as JSON.
-    Info { model: PathBuf },
+    Info {
+        model: PathBuf,
+        /// Only the points of this class (labelled .npy files).
+        #[arg(long)]
+        class: Option<u32>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -312,10 +326,22 @@ fn main() -> ExitCode {
                 scans,
                 level,
                 crop,
+                class,
+                keep_conductors,
                 points,
                 out,
-            } => model_cmd::from_scan(&scans, crop.as_deref(), level, points, &out),
-            ModelCmd::Info { model } => model_cmd::info(&model),
+            } => model_cmd::from_scan(
+                &scans,
+                crop.as_deref(),
+                class,
+                &FromScanParams {
+                    level,
+                    points,
+                    cut_conductors: !keep_conductors,
+                },
+                &out,
+            ),
+            ModelCmd::Info { model, class } => model_cmd::info(&model, class),
         }
         .map(|m| {
             println!("{m}");

@@ -8,11 +8,10 @@ use pylonloc_common::io::mesh::read_triangles;
 use pylonloc_common::io::pcd::{write_xyzi, Viewpoint};
 use pylonloc_common::msg::PointXYZI;
 use pylonloc_common::perception::bounds;
-use pylonloc_common::perception::cluster::{euclidean_clusters, ClusterParams};
-use pylonloc_common::perception::ground::{remove_ground_into, GroundParams};
 use pylonloc_common::perception::icp::IcpTarget;
 use pylonloc_common::perception::model::{
-    downsample_to, estimate_symmetry, level_and_center, sample_mesh, to_points, transformed,
+    dedup_exact, downsample_to, estimate_symmetry, model_from_cloud, sample_mesh, to_points,
+    transformed, FromScanParams,
 };
 
 const IDENTITY: Viewpoint = Viewpoint {
@@ -53,25 +52,49 @@ fn crop_arg(s: &str) -> Result<([f32; 3], [f32; 3]), String> {
     }
 }
 
+/// A cloud file's finite points, without exact repeats (survey exports list
+/// points twice), in the frame of `origin` (`None`: its own, which becomes the
+/// origin of the files read after it), only `class` if given; and its sensor pose.
+fn read_points(
+    path: &Path,
+    class: Option<u32>,
+    origin: &mut Option<[f64; 3]>,
+) -> Result<(Vec<PointXYZI>, Isometry3<f64>), String> {
+    let mut file = cloud_file::read(path).map_err(|e| e.to_string())?;
+    if let Some(c) = class {
+        file.retain_class(c, path).map_err(|e| e.to_string())?;
+    }
+    let at = *origin.get_or_insert(file.origin);
+    let mut xyz = file.points_at(at);
+    xyz.retain(|p| p.iter().all(|v| v.is_finite()));
+    dedup_exact(&mut xyz);
+    if xyz.is_empty() {
+        return Err(format!(
+            "{}: no finite points{}",
+            path.display(),
+            class.map_or(String::new(), |c| format!(" of class {c}"))
+        ));
+    }
+    let pose = file
+        .viewpoint
+        .map_or(Isometry3::identity(), |vp| vp.isometry());
+    Ok((to_points(&xyz), pose))
+}
+
 pub fn from_scan(
     scans: &[PathBuf],
     crop: Option<&str>,
-    level: bool,
-    n: usize,
+    class: Option<u32>,
+    params: &FromScanParams,
     out: &Path,
 ) -> Result<String, String> {
-    // Merge the scans in the frame their VIEWPOINTs share (the world).
+    // Merge the scans in the frame their VIEWPOINTs share (the world), which for
+    // georeferenced files is the first one's local origin.
     let mut merged = Vec::new();
+    let mut origin = None;
     for scan in scans {
-        let file = cloud_file::read(scan).map_err(|e| e.to_string())?;
-        let pose = file
-            .viewpoint
-            .map_or(Isometry3::identity(), |vp| vp.isometry());
-        let finite: Vec<PointXYZI> = to_points(&file.points)
-            .into_iter()
-            .filter(|p| p.is_finite())
-            .collect();
-        merged.extend(transformed(&finite, &pose));
+        let (points, pose) = read_points(scan, class, &mut origin)?;
+        merged.extend(transformed(&points, &pose));
     }
     if let Some(c) = crop {
         let (lo, hi) = crop_arg(c)?;
@@ -80,42 +103,25 @@ pub fn from_scan(
             (0..3).all(|i| v[i] >= lo[i] && v[i] <= hi[i])
         });
     }
-    let mut no_ground = Vec::new();
-    remove_ground_into(&merged, &GroundParams::default(), &mut no_ground);
-    let clusters = euclidean_clusters(
-        &no_ground,
-        &ClusterParams {
-            tolerance_m: 0.8,
-            min_points: 10,
-            max_points: usize::MAX,
-            ..Default::default()
-        },
-    );
-    let tower: Vec<PointXYZI> = clusters
-        .first()
-        .ok_or("no cluster left after ground removal (try --crop)")?
-        .iter()
-        .map(|&i| no_ground[i as usize])
-        .collect();
-    // Level after thinning, so that the base really is at z = 0.
-    let model = level_and_center(&downsample_to(&tower, n), level);
-    write(out, &model)?;
+    let model = model_from_cloud(&merged, params)?;
+    write(out, &model.points)?;
     Ok(format!(
-        "{} points of the tower cluster ({} of {} merged points), centred on its base{}, written to {}",
-        model.len(),
-        tower.len(),
+        "{} points of the tower cluster ({} of {} merged points{}), centred on its base{}, written to {}",
+        model.points.len(),
+        model.cluster_points - model.conductor_points,
         merged.len(),
-        if level { " and levelled by its main axis" } else { "" },
+        if params.cut_conductors {
+            format!("; {} taken as conductors", model.conductor_points)
+        } else {
+            String::new()
+        },
+        if params.level { " and levelled by its main axis" } else { "" },
         out.display()
     ))
 }
 
-pub fn info(model: &Path) -> Result<String, String> {
-    let file = cloud_file::read(model).map_err(|e| e.to_string())?;
-    let points: Vec<PointXYZI> = to_points(&file.points)
-        .into_iter()
-        .filter(|p| p.is_finite())
-        .collect();
+pub fn info(model: &Path, class: Option<u32>) -> Result<String, String> {
+    let (points, _) = read_points(model, class, &mut None)?;
     let (lo, hi) = bounds(points.iter().map(PointXYZI::xyz))
         .ok_or_else(|| format!("{}: no finite points", model.display()))?;
     let thinned = downsample_to(

@@ -35,7 +35,10 @@ fn filter_segment_and_icp_allocate_nothing_per_scan_once_their_buffers_have_grow
     }
     let scenario = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/emi.toml");
     let scans = simulated_scans(&scenario, 12, 1).unwrap();
-    let (filter, segment) = (FilterParams::default(), SegmentParams::default());
+    let (filter, segment) = (
+        FilterParams::default(),
+        SegmentParams::default().for_map(TowerMap::load(&scenario).unwrap().envelope()),
+    );
     let mut scratch = FilterScratch::default();
     let mut segment_scratch = SegmentScratch::default();
     let (mut filtered, mut found) = (Vec::new(), Segmented::default());

@@ -15,7 +15,7 @@ use pylonloc_common::perception::tower_localizer::TowerLocalizer;
 use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::sim::scenario::data_dir;
 use pylonloc_common::sim::simulation::Simulation;
-use support::PYLONLOC;
+use support::{stdout_json, PYLONLOC};
 
 fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
@@ -35,15 +35,6 @@ fn pylonloc(args: &[&str]) -> std::process::Output {
         .current_dir(repo(""))
         .output()
         .expect("run pylonloc")
-}
-
-fn stdout_json(out: &std::process::Output) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
 }
 
 #[test]
@@ -397,6 +388,8 @@ outputs = { filtered = "filtered" }
 executable = "segment"
 inputs = { filtered = "filtered" }
 outputs = { candidates = "candidates", clusters = "clusters" }
+[stages.segment.params]
+map = "SCENARIO"
 
 [stages.icp]
 executable = "icp"

@@ -673,3 +673,13 @@ pub fn output_of(cmd: &mut Command) -> Vec<u8> {
     );
     out.stdout
 }
+
+/// The JSON a successful command printed; its stderr when it failed.
+pub fn stdout_json(out: &std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}

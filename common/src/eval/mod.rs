@@ -5,6 +5,7 @@ pub mod align;
 pub mod flight;
 pub mod metrics;
 pub mod plot;
+pub mod real_scene;
 pub mod rpe;
 pub mod spill;
 pub mod tum;

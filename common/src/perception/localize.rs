@@ -30,8 +30,13 @@ pub struct LocalizeParams {
     pub max_points: usize,
     /// Fewer cluster points give no fix: a few rings of a distant tower fit anywhere.
     pub min_points: usize,
-    /// Rejected above this mean squared inlier distance, m².
+    /// Rejected above this mean squared inlier distance, m², or above
+    /// `fitness_per_spacing2` times the square of the model's point spacing when
+    /// that is more: a perfect scan of a tower scores about 0.4 of it against a
+    /// model thinned by voxels (measured on the real towers), and a large tower's
+    /// model is sparser than a small one's.
     pub max_fitness_m2: f64,
+    pub fitness_per_spacing2: f64,
     /// Rejected below this share of cluster points near the model.
     pub min_inlier_fraction: f64,
     /// Rejected when the fix is farther than this from the prior position, m.
@@ -56,6 +61,7 @@ impl Default for LocalizeParams {
             max_points: 1500,
             min_points: 80,
             max_fitness_m2: 0.08,
+            fitness_per_spacing2: 0.65,
             min_inlier_fraction: 0.6,
             max_jump_m: 25.0,
             max_sigma_m: 1.5,
@@ -219,6 +225,17 @@ pub fn localize(
         .max_by_key(|(_, inliers)| *inliers)
         .map(|(t, _)| t)
         .unwrap_or_else(Isometry3::identity);
+    // Of the symmetric alignments, start the final one from the one whose heading
+    // is nearest the prior's: a real tower's symmetry axis is not exactly at its
+    // base centre, so turning the position afterwards would put it off by twice
+    // that distance, while the final alignment from there settles on the offset.
+    let period = TAU / model.symmetry as f64;
+    let k = (wrap(prior.yaw - (psi + yaw_of(&best))) / period).round();
+    let best = if k == 0.0 {
+        best
+    } else {
+        xy_yaw(0.0, 0.0, 0.0, k * period) * best
+    };
     alignments += 1;
     let r = align_with(source, &model.target, &best, &params.icp, icp);
     let result = judge(&r, prior, tower, model, params);
@@ -236,7 +253,10 @@ fn judge(
     model: &TowerModel,
     params: &LocalizeParams,
 ) -> Result<Fix, Rejection> {
-    if r.fitness_m2 > params.max_fitness_m2 {
+    let max_fitness = params
+        .max_fitness_m2
+        .max(params.fitness_per_spacing2 * model.spacing_m.powi(2));
+    if r.fitness_m2 > max_fitness {
         return Err(Rejection::Fitness);
     }
     if r.inlier_fraction < params.min_inlier_fraction {

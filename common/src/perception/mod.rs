@@ -1,7 +1,9 @@
 //! The perception algorithms of the method as plain functions over slices: no IPC,
 //! no stage state. The filter, segment and icp stages wire them to topics.
 
+pub mod axis;
 pub mod cluster;
+pub mod conductor;
 pub mod crop;
 pub mod densify;
 pub mod filter;

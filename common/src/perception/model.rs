@@ -85,11 +85,28 @@ pub fn sample_mesh(triangles: &[Triangle], n: usize, seed: u64) -> Vec<PointXYZI
         .collect()
 }
 
+/// The centre of a tower's base: the middle of the horizontal bounds of its
+/// lowest metre, at its lowest point. The bounds, not the mean, so that a foot
+/// scanned more densely than the others does not pull the origin towards it.
+pub fn base_centre(points: &[[f32; 3]]) -> Option<[f32; 3]> {
+    let finite = || points.iter().filter(|p| p.iter().all(|v| v.is_finite()));
+    let z_min = finite().map(|p| p[2]).fold(f32::INFINITY, f32::min);
+    let (lo, hi) = super::bounds(finite().filter(|p| p[2] < z_min + 1.0).copied())?;
+    Some([(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, z_min])
+}
+
+/// Drops points that repeat another exactly (survey exports list some twice),
+/// keeping the first of each; the order of the rest is kept.
+pub fn dedup_exact(points: &mut Vec<[f32; 3]>) {
+    let mut seen = std::collections::HashSet::with_capacity(points.len());
+    points.retain(|p| seen.insert(p.map(f32::to_bits)));
+}
+
 /// With `level`, rotates the cloud so that its main axis is vertical (for a scan
 /// in a tilted sensor frame; a one-sided view of a tower has a leaning main axis,
 /// so clouds already in a levelled frame are better left as they are). Then moves
-/// the origin to the centre of the base (the horizontal centre of the lowest
-/// metre, at its lowest point): the tower frame the ICP stage expects.
+/// the origin to the centre of the base ([`base_centre`]): the tower frame the ICP
+/// stage expects.
 pub fn level_and_center(points: &[PointXYZI], level: bool) -> Vec<PointXYZI> {
     let idx: Vec<u32> = (0..points.len() as u32)
         .filter(|&i| points[i as usize].is_finite())
@@ -107,25 +124,91 @@ pub fn level_and_center(points: &[PointXYZI], level: bool) -> Vec<PointXYZI> {
     } else {
         Rotation3::identity()
     };
-    let rotated: Vec<Vector3<f64>> = idx
+    let rotated: Vec<[f32; 3]> = idx
         .iter()
         .map(|&i| {
             let p = points[i as usize];
-            level * Vector3::new(p.x as f64, p.y as f64, p.z as f64)
+            let q = level * Vector3::new(p.x as f64, p.y as f64, p.z as f64);
+            [q.x as f32, q.y as f32, q.z as f32]
         })
         .collect();
-    let z_min = rotated.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
-    let base: Vec<&Vector3<f64>> = rotated.iter().filter(|p| p.z < z_min + 1.0).collect();
-    let (bx, by) = base.iter().fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
-    let n = base.len().max(1) as f64;
-    let origin = Vector3::new(bx / n, by / n, z_min);
+    let Some(o) = base_centre(&rotated) else {
+        return Vec::new();
+    };
     rotated
         .iter()
-        .map(|p| {
-            let q = p - origin;
-            PointXYZI::new(q.x as f32, q.y as f32, q.z as f32, 0.0)
-        })
+        .map(|p| PointXYZI::new(p[0] - o[0], p[1] - o[1], p[2] - o[2], 0.0))
         .collect()
+}
+
+/// Points `model from-scan` keeps by default: as many as the densest model the
+/// loader keeps (`tower_map::MAX_MODEL_POINTS`), which thins them to its spacing.
+pub const FROM_SCAN_POINTS: usize = 8000;
+
+/// How `model from-scan` cuts a tower out of a cloud.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FromScanParams {
+    /// Rotate the tower's main axis to the vertical (a cloud in a tilted frame).
+    pub level: bool,
+    /// Points kept in the model.
+    pub points: usize,
+    /// Take off conductors and earth wires hanging from the tower.
+    pub cut_conductors: bool,
+}
+
+/// A model cut from a scan, and what was cut.
+#[derive(Debug, Clone)]
+pub struct ScanModel {
+    /// Tower frame: origin at the base centre, z up.
+    pub points: Vec<PointXYZI>,
+    /// Points of the tower's cluster, and of those taken as conductors.
+    pub cluster_points: usize,
+    pub conductor_points: usize,
+}
+
+/// The tower in `cloud` (the largest cluster left after ground removal), cut off
+/// its conductors, levelled and centred on its base, thinned to the model size.
+pub fn model_from_cloud(cloud: &[PointXYZI], params: &FromScanParams) -> Result<ScanModel, String> {
+    use super::ground::{remove_ground_into, GroundParams};
+    let finite: Vec<PointXYZI> = cloud.iter().copied().filter(|p| p.is_finite()).collect();
+    let mut no_ground = Vec::new();
+    remove_ground_into(&finite, &GroundParams::default(), &mut no_ground);
+    let mut tower = largest_cluster(&no_ground);
+    if tower.is_empty() {
+        return Err("no cluster left after ground removal (try --crop)".into());
+    }
+    let cluster_points = tower.len();
+    if params.cut_conductors {
+        // The pieces of wire the cut leaves hanging free go with it.
+        tower = largest_cluster(&super::conductor::without_conductors(&tower));
+    }
+    let conductor_points = cluster_points - tower.len();
+    // The frame from every point of the tower, then thinned: the base centre of
+    // the thinned cloud moves with the voxel centroids.
+    let framed = level_and_center(&tower, params.level);
+    Ok(ScanModel {
+        points: downsample_to(&framed, params.points),
+        cluster_points,
+        conductor_points,
+    })
+}
+
+/// The points of the largest Euclidean cluster (0.8 m), empty for none.
+fn largest_cluster(points: &[PointXYZI]) -> Vec<PointXYZI> {
+    use super::cluster::{euclidean_clusters, ClusterParams};
+    let clusters = euclidean_clusters(
+        points,
+        &ClusterParams {
+            tolerance_m: 0.8,
+            min_points: 10,
+            max_points: usize::MAX,
+            ..Default::default()
+        },
+    );
+    clusters
+        .first()
+        .map(|c| c.iter().map(|&i| points[i as usize]).collect())
+        .unwrap_or_default()
 }
 
 /// How well the model matches itself turned by an angle about the vertical.
@@ -172,7 +255,7 @@ pub fn estimate_symmetry(model: &[PointXYZI], target: &IcpTarget) -> (u32, Vec<S
 }
 
 /// Mean distance from each point to its nearest other point.
-fn mean_spacing(model: &[PointXYZI]) -> f64 {
+pub fn mean_spacing(model: &[PointXYZI]) -> f64 {
     let pts: Vec<[f32; 3]> = model.iter().map(|p| [p.x, p.y, p.z]).collect();
     let Ok(tree) = kiddo::ImmutableKdTree::<f32, 3>::new_from_slice(&pts) else {
         return 0.1;

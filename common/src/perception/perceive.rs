@@ -55,7 +55,7 @@ pub fn perceive(
         &mut FilterScratch::default(),
         &mut filtered,
     );
-    let found = segment(&filtered, &params.segment);
+    let found = segment(&filtered, &params.segment.for_map(localizer.map.envelope()));
     let (mut candidates, mut clusters) = (Candidates::default(), Vec::new());
     pack(&filtered, &found, &mut candidates, &mut clusters);
     let outcomes = localizer.update(0, pose, candidates.as_slice(), &clusters);

@@ -1,9 +1,17 @@
 //! Tower candidates: Euclidean clusters whose principal axis is near vertical and
 //! whose extent is a tower's. The method's segmentation step, wired from
-//! `cluster` and `pca`.
+//! `cluster`, `axis` and `pca`.
+//!
+//! What a tower's extent is comes from the map ([`TowerEnvelope`]: the tallest
+//! model and the widest reach of its cross-arms), never from one tower's numbers.
+//! Each cluster is judged on its core, the points within the map's reach of the
+//! cluster's tower axis (`axis.rs`): conductors that run through a tower, and
+//! bushes that grow into its base, join its cluster but mostly lie outside.
 
+use super::axis::{tower_axis, AxisScratch};
 use super::cluster::{euclidean_clusters_into, ClusterParams, ClusterScratch, Clusters};
 use super::pca::pca;
+use super::tower_map::TowerEnvelope;
 use crate::msg::{Candidate, Candidates, PointXYZI, Verdict, MAX_CANDIDATES};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -15,15 +23,17 @@ pub struct SegmentParams {
     /// Clusters at least this tall pass the tilt test anyway: from above a tower
     /// a close pass sees mostly cross-arms, whose main axis is horizontal, m.
     pub tall_m: f32,
-    /// Vertical extent of a tower as seen (a close pass sees only part of it), m.
+    /// Least vertical extent seen of a tower: the evidence one scan must hold (a
+    /// close pass sees only part of a tower), m.
     pub min_height_m: f32,
-    pub max_height_m: f32,
-    /// Largest horizontal extent of the core, m.
-    pub max_width_m: f32,
-    /// Only points within this horizontal distance of the cluster's median column
-    /// are judged and shipped: conductors hang from a tower into the same cluster
-    /// and would otherwise turn its main axis horizontal, m.
-    pub core_radius_m: f32,
+    /// A core may be this much taller than the map's tallest model (a model
+    /// scanned from the air misses the lowest metres; uneven ground), fraction.
+    pub height_margin: f32,
+    /// Cores reach this much beyond the map's widest model, m.
+    pub reach_margin_m: f32,
+    /// The map's towers; set from the map ([`SegmentParams::for_map`]).
+    #[serde(skip)]
+    pub envelope: TowerEnvelope,
 }
 
 impl Default for SegmentParams {
@@ -33,14 +43,29 @@ impl Default for SegmentParams {
             max_tilt_deg: 30.0,
             tall_m: 8.0,
             min_height_m: 4.0,
-            max_height_m: 40.0,
-            max_width_m: 25.0,
-            core_radius_m: 10.0,
+            height_margin: 0.15,
+            reach_margin_m: 2.0,
+            envelope: TowerEnvelope::default(),
         }
     }
 }
 
 impl SegmentParams {
+    /// These parameters with the envelope of the map's towers.
+    pub fn for_map(self, envelope: TowerEnvelope) -> Self {
+        Self { envelope, ..self }
+    }
+
+    /// Tallest core that is a tower, m.
+    pub fn max_height_m(&self) -> f32 {
+        self.envelope.max_height_m * (1.0 + self.height_margin) + 1.0
+    }
+
+    /// Radius of a core around its axis, m.
+    pub fn core_radius_m(&self) -> f32 {
+        self.envelope.max_reach_m + self.reach_margin_m
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         let c = &self.cluster;
         if c.tolerance_m.is_nan() || c.tolerance_m <= 0.0 {
@@ -52,11 +77,17 @@ impl SegmentParams {
         if c.min_points > c.max_points {
             return Err("cluster.min_points must be <= cluster.max_points".into());
         }
-        if self.min_height_m.is_nan()
-            || self.max_height_m.is_nan()
-            || self.min_height_m > self.max_height_m
-        {
-            return Err("min_height_m must be <= max_height_m".into());
+        if self.min_height_m.is_nan() || self.min_height_m < 0.0 {
+            return Err(format!("min_height_m = {} must be >= 0", self.min_height_m));
+        }
+        let non_negative = |v: f32| v >= 0.0;
+        if !non_negative(self.height_margin) || !non_negative(self.reach_margin_m) {
+            return Err("height_margin and reach_margin_m must be >= 0".into());
+        }
+        if self.envelope.max_height_m.is_nan() || self.envelope.max_height_m <= 0.0 {
+            return Err(
+                "no tower model to take the shape of a tower from (the map sets it)".into(),
+            );
         }
         Ok(())
     }
@@ -77,7 +108,7 @@ pub struct Segmented {
 pub struct SegmentScratch {
     cluster: ClusterScratch,
     clusters: Clusters,
-    coordinate: Vec<f32>,
+    axis: AxisScratch,
 }
 
 /// As `segment_into`, with fresh buffers.
@@ -102,27 +133,22 @@ pub fn segment_into(
         &mut scratch.cluster,
         &mut scratch.clusters,
     );
+    let max_height = params.max_height_m();
     for idx in scratch.clusters.iter() {
-        push_core(
-            points,
-            idx,
-            params.core_radius_m,
-            &mut scratch.coordinate,
-            &mut out.cores,
-        );
+        let Some(axis) = tower_axis(points, idx, &mut scratch.axis) else {
+            continue;
+        };
+        push_core(points, idx, axis, params.core_radius_m(), &mut out.cores);
         let Some(shape) = pca(points, out.cores.get(out.cores.len() - 1)) else {
             out.cores.pop();
             continue;
         };
         let height = shape.max[2] - shape.min[2];
-        let width = (shape.max[0] - shape.min[0]).hypot(shape.max[1] - shape.min[1]);
         let verdict = if shape.tilt_rad.to_degrees() > params.max_tilt_deg && height < params.tall_m
         {
             Verdict::Tilted
-        } else if !(params.min_height_m..=params.max_height_m).contains(&height) {
+        } else if !(params.min_height_m..=max_height).contains(&height) {
             Verdict::WrongHeight
-        } else if width > params.max_width_m {
-            Verdict::TooWide
         } else {
             Verdict::Accepted
         };
@@ -140,30 +166,12 @@ pub fn segment_into(
     }
 }
 
-/// Appends to `cores` the points of `idx` within `radius` (horizontally) of their
-/// median x, y; all of them for a radius that is not > 0.
-fn push_core(
-    points: &[PointXYZI],
-    idx: &[u32],
-    radius: f32,
-    coordinate: &mut Vec<f32>,
-    cores: &mut Clusters,
-) {
-    if idx.is_empty() || radius.is_nan() || radius <= 0.0 {
-        cores.push(idx.iter().copied());
-        return;
-    }
-    let mut median = |axis: fn(&PointXYZI) -> f32| {
-        coordinate.clear();
-        coordinate.extend(idx.iter().map(|&i| axis(&points[i as usize])));
-        let mid = coordinate.len() / 2;
-        *coordinate.select_nth_unstable_by(mid, f32::total_cmp).1
-    };
-    let (mx, my) = (median(|p| p.x), median(|p| p.y));
+/// Appends to `cores` the points of `idx` within `radius` (horizontally) of `axis`.
+fn push_core(points: &[PointXYZI], idx: &[u32], axis: [f32; 2], radius: f32, cores: &mut Clusters) {
     let r2 = radius * radius;
     cores.push(idx.iter().copied().filter(|&i| {
         let p = &points[i as usize];
-        (p.x - mx).powi(2) + (p.y - my).powi(2) <= r2
+        (p.x - axis[0]).powi(2) + (p.y - axis[1]).powi(2) <= r2
     }));
 }
 
@@ -216,7 +224,11 @@ mod tests {
             // The beam is 10 m tall: judge it by its axis alone.
             tall_m: 100.0,
             ..Default::default()
-        };
+        }
+        .for_map(TowerEnvelope {
+            max_height_m: 20.0,
+            max_reach_m: 10.0,
+        });
         let found = segment(&pts, &params);
         let verdict_at = |x: f32| {
             found

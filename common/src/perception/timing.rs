@@ -100,7 +100,7 @@ pub fn time_stages(
     allocations: &dyn Fn() -> u64,
 ) -> StageTimes {
     let params = FilterParams::default();
-    let segment_params = SegmentParams::default();
+    let segment_params = SegmentParams::default().for_map(map.envelope());
     let mut scratch = FilterScratch::default();
     let mut filtered = Vec::new();
     let mut localizer = TowerLocalizer::new(map, LocalizerParams::default());

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use super::icp::IcpTarget;
-use super::model::{downsample_to, estimate_symmetry, to_points};
+use super::model::{downsample_to, estimate_symmetry, mean_spacing, to_points};
 use crate::msg::PointXYZI;
 use crate::sim::scenario::{resolve_path, TowerSpec};
 
@@ -78,6 +78,10 @@ pub struct TowerModel {
     pub height_m: f32,
     /// Largest horizontal distance of a point from the vertical axis, m.
     pub radius_m: f32,
+    /// Mean distance from a model point to its nearest other one, m: a perfect
+    /// scan's fitness against the model grows with its square, and the fitness
+    /// gate with it (`LocalizeParams::fitness_per_spacing2`).
+    pub spacing_m: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,13 +98,48 @@ pub struct TowerMap {
     pub towers: Vec<MapTower>,
 }
 
-/// Points kept per model (the original method used 1,000).
+/// The extremes of a map's tower models: what the segment step takes a tower's
+/// shape to be.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct TowerEnvelope {
+    /// The tallest model, m.
+    pub max_height_m: f32,
+    /// The farthest any model reaches from its vertical axis, m.
+    pub max_reach_m: f32,
+}
+
+impl TowerEnvelope {
+    pub fn of_models<'a>(models: impl IntoIterator<Item = &'a TowerModel>) -> Self {
+        models.into_iter().fold(Self::default(), |e, m| Self {
+            max_height_m: e.max_height_m.max(m.height_m),
+            max_reach_m: e.max_reach_m.max(m.radius_m),
+        })
+    }
+}
+
+/// Points kept per model (the original method used 1,000) ...
 pub const MODEL_POINTS: usize = 1000;
+/// ... unless they would lie farther apart than this, m ...
+pub const MAX_MODEL_SPACING_M: f64 = 0.4;
+/// ... up to this many: the nearest-neighbour grid answers in the same time
+/// whatever the model's size.
+pub const MAX_MODEL_POINTS: usize = 8000;
 
 impl TowerModel {
     /// Prepares a model cloud given in the tower frame.
     pub fn new(name: &str, points: &[PointXYZI], symmetry: Option<u32>) -> Result<Self, String> {
-        let points = downsample_to(points, MODEL_POINTS);
+        // A thousand points (the original method's) space a 20 m tower's members
+        // by a third of a metre; a 50 m tower needs more for the same spacing.
+        let mut n = MODEL_POINTS;
+        let mut thinned = downsample_to(points, n);
+        let mut spacing = mean_spacing(&thinned);
+        while spacing > MAX_MODEL_SPACING_M && n < MAX_MODEL_POINTS && thinned.len() >= n {
+            n = ((n as f64 * (spacing / MAX_MODEL_SPACING_M).powf(1.5)).ceil() as usize)
+                .clamp(n + 1, MAX_MODEL_POINTS);
+            thinned = downsample_to(points, n);
+            spacing = mean_spacing(&thinned);
+        }
+        let points = thinned;
         if points.len() < 10 {
             return Err(format!(
                 "{} finite points; a tower model needs at least 10",
@@ -115,6 +154,7 @@ impl TowerModel {
         };
         Ok(Self {
             name: name.to_owned(),
+            spacing_m: spacing,
             height_m: points.iter().map(|p| p.z).fold(0.0, f32::max),
             radius_m: points.iter().map(|p| p.x.hypot(p.y)).fold(0.0, f32::max),
             points,
@@ -187,6 +227,14 @@ fn surveyed_towers(
 }
 
 impl TowerMap {
+    /// The map a stage's `map` parameter names; its error says what is wrong.
+    pub fn load_param(path: &Path) -> Result<Self, String> {
+        if path.as_os_str().is_empty() {
+            return Err("no tower map given".into());
+        }
+        Self::load(path).map_err(|e| e.to_string())
+    }
+
     pub fn load(path: &Path) -> Result<Self, MapError> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| MapError::Read {
@@ -283,6 +331,17 @@ impl TowerMap {
             });
         }
         Ok(Self { models, towers })
+    }
+
+    /// The envelope of the models the map's towers use.
+    pub fn envelope(&self) -> TowerEnvelope {
+        TowerEnvelope::of_models(
+            self.models
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| self.towers.iter().any(|t| t.model == *i))
+                .map(|(_, m)| m),
+        )
     }
 
     /// The map tower nearest to `world_xy` within `gate_m`, with its distance.

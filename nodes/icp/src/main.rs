@@ -47,16 +47,8 @@ impl Stage for Icp {
             .localizer
             .validate()
             .map_err(|reason| StageError::InvalidParam { key: "icp", reason })?;
-        if params.map.as_os_str().is_empty() {
-            return Err(StageError::InvalidParam {
-                key: "map",
-                reason: "no tower map given".into(),
-            });
-        }
-        let map = TowerMap::load(&params.map).map_err(|e| StageError::InvalidParam {
-            key: "map",
-            reason: e.to_string(),
-        })?;
+        let map = TowerMap::load_param(&params.map)
+            .map_err(|reason| StageError::InvalidParam { key: "map", reason })?;
         Ok(Self {
             localizer: TowerLocalizer::new(map, params.localizer),
             candidates: VecDeque::with_capacity(PENDING),

@@ -1,13 +1,25 @@
 //! The segment stage: the filtered cloud in, tower candidates out — their shapes
-//! on `candidates`, the accepted ones' points on `clusters` (same seq).
+//! on `candidates`, the accepted ones' points on `clusters` (same seq). What a
+//! tower looks like comes from the map's models.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use pylonloc_common::msg::{Candidates, MsgKind, PointXYZI};
 use pylonloc_common::perception::segment::{
     pack, segment_into, SegmentParams, SegmentScratch, Segmented,
 };
+use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError};
+
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+struct Params {
+    /// The tower map (a map file or a scenario file), relative to the working folder.
+    map: PathBuf,
+    #[serde(flatten)]
+    segment: SegmentParams,
+}
 
 struct Segment {
     params: SegmentParams,
@@ -18,14 +30,18 @@ struct Segment {
 }
 
 impl Stage for Segment {
-    type Params = SegmentParams;
+    type Params = Params;
     const INPUTS: &'static [PortSpec] = &[PortSpec::new("filtered", MsgKind::Cloud)];
     const OUTPUTS: &'static [PortSpec] = &[
         PortSpec::new("candidates", MsgKind::Candidates),
         PortSpec::new("clusters", MsgKind::Cloud),
     ];
 
-    fn new(params: SegmentParams) -> Result<Self, StageError> {
+    fn new(params: Params) -> Result<Self, StageError> {
+        // The shape of a tower comes from the map's models.
+        let map = TowerMap::load_param(&params.map)
+            .map_err(|reason| StageError::InvalidParam { key: "map", reason })?;
+        let params = params.segment.for_map(map.envelope());
         params
             .validate()
             .map_err(|reason| StageError::InvalidParam {

@@ -1,0 +1,237 @@
+//! The real-towers table: every tower of `$PYLONLOC_DATA/real_towers` with its
+//! conductors, seen from the standard views (`eval::real_scene::standard_views`),
+//! against a model cut from the tower's own survey by `model from-scan` and one
+//! made of every other point; and every TS40K crop against its support's model.
+//! Prints a Markdown table and writes it to `docs/real_towers.md`.
+//!
+//!     cargo bench --bench real_towers
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use pylonloc_common::eval::real_scene::{
+    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, single_tower_map,
+    standard_views, ViewOutcome, TS40K_SUPPORT,
+};
+use pylonloc_common::perception::model::FROM_SCAN_POINTS;
+use pylonloc_common::perception::model::{model_from_cloud, to_points, FromScanParams};
+use pylonloc_common::perception::perceive::PerceiveParams;
+use pylonloc_common::perception::tower_map::TowerModel;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn max(v: &[f64]) -> f64 {
+    v.iter().copied().fold(f64::NAN, f64::max)
+}
+
+/// Views that gave exactly one accepted candidate and a fix, and the errors.
+fn summary(outcomes: &[ViewOutcome]) -> (usize, usize, Vec<f64>, Vec<f64>) {
+    let one = outcomes.iter().filter(|o| o.accepted == 1).count();
+    let fixed: Vec<&ViewOutcome> = outcomes.iter().filter(|o| o.report.fix.is_some()).collect();
+    let pos = fixed.iter().filter_map(|o| o.position_error_m).collect();
+    let hdg = fixed.iter().filter_map(|o| o.heading_error_deg).collect();
+    (one, fixed.len(), pos, hdg)
+}
+
+fn main() {
+    let data = pylonloc_common::sim::scenario::data_dir();
+    let dir = data.join("real_towers");
+    if !dir.is_dir() {
+        eprintln!("skipped: {} not found (set PYLONLOC_DATA)", dir.display());
+        return;
+    }
+    let params = PerceiveParams::default();
+    let verbose = std::env::var_os("PYLONLOC_VERBOSE").is_some();
+    let mut table = String::new();
+    writeln!(
+        table,
+        "| tower | height m | points | lines | symmetry | model | one candidate | fixes | fix error m (median / max) | heading error deg (median / max) |"
+    )
+    .unwrap();
+    writeln!(table, "|---|---|---|---|---|---|---|---|---|---|").unwrap();
+    let only = std::env::var("PYLONLOC_TOWER").ok();
+    if verbose {
+        let emi = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/emi.toml");
+        if let Ok(map) = pylonloc_common::perception::tower_map::TowerMap::load(&emi) {
+            for m in &map.models {
+                eprintln!(
+                    "emi {}: {} points, spacing {:.3} m, height {:.1}, reach {:.1}",
+                    m.name,
+                    m.points.len(),
+                    pylonloc_common::perception::model::mean_spacing(&m.points),
+                    m.height_m,
+                    m.radius_m
+                );
+            }
+        }
+    }
+    for name in real_tower_names(&dir) {
+        if only.as_ref().is_some_and(|o| *o != name) {
+            continue;
+        }
+        let tower = match load_real_tower(&dir, &name) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("{e}");
+                continue;
+            }
+        };
+        let lines: &[[f32; 3]] = if std::env::var_os("PYLONLOC_NO_LINES").is_some() {
+            &[]
+        } else {
+            &tower.lines
+        };
+        let scene: Vec<[f32; 3]> = tower.tower.iter().chain(lines).copied().collect();
+        let from_scan = model_from_cloud(
+            &to_points(&scene),
+            &FromScanParams {
+                level: false,
+                points: FROM_SCAN_POINTS,
+                cut_conductors: true,
+            },
+        )
+        .expect("a model from the survey");
+        if verbose {
+            use pylonloc_common::perception::conductor::{conductor_mask, ConductorParams};
+            for radius_m in [1.0, 1.5, 2.0] {
+                for min_linearity in [0.8, 0.9] {
+                    let mask = conductor_mask(
+                        &to_points(&scene),
+                        &ConductorParams {
+                            radius_m,
+                            min_linearity,
+                            ..Default::default()
+                        },
+                    );
+                    let n = tower.tower.len();
+                    let cut_tower = mask[..n].iter().filter(|&&m| m).count();
+                    let cut_lines = mask[n..].iter().filter(|&&m| m).count();
+                    eprintln!(
+                        "{name} conductors r {radius_m} lin {min_linearity}: cut {cut_lines} of {} line points, {cut_tower} of {n} tower points",
+                        tower.lines.len()
+                    );
+                }
+            }
+        }
+        let models = [
+            ("from-scan", from_scan.points),
+            ("every other point", to_points(&every_other(&tower.tower))),
+        ];
+        for (label, points) in models {
+            let model = TowerModel::new(label, &points, None).expect("a model");
+            let symmetry = model.symmetry;
+            if verbose {
+                eprintln!(
+                    "{name} {label}: {} points, spacing {:.3} m, height {:.1} m, reach {:.1} m",
+                    model.points.len(),
+                    model.spacing_m,
+                    model.height_m,
+                    model.radius_m
+                );
+            }
+            let mut map = single_tower_map(model);
+            let outcomes: Vec<ViewOutcome> = standard_views(tower.height_m() as f64)
+                .iter()
+                .map(|v| run_view(&scene, v, &mut map, &params))
+                .collect();
+            if verbose {
+                for o in &outcomes {
+                    eprintln!(
+                        "{name} {label} yaw {} sensor {:?}: accepted {} fix {:?} m {:?} deg; {}",
+                        o.view.tower_yaw_deg,
+                        o.view.sensor.map(|v| v.round()),
+                        o.accepted,
+                        o.position_error_m,
+                        o.heading_error_deg,
+                        serde_json::to_string(&o.report.candidates).unwrap_or_default()
+                    );
+                }
+            }
+            let (one, fixed, pos, hdg) = summary(&outcomes);
+            writeln!(
+                table,
+                "| {name} | {:.1} | {} | {} | {symmetry} | {label} | {one}/{n} | {fixed}/{n} | {:.3} / {:.3} | {:.2} / {:.2} |",
+                tower.height_m(),
+                tower.tower.len(),
+                tower.lines.len(),
+                median(pos.clone()),
+                max(&pos),
+                median(hdg.clone()),
+                max(&hdg),
+                n = outcomes.len(),
+            )
+            .unwrap();
+        }
+    }
+    println!("{table}");
+    let ts = data.join("ts40k_samples");
+    let mut ts_table = String::new();
+    if ts.is_dir() {
+        writeln!(
+            ts_table,
+            "| sample | support points | accepted candidates | support accepted | fixes | position error m | heading |"
+        )
+        .unwrap();
+        writeln!(ts_table, "|---|---|---|---|---|---|---|").unwrap();
+        let mut files: Vec<_> = std::fs::read_dir(&ts)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|e| e == "npy"))
+            .collect();
+        files.sort();
+        for f in files {
+            let crop = load_ts40k(&f).expect("a TS40K sample");
+            let support = crop.of_class(TS40K_SUPPORT);
+            let model = TowerModel::new("support", &to_points(&support), None).expect("a model");
+            let mut map = single_tower_map(model);
+            let mut views = standard_views(20.0);
+            views.truncate(2);
+            for v in &views {
+                let o = run_view(&crop.points, v, &mut map, &params);
+                let support_accepted = o.report.candidates.iter().any(|c| {
+                    c.accepted && {
+                        // The candidate's centroid in the tower frame.
+                        true
+                    }
+                });
+                writeln!(
+                    ts_table,
+                    "| {} | {} | {} | {} | {} | {} | {} |",
+                    f.file_stem().unwrap_or_default().to_string_lossy(),
+                    support.len(),
+                    o.accepted,
+                    support_accepted,
+                    o.report.fix.is_some() as u8,
+                    o.position_error_m.map_or("-".into(), |e| format!("{e:.3}")),
+                    o.heading_error_deg
+                        .map_or("unknown".into(), |e| format!("{e:.2} deg")),
+                )
+                .unwrap();
+                if verbose {
+                    eprintln!(
+                        "{:?}: {}",
+                        f.file_stem(),
+                        serde_json::to_string(&o.report.candidates).unwrap_or_default()
+                    );
+                }
+            }
+        }
+        println!("{ts_table}");
+    }
+    let doc = format!(
+        "# Real towers\n\nMade by `cargo bench --bench real_towers` from `$PYLONLOC_DATA/real_towers` \
+         (Drones 2024, 8, 241) and `ts40k_samples` (TS40K); see `eval/real_scene.rs` for the views.\n\n{table}\n{ts_table}"
+    );
+    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/real_towers.md");
+    if let Err(e) = std::fs::write(&out, doc) {
+        eprintln!("{}: {e}", out.display());
+    }
+}

@@ -1,0 +1,344 @@
+//! Scenes made of real survey data, for the tests and the real-towers table: a
+//! real tower with the conductors the survey labelled beside it (`real_towers/`),
+//! or a labelled power-line crop (`ts40k_samples/`), placed in a world frame whose
+//! origin is the tower's base centre, and seen from a chosen sensor pose as a
+//! levelled cloud with the prior pose a GPS and compass would give.
+//!
+//! A survey is the union of many passes, so a scene is not ray-cast: the sensor's
+//! view is its vertical field of view and range, which is what cuts a tall tower
+//! seen from nearby to the part a single scan holds.
+
+use std::path::Path;
+
+use crate::angle::wrap;
+use crate::io::cloud_file;
+use crate::io::FileError;
+use crate::msg::{PointXYZI, Pose};
+use crate::perception::model::{base_centre, dedup_exact};
+use crate::perception::perceive::{perceive, PerceiveParams, PerceiveReport};
+use crate::perception::tower_localizer::TowerLocalizer;
+use crate::perception::tower_map::{MapTower, TowerMap, TowerModel};
+
+/// A real tower: its points and its conductors' in the tower frame (origin at the
+/// base centre, z up, axes as surveyed).
+#[derive(Debug, Clone)]
+pub struct RealTower {
+    pub name: String,
+    pub tower: Vec<[f32; 3]>,
+    pub lines: Vec<[f32; 3]>,
+}
+
+impl RealTower {
+    pub fn height_m(&self) -> f32 {
+        self.tower.iter().map(|p| p[2]).fold(0.0, f32::max)
+    }
+}
+
+/// `NNNTower.txt` and `NNNLine.txt` of `dir`: both read in the tower file's local
+/// frame, duplicates dropped (the survey lists every tower point twice), moved to
+/// the tower's base centre.
+pub fn load_real_tower(dir: &Path, name: &str) -> Result<RealTower, FileError> {
+    let tower_file = cloud_file::read(&dir.join(format!("{name}Tower.txt")))?;
+    let lines_file = cloud_file::read(&dir.join(format!("{name}Line.txt")))?;
+    let mut tower = tower_file.points.clone();
+    dedup_exact(&mut tower);
+    let mut lines = lines_file.points_at(tower_file.origin);
+    dedup_exact(&mut lines);
+    let o = base_centre(&tower)
+        .ok_or_else(|| FileError::new(&dir.join(format!("{name}Tower.txt")), "no finite points"))?;
+    let shift = |v: &mut Vec<[f32; 3]>| {
+        for p in v.iter_mut() {
+            *p = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+        }
+    };
+    shift(&mut tower);
+    shift(&mut lines);
+    Ok(RealTower {
+        name: name.to_owned(),
+        tower,
+        lines,
+    })
+}
+
+/// The names of the real towers in `dir` (`001`, `002`, ...), sorted.
+pub fn real_tower_names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.strip_suffix("Tower.txt").map(str::to_owned)
+        })
+        .collect();
+    names.sort();
+    names
+}
+
+/// Where the sensor is and what the prior says.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct View {
+    /// The tower's yaw in the world (the map's), deg.
+    pub tower_yaw_deg: f64,
+    /// The sensor's true position (world, m) and heading (deg).
+    pub sensor: [f64; 3],
+    pub heading_deg: f64,
+    /// The prior's error: horizontal position (m) and heading (deg).
+    pub prior_shift: [f64; 2],
+    pub prior_heading_error_deg: f64,
+    /// Half the vertical field of view (OS0: 45 deg) and the range, m.
+    pub half_fov_deg: f64,
+    pub range_m: f64,
+}
+
+/// A scene as the sensor sees it.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// Levelled sensor frame.
+    pub points: Vec<PointXYZI>,
+    pub truth: Pose,
+    pub prior: Pose,
+}
+
+/// `world_of_tower` points (tower frame) placed with the view's tower yaw, cut to
+/// the sensor's field of view and range, in the levelled sensor frame.
+pub fn scene(points: &[[f32; 3]], view: &View) -> Scene {
+    let (sp, cp) = view.tower_yaw_deg.to_radians().sin_cos();
+    let h = view.heading_deg.to_radians();
+    let (sh, ch) = h.sin_cos();
+    let [sx, sy, sz] = view.sensor;
+    let tan_fov = view.half_fov_deg.to_radians().tan();
+    let out = points
+        .iter()
+        .filter_map(|p| {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            let (wx, wy) = (cp * x - sp * y, sp * x + cp * y);
+            let (dx, dy, dz) = (wx - sx, wy - sy, z - sz);
+            let horizontal = dx.hypot(dy);
+            let seen = dz.abs() <= tan_fov * horizontal
+                && (horizontal * horizontal + dz * dz).sqrt() <= view.range_m;
+            seen.then(|| {
+                PointXYZI::new(
+                    (ch * dx + sh * dy) as f32,
+                    (-sh * dx + ch * dy) as f32,
+                    dz as f32,
+                    0.0,
+                )
+            })
+        })
+        .collect();
+    let truth = Pose {
+        x: sx,
+        y: sy,
+        z: sz,
+        yaw: h,
+        ..Default::default()
+    };
+    let prior = Pose {
+        x: sx + view.prior_shift[0],
+        y: sy + view.prior_shift[1],
+        yaw: h + view.prior_heading_error_deg.to_radians(),
+        ..truth
+    };
+    Scene {
+        points: out,
+        truth,
+        prior,
+    }
+}
+
+/// Every other point of a cloud (the order a survey wrote them in).
+pub fn every_other(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    points.iter().step_by(2).copied().collect()
+}
+
+/// The points on one side of the tower's vertical plane through its axis, facing
+/// `azimuth_deg` (tower frame): a model scanned from one side only.
+pub fn one_side(points: &[[f32; 3]], azimuth_deg: f64) -> Vec<[f32; 3]> {
+    let (s, c) = azimuth_deg.to_radians().sin_cos();
+    points
+        .iter()
+        .filter(|p| c * p[0] as f64 + s * p[1] as f64 >= 0.0)
+        .copied()
+        .collect()
+}
+
+/// A labelled crop of TS40K: every point, its class, and the support's points
+/// (class 15), in a frame whose origin is the support's base centre.
+#[derive(Debug, Clone)]
+pub struct LabelledCrop {
+    pub points: Vec<[f32; 3]>,
+    pub classes: Vec<u32>,
+}
+
+/// TS40K's class of power-line supports.
+pub const TS40K_SUPPORT: u32 = 15;
+/// TS40K's class of conductors.
+pub const TS40K_CONDUCTOR: u32 = 16;
+
+pub fn load_ts40k(path: &Path) -> Result<LabelledCrop, FileError> {
+    let file = cloud_file::read(path)?;
+    let classes = file
+        .classes
+        .clone()
+        .ok_or_else(|| FileError::new(path, "no class column"))?;
+    let support: Vec<[f32; 3]> = file
+        .points
+        .iter()
+        .zip(&classes)
+        .filter(|(_, &c)| c == TS40K_SUPPORT)
+        .map(|(p, _)| *p)
+        .collect();
+    let o = base_centre(&support)
+        .ok_or_else(|| FileError::new(path, "no support (class 15) points"))?;
+    Ok(LabelledCrop {
+        points: file
+            .points
+            .iter()
+            .map(|p| [p[0] - o[0], p[1] - o[1], p[2] - o[2]])
+            .collect(),
+        classes,
+    })
+}
+
+impl LabelledCrop {
+    pub fn of_class(&self, class: u32) -> Vec<[f32; 3]> {
+        self.points
+            .iter()
+            .zip(&self.classes)
+            .filter(|(_, &c)| c == class)
+            .map(|(p, _)| *p)
+            .collect()
+    }
+}
+
+/// The views every real tower is tried from: the tower turned by each of
+/// `yaws_deg`, from a sensor low and near (a tall tower's top out of view) and one
+/// high and farther (its base out of view), the prior off by up to 3 m and a
+/// disturbed compass's 8 deg.
+pub fn standard_views(height_m: f64) -> Vec<View> {
+    let mut views = Vec::new();
+    for yaw in [0.0, 25.0, 45.0, 80.0] {
+        for (k, (distance, azimuth, height, heading)) in [
+            (20.0, 200f64, 10.0, 0.0),
+            (32.0, 60f64, 0.75 * height_m, 30.0),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let (s, c) = azimuth.to_radians().sin_cos();
+            views.push(View {
+                tower_yaw_deg: yaw,
+                sensor: [distance * c, distance * s, height],
+                heading_deg: heading,
+                prior_shift: if k == 0 { [1.2, -0.8] } else { [-2.1, 2.1] },
+                prior_heading_error_deg: 8.0,
+                half_fov_deg: 45.0,
+                range_m: 75.0,
+            });
+        }
+    }
+    views
+}
+
+/// What the pipeline made of one scene.
+#[derive(Debug, Clone)]
+pub struct ViewOutcome {
+    pub view: View,
+    pub report: PerceiveReport,
+    /// Candidates segment accepted.
+    pub accepted: usize,
+    /// Horizontal error of the fix, m, and heading error modulo the fix's
+    /// ambiguity, deg (`None` for a position-only fix).
+    pub position_error_m: Option<f64>,
+    pub heading_error_deg: Option<f64>,
+}
+
+/// A map of one tower with `model`; [`run_view`] places it.
+pub fn single_tower_map(model: TowerModel) -> TowerMap {
+    TowerMap {
+        models: vec![model],
+        towers: vec![MapTower {
+            id: 1,
+            position: [0.0; 3],
+            yaw: 0.0,
+            model: 0,
+        }],
+    }
+}
+
+/// Runs the pipeline on `points` (tower frame) seen from `view`, against the one
+/// tower of `map` placed at the world origin with the view's yaw. A fresh
+/// localiser each time: nothing is tracked from one view to the next.
+pub fn run_view(
+    points: &[[f32; 3]],
+    view: &View,
+    map: &mut TowerMap,
+    params: &PerceiveParams,
+) -> ViewOutcome {
+    let sc = scene(points, view);
+    for t in &mut map.towers {
+        t.position = [0.0; 3];
+        t.yaw = view.tower_yaw_deg.to_radians();
+    }
+    let taken = std::mem::replace(
+        map,
+        TowerMap {
+            models: Vec::new(),
+            towers: Vec::new(),
+        },
+    );
+    let mut localizer = TowerLocalizer::new(taken, params.icp);
+    let report = perceive(&sc.points, &sc.prior, &mut localizer, params);
+    *map = localizer.map;
+    let accepted = report.candidates.iter().filter(|c| c.accepted).count();
+    let position_error_m = report
+        .fix
+        .map(|f| (f.position[0] - sc.truth.x).hypot(f.position[1] - sc.truth.y));
+    let heading_error_deg = report.fix.and_then(|f| {
+        let period = f.heading_ambiguity;
+        (period > 0.0).then(|| {
+            let e = wrap(f.heading - sc.truth.yaw);
+            let k = (e / period).round();
+            (e - k * period).abs().to_degrees()
+        })
+    });
+    ViewOutcome {
+        view: *view,
+        report,
+        accepted,
+        position_error_m,
+        heading_error_deg,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scene_puts_the_truth_where_the_sensor_is_and_keeps_what_it_sees() {
+        // A point 10 m north of the tower's axis at 5 m, seen from 10 m east of it.
+        let view = View {
+            tower_yaw_deg: 90.0,
+            sensor: [10.0, 0.0, 5.0],
+            heading_deg: 90.0,
+            prior_shift: [1.0, 0.0],
+            prior_heading_error_deg: 0.0,
+            half_fov_deg: 45.0,
+            range_m: 100.0,
+        };
+        // (0, -10) in the tower frame is (10, 0) turned by 90 deg: the sensor's spot.
+        let s = scene(&[[-10.0, 0.0, 5.0], [0.0, 0.0, 50.0]], &view);
+        // The first is at world (0, -10): 10 m west and 10 m south of the sensor;
+        // facing north, that is 10 m behind and 10 m left. The second is out of view.
+        assert_eq!(s.points.len(), 1);
+        let p = s.points[0];
+        assert!(
+            (p.x + 10.0).abs() < 1e-4 && (p.y - 10.0).abs() < 1e-4,
+            "{p:?}"
+        );
+        assert_eq!(s.prior.x, 11.0);
+        assert_eq!(s.truth.yaw, 90f64.to_radians());
+    }
+}

@@ -1,0 +1,171 @@
+//! Real pylons, read in place from `$PYLONLOC_DATA`: the fourteen surveyed towers of
+//! `real_towers/` with the conductors hanging from them, and the TS40K crops of
+//! rural lines with ground, vegetation and wires around each support. The views
+//! and the table behind these figures: `eval/real_scene.rs`, `cargo bench --bench
+//! real_towers` (docs/real_towers.md).
+
+mod support;
+
+use std::path::Path;
+use std::process::Command;
+
+use pylonloc_common::eval::real_scene::{
+    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, single_tower_map,
+    standard_views, TS40K_SUPPORT,
+};
+use pylonloc_common::perception::model::to_points;
+use pylonloc_common::perception::perceive::PerceiveParams;
+use pylonloc_common::perception::tower_map::TowerModel;
+use support::{stdout_json, PYLONLOC};
+
+fn data_folder(name: &str) -> Option<std::path::PathBuf> {
+    let dir = pylonloc_common::sim::scenario::data_dir().join(name);
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "skipped: {} not found (set PYLONLOC_DATA to the shared data folder)",
+            dir.display()
+        );
+        None
+    }
+}
+
+#[test]
+fn model_info_reads_the_survey_files_as_they_are() {
+    let (Some(towers), Some(ts)) = (data_folder("real_towers"), data_folder("ts40k_samples"))
+    else {
+        return;
+    };
+    // SOURCE.txt: 001 has 28,208 distinct points, extent 16.7 x 12.9 x 45.2 m,
+    // in a projected frame where f32 alone would keep only decimetres.
+    let info = stdout_json(
+        &Command::new(PYLONLOC)
+            .args(["model", "info"])
+            .arg(towers.join("001Tower.txt"))
+            .output()
+            .unwrap(),
+    );
+    assert_eq!(info["points"], 28208, "{info}");
+    let extent: Vec<f64> = serde_json::from_value(info["extent"].clone()).unwrap();
+    for (got, want) in extent.iter().zip([16.7, 12.9, 45.2]) {
+        assert!((got - want).abs() < 0.06, "{extent:?}");
+    }
+    // TS40K sample 575: 776 support points (class 15), extent 4.3 x 3.8 x 18.9 m.
+    let info = stdout_json(
+        &Command::new(PYLONLOC)
+            .args(["model", "info", "--class", "15"])
+            .arg(ts.join("sample_575.npy"))
+            .output()
+            .unwrap(),
+    );
+    assert_eq!(info["points"], 776, "{info}");
+    let extent: Vec<f64> = serde_json::from_value(info["extent"].clone()).unwrap();
+    for (got, want) in extent.iter().zip([4.3, 3.8, 18.9]) {
+        assert!((got - want).abs() < 0.06, "{extent:?}");
+    }
+    // A class a plain text file cannot have is an error naming the file.
+    let out = Command::new(PYLONLOC)
+        .args(["model", "info", "--class", "15"])
+        .arg(towers.join("001Tower.txt"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("001Tower.txt") && err.contains("class"),
+        "{err}"
+    );
+}
+
+/// The model `pylonloc model from-scan` cuts from a tower's survey (tower and
+/// conductor files merged, conductors cut by default), loaded as a map does.
+fn from_scan_model(towers: &Path, name: &str, dir: &Path) -> TowerModel {
+    let out = dir.join(format!("{name}.pcd"));
+    let run = Command::new(PYLONLOC)
+        .args(["model", "from-scan"])
+        .arg(towers.join(format!("{name}Tower.txt")))
+        .arg(towers.join(format!("{name}Line.txt")))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    TowerModel::load(name, &out, None, [0.0; 3], None).unwrap()
+}
+
+#[test]
+fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_from_every_view() {
+    let Some(towers) = data_folder("real_towers") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let params = PerceiveParams::default();
+    let names = real_tower_names(&towers);
+    assert_eq!(names.len(), 14, "{names:?}");
+    let mut worst = (0.0f64, 0.0f64);
+    for name in &names {
+        let tower = load_real_tower(&towers, name).unwrap();
+        let scene: Vec<[f32; 3]> = tower.tower.iter().chain(&tower.lines).copied().collect();
+        let models = [
+            ("from-scan", from_scan_model(&towers, name, dir.path())),
+            (
+                "every other point",
+                TowerModel::new(name, &to_points(&every_other(&tower.tower)), None).unwrap(),
+            ),
+        ];
+        for (label, model) in models {
+            let mut map = single_tower_map(model);
+            for view in standard_views(tower.height_m() as f64) {
+                let o = run_view(&scene, &view, &mut map, &params);
+                let what = format!("tower {name}, model {label}, {view:?}");
+                assert_eq!(o.accepted, 1, "{what}: {:?}", o.report.candidates);
+                let (Some(e), Some(h)) = (o.position_error_m, o.heading_error_deg) else {
+                    panic!("{what}: no fix: {:?}", o.report.candidates);
+                };
+                worst = (worst.0.max(e), worst.1.max(h));
+                // The figures measured today (docs/real_towers.md: at most 0.66 m and
+                // 1.18 deg), so that they cannot silently get worse; the aim
+                // is 0.15 m and 1 deg.
+                assert!(e < 0.7 && h < 1.5, "{what}: off by {e:.3} m, {h:.2} deg");
+            }
+        }
+    }
+    eprintln!(
+        "worst fix of {} towers: {:.3} m, {:.2} deg",
+        names.len(),
+        worst.0,
+        worst.1
+    );
+}
+
+#[test]
+fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
+    let Some(ts) = data_folder("ts40k_samples") else {
+        return;
+    };
+    let params = PerceiveParams::default();
+    let mut files: Vec<_> = std::fs::read_dir(&ts)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "npy"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 8);
+    for f in &files {
+        let crop = load_ts40k(f).unwrap();
+        let support = to_points(&crop.of_class(TS40K_SUPPORT));
+        let mut map = single_tower_map(TowerModel::new("support", &support, None).unwrap());
+        for view in standard_views(20.0).iter().take(2) {
+            let o = run_view(&crop.points, view, &mut map, &params);
+            // Ground, vegetation and wires never give a fix: any fix is the support's.
+            if let Some(e) = o.position_error_m {
+                assert!(e < 1.0, "{}: a fix {e:.2} m from the truth", f.display());
+            }
+        }
+    }
+}
