@@ -41,14 +41,23 @@ pub struct Densifier {
     /// Point buffers of forgotten entries, reused by the next ones: no allocation
     /// per scan once the history is full.
     spare: Vec<Vec<([f64; 3], f32)>>,
+    /// The largest cluster stored so far: every buffer is grown to it.
+    most: usize,
 }
 
 impl Densifier {
-    pub fn new(scans: u32) -> Self {
+    /// Remembers `scans` scans of up to `keys` towers each.
+    pub fn new(scans: u32, keys: usize) -> Self {
+        // Every buffer the history can hold at once is made now and grown with
+        // the largest cluster, so that a scan that keeps more towers than any
+        // before it, or retires many at once (a source restarting its seq),
+        // costs no allocation.
+        let entries = scans.max(1) as usize * keys.clamp(1, crate::msg::MAX_CANDIDATES);
         Self {
             scans: scans.max(1) as u64,
-            history: VecDeque::new(),
-            spare: Vec::new(),
+            history: VecDeque::with_capacity(entries),
+            spare: (0..entries).map(|_| Vec::new()).collect(),
+            most: 0,
         }
     }
 
@@ -63,8 +72,19 @@ impl Densifier {
             }
             keep
         });
+        if points.len() > self.most {
+            self.most = points.len();
+            for v in &mut self.spare {
+                v.clear();
+                v.reserve(self.most);
+            }
+            for e in &mut self.history {
+                e.points.reserve(self.most.saturating_sub(e.points.len()));
+            }
+        }
         let mut stored = self.spare.pop().unwrap_or_default();
         stored.clear();
+        stored.reserve(self.most);
         stored.extend(points.iter().map(|p| (to_world(pose, p), p.intensity)));
         self.history.push_back(Entry {
             seq,
@@ -111,7 +131,7 @@ mod tests {
 
     #[test]
     fn a_fixed_point_seen_from_moving_poses_merges_onto_itself() {
-        let mut d = Densifier::new(3);
+        let mut d = Densifier::new(3, 1);
         let world = [10.0, 5.0, 2.0];
         for seq in 0..5u64 {
             let pose = Pose {

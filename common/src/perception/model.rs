@@ -95,6 +95,105 @@ pub fn base_centre(points: &[[f32; 3]]) -> Option<[f32; 3]> {
     Some([(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, z_min])
 }
 
+/// Which of a model file's points a user of it takes. A simulated flight around
+/// a surveyed tower renders one half of the survey's points and its map holds the
+/// other, so the localiser never aligns to the very points the sensor saw.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Half {
+    #[default]
+    All,
+    /// The points at even places in the file (after repeats are dropped).
+    Even,
+    Odd,
+}
+
+impl Half {
+    /// The other half (all of them for `All`).
+    pub fn other(self) -> Self {
+        match self {
+            Half::All => Half::All,
+            Half::Even => Half::Odd,
+            Half::Odd => Half::Even,
+        }
+    }
+
+    pub fn keeps(self, index: usize) -> bool {
+        match self {
+            Half::All => true,
+            Half::Even => index.is_multiple_of(2),
+            Half::Odd => !index.is_multiple_of(2),
+        }
+    }
+}
+
+/// Where a model's points come from: a cloud file in any format `cloud_file`
+/// reads, cropped (file frame, after a georeferenced file's local origin), moved
+/// by `origin` or onto its base centre, one half or all of it; and optionally the
+/// conductors the survey labelled beside it, moved with it.
+#[derive(Debug, Clone, Copy)]
+pub struct ModelSource<'a> {
+    pub path: &'a std::path::Path,
+    pub crop: Option<([f32; 3], [f32; 3])>,
+    pub origin: [f32; 3],
+    /// Put the origin at the base centre ([`base_centre`], of every point of the
+    /// file, whichever half is taken) instead of at `origin`.
+    pub at_base: bool,
+    pub half: Half,
+    pub lines: Option<&'a std::path::Path>,
+}
+
+/// A model's points and its conductors' in the tower frame.
+#[derive(Debug, Clone, Default)]
+pub struct SourcePoints {
+    pub tower: Vec<[f32; 3]>,
+    pub lines: Vec<[f32; 3]>,
+}
+
+pub fn read_model_source(src: &ModelSource<'_>) -> Result<SourcePoints, String> {
+    let file = crate::io::cloud_file::read(src.path).map_err(|e| e.to_string())?;
+    let inside = |p: &[f32; 3]| {
+        src.crop
+            .is_none_or(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]))
+    };
+    let mut tower: Vec<[f32; 3]> = file
+        .points
+        .iter()
+        .filter(|p| p.iter().all(|v| v.is_finite()) && inside(p))
+        .copied()
+        .collect();
+    dedup_exact(&mut tower);
+    let shift = if src.at_base {
+        base_centre(&tower).ok_or_else(|| format!("{}: no finite points", src.path.display()))?
+    } else {
+        src.origin
+    };
+    let moved = |p: &[f32; 3]| [p[0] - shift[0], p[1] - shift[1], p[2] - shift[2]];
+    let tower: Vec<[f32; 3]> = tower
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| src.half.keeps(*i))
+        .map(|(_, p)| moved(p))
+        .collect();
+    let lines = match src.lines {
+        None => Vec::new(),
+        Some(path) => {
+            let lines = crate::io::cloud_file::read(path).map_err(|e| e.to_string())?;
+            let mut xyz = lines.points_at(file.origin);
+            xyz.retain(|p| p.iter().all(|v| v.is_finite()));
+            dedup_exact(&mut xyz);
+            xyz.iter().map(moved).collect()
+        }
+    };
+    if tower.is_empty() {
+        return Err(format!(
+            "{}: no finite point (inside the crop box)",
+            src.path.display()
+        ));
+    }
+    Ok(SourcePoints { tower, lines })
+}
+
 /// Drops points that repeat another exactly (survey exports list some twice),
 /// keeping the first of each; the order of the rest is kept.
 pub fn dedup_exact(points: &mut Vec<[f32; 3]>) {

@@ -100,14 +100,16 @@ pub struct TowerLocalizer {
 impl TowerLocalizer {
     pub fn new(map: TowerMap, params: LocalizerParams) -> Self {
         Self {
-            map,
-            densifier: Densifier::new(params.densify_scans),
+            densifier: Densifier::new(params.densify_scans, map.towers.len()),
             params,
-            tracks: HashMap::new(),
+            // One track per map tower at most: sized now, so that a tower first
+            // seen late in a flight costs no allocation.
+            tracks: HashMap::with_capacity(map.towers.len()),
             voxel: VoxelParams {
                 leaf_m: params.merge_leaf_m,
                 min_points: 1,
             },
+            map,
             unmerged: Vec::new(),
             merged: Vec::new(),
             grid: VoxelScratch::default(),

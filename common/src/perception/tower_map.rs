@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use super::icp::IcpTarget;
-use super::model::{downsample_to, estimate_symmetry, mean_spacing, to_points};
+use super::model::{
+    downsample_to, estimate_symmetry, mean_spacing, read_model_source, to_points, Half, ModelSource,
+};
 use crate::msg::PointXYZI;
 use crate::sim::scenario::{resolve_path, TowerSpec};
 
@@ -65,6 +67,12 @@ struct ModelEntry {
     crop_max: Option<[f32; 3]>,
     #[serde(default)]
     origin: [f32; 3],
+    /// The origin at the base centre of the file's points instead of `origin`.
+    #[serde(default)]
+    base_centre: bool,
+    /// The half of the file a simulated flight renders: the map takes the other.
+    #[serde(default)]
+    render: Half,
     /// n-fold symmetry about the vertical; estimated from the model when absent.
     symmetry: Option<u32>,
 }
@@ -163,7 +171,7 @@ impl TowerModel {
         })
     }
 
-    /// Reads a model file (PCD, PLY or x y z text), crops and shifts it.
+    /// Reads a model file (PCD, PLY, LAS, text or npy), crops and shifts it.
     pub fn load(
         name: &str,
         path: &Path,
@@ -171,17 +179,32 @@ impl TowerModel {
         origin: [f32; 3],
         symmetry: Option<u32>,
     ) -> Result<Self, String> {
-        let file = crate::io::cloud_file::read(path).map_err(|e| e.to_string())?;
-        let inside = |p: &[f32; 3]| {
-            crop.is_none_or(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]))
-        };
-        let xyz: Vec<[f32; 3]> = file
-            .points
-            .iter()
-            .filter(|p| inside(p))
-            .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
-            .collect();
-        Self::new(name, &to_points(&xyz), symmetry).map_err(|e| format!("{}: {e}", path.display()))
+        Self::from_source(
+            name,
+            &ModelSource {
+                path,
+                crop,
+                origin,
+                at_base: false,
+                half: Half::All,
+                lines: None,
+            },
+            symmetry,
+        )
+    }
+
+    /// A model from the points `source` names (its conductors are not the tower's).
+    pub fn from_source(
+        name: &str,
+        source: &ModelSource<'_>,
+        symmetry: Option<u32>,
+    ) -> Result<Self, String> {
+        let points = read_model_source(&ModelSource {
+            lines: None,
+            ..*source
+        })?;
+        Self::new(name, &to_points(&points.tower), symmetry)
+            .map_err(|e| format!("{}: {e}", source.path.display()))
     }
 }
 
@@ -266,11 +289,17 @@ impl TowerMap {
                     })
                 }
             };
-            let model = TowerModel::load(
+            let path = resolve_path(&m.file, base);
+            let model = TowerModel::from_source(
                 name,
-                &resolve_path(&m.file, base),
-                crop,
-                m.origin,
+                &ModelSource {
+                    path: &path,
+                    crop,
+                    origin: m.origin,
+                    at_base: m.base_centre,
+                    half: m.render.other(),
+                    lines: None,
+                },
                 m.symmetry,
             )
             .map_err(|reason| MapError::Model {

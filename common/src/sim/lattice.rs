@@ -113,6 +113,8 @@ pub fn generate(p: &LatticeParams) -> TowerModel {
             .flat_map(|&(z, span)| [V3::new(0.0, span, z), V3::new(0.0, -span, z)]),
     );
     TowerModel {
+        lines: Vec::new(),
+        line_radius_m: 0.05,
         name: "pylonloc-lattice".into(),
         points,
         disc_radius_m: p.member_radius_m,

@@ -71,6 +71,20 @@ pub struct ModelSpec {
     /// Subtract this from every point so the base centre is the origin.
     #[serde(default)]
     pub origin: [f32; 3],
+    /// Put the origin at the base centre of the file's points instead (survey
+    /// files in a projected frame).
+    #[serde(default)]
+    pub base_centre: bool,
+    /// Which half of the file's points the flight renders (`all`, `even`, `odd`);
+    /// the map (the icp and segment stages) takes the other half, so the
+    /// localiser's model is never the points the sensor sees.
+    #[serde(default)]
+    pub render: crate::perception::model::Half,
+    /// The conductors the survey labelled beside the tower (same frame as
+    /// `file`), rendered as spheres of `line_radius_m`; never part of the map.
+    pub lines: Option<Spanned<String>>,
+    #[serde(default = "default_line_radius")]
+    pub line_radius_m: f32,
     pub disc_radius_m: f32,
     pub symmetry: u32,
     /// Conductor attachment points in the model frame.
@@ -101,6 +115,10 @@ pub struct ConductorSpec {
     pub sag_m: f32,
     #[serde(default = "default_conductor_radius")]
     pub radius_m: f32,
+}
+
+fn default_line_radius() -> f32 {
+    0.05
 }
 
 fn default_conductor_radius() -> f32 {

@@ -151,6 +151,16 @@ impl SceneBuilder {
                 material: Material::Steel,
             });
         }
+        for p in &model.lines {
+            let c = (world_from_tower * Point3::from(*p)).coords;
+            self.prims.push(Primitive {
+                shape: Shape::Sphere {
+                    center: c,
+                    radius: model.line_radius_m,
+                },
+                material: Material::Steel,
+            });
+        }
         let base = (world_from_tower * Point3::origin()).coords;
         self.emi_segments
             .push((base, base + V3::new(0.0, 0.0, model.height_m())));

@@ -15,6 +15,7 @@ use super::scene::{Scene, SceneBuilder};
 use super::tower_model::TowerModel;
 use super::trajectory::{FlightState, Trajectory, TrajectorySpec, V3d, SAMPLE_HZ};
 use crate::msg::PointXYZI;
+use crate::perception::model::{read_model_source, ModelSource};
 
 /// A tower as the map knows it (what the ICP stage is given).
 #[derive(Debug, Clone, PartialEq)]
@@ -65,15 +66,26 @@ impl Simulation {
         let mut models = Vec::new();
         for (name, spec) in &scenario.models {
             let path = super::scenario::resolve_path(spec.file.get_ref(), base);
-            let crop = spec.crop_min.zip(spec.crop_max);
-            let origin = V3::from(spec.origin);
-            let points = TowerModel::points_from_pcd(&path, crop)
-                .map_err(|e| semantic(format!("models.{name}: {e}")))?;
+            let lines = spec
+                .lines
+                .as_ref()
+                .map(|l| super::scenario::resolve_path(l.get_ref(), base));
+            let points = read_model_source(&ModelSource {
+                path: &path,
+                crop: spec.crop_min.zip(spec.crop_max),
+                origin: spec.origin,
+                at_base: spec.base_centre,
+                half: spec.render,
+                lines: lines.as_deref(),
+            })
+            .map_err(|e| semantic(format!("models.{name}: {e}")))?;
             models.push((
                 name.clone(),
                 TowerModel {
                     name: name.clone(),
-                    points: points.into_iter().map(|p| p - origin).collect(),
+                    points: points.tower.into_iter().map(V3::from).collect(),
+                    lines: points.lines.into_iter().map(V3::from).collect(),
+                    line_radius_m: spec.line_radius_m,
                     disc_radius_m: spec.disc_radius_m,
                     attach: spec.attach.iter().map(|a| V3::from(*a)).collect(),
                     symmetry: spec.symmetry,
