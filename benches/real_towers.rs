@@ -10,7 +10,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use pylonloc_common::eval::real_scene::{
-    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, single_tower_map,
+    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, scene, single_tower_map,
     standard_views, ViewOutcome, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::FROM_SCAN_POINTS;
@@ -24,6 +24,14 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
+}
+
+fn p90(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[(v.len() * 9 / 10).min(v.len() - 1)]
 }
 
 fn max(v: &[f64]) -> f64 {
@@ -46,16 +54,26 @@ fn main() {
         eprintln!("skipped: {} not found (set PYLONLOC_DATA)", dir.display());
         return;
     }
-    let params = PerceiveParams::default();
+    // PYLONLOC_SET="icp.fit.icp.metric=\"point_to_plane\";..." tries other parameters.
+    let mut table = toml::Table::try_from(PerceiveParams::default()).expect("parameters");
+    for set in std::env::var("PYLONLOC_SET")
+        .unwrap_or_default()
+        .split(';')
+        .filter(|s| !s.is_empty())
+    {
+        pylonloc_common::sim::apply_override(&mut table, set).expect("PYLONLOC_SET");
+    }
+    let params: PerceiveParams = table.try_into().expect("parameters");
     let verbose = std::env::var_os("PYLONLOC_VERBOSE").is_some();
-    let mut table = String::new();
+    let mut rows = String::new();
     writeln!(
-        table,
+        rows,
         "| tower | height m | points | lines | symmetry | model | one candidate | fixes | fix error m (median / max) | heading error deg (median / max) |"
     )
     .unwrap();
-    writeln!(table, "|---|---|---|---|---|---|---|---|---|---|").unwrap();
+    writeln!(rows, "|---|---|---|---|---|---|---|---|---|---|").unwrap();
     let only = std::env::var("PYLONLOC_TOWER").ok();
+    let mut all = (0, 0, 0, Vec::new(), Vec::new());
     if verbose {
         let emi = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/emi.toml");
         if let Ok(map) = pylonloc_common::perception::tower_map::TowerMap::load(&emi) {
@@ -120,10 +138,18 @@ fn main() {
             }
         }
         let models = [
-            ("from-scan", from_scan.points),
-            ("every other point", to_points(&every_other(&tower.tower))),
+            (
+                "from-scan",
+                from_scan.points,
+                from_scan.origin.map(f64::from),
+            ),
+            (
+                "every other point",
+                to_points(&every_other(&tower.tower)),
+                [0.0; 3],
+            ),
         ];
-        for (label, points) in models {
+        for (label, points, model_at) in models {
             let model = TowerModel::new(label, &points, None).expect("a model");
             let symmetry = model.symmetry;
             if verbose {
@@ -138,7 +164,7 @@ fn main() {
             let mut map = single_tower_map(model);
             let outcomes: Vec<ViewOutcome> = standard_views(tower.height_m() as f64)
                 .iter()
-                .map(|v| run_view(&scene, v, &mut map, &params))
+                .map(|v| run_view(&scene, v, &mut map, model_at, &params))
                 .collect();
             if verbose {
                 for o in &outcomes {
@@ -154,8 +180,13 @@ fn main() {
                 }
             }
             let (one, fixed, pos, hdg) = summary(&outcomes);
+            all.0 += outcomes.len();
+            all.1 += one;
+            all.2 += fixed;
+            all.3.extend(&pos);
+            all.4.extend(&hdg);
             writeln!(
-                table,
+                rows,
                 "| {name} | {:.1} | {} | {} | {symmetry} | {label} | {one}/{n} | {fixed}/{n} | {:.3} / {:.3} | {:.2} / {:.2} |",
                 tower.height_m(),
                 tower.tower.len(),
@@ -169,13 +200,13 @@ fn main() {
             .unwrap();
         }
     }
-    println!("{table}");
+    println!("{rows}");
     let ts = data.join("ts40k_samples");
     let mut ts_table = String::new();
     if ts.is_dir() {
         writeln!(
             ts_table,
-            "| sample | support points | accepted candidates | support accepted | fixes | position error m | heading |"
+            "| sample | support points | accepted candidates | the support among them (centroid within 1 m) | fixes | position error m | heading error |"
         )
         .unwrap();
         writeln!(ts_table, "|---|---|---|---|---|---|---|").unwrap();
@@ -191,17 +222,21 @@ fn main() {
             let crop = load_ts40k(&f).expect("a TS40K sample");
             let support = crop.of_class(TS40K_SUPPORT);
             let model = TowerModel::new("support", &to_points(&support), None).expect("a model");
-            let mut map = single_tower_map(model);
             let mut views = standard_views(20.0);
             views.truncate(2);
+            let mut map = single_tower_map(model);
             for v in &views {
-                let o = run_view(&crop.points, v, &mut map, &params);
-                let support_accepted = o.report.candidates.iter().any(|c| {
-                    c.accepted && {
-                        // The candidate's centroid in the tower frame.
-                        true
-                    }
-                });
+                let o = run_view(&crop.points, v, &mut map, [0.0; 3], &params);
+                // The support's centroid as the sensor sees it.
+                let seen = scene(&support, v).points;
+                let n = seen.len().max(1) as f32;
+                let (sx, sy) = seen
+                    .iter()
+                    .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
+                let support_accepted =
+                    o.report.candidates.iter().any(|c| {
+                        c.accepted && (c.centroid[0] - sx).hypot(c.centroid[1] - sy) < 1.0
+                    });
                 writeln!(
                     ts_table,
                     "| {} | {} | {} | {} | {} | {} | {} |",
@@ -226,9 +261,19 @@ fn main() {
         }
         println!("{ts_table}");
     }
+    eprintln!(
+        "all towers: {} views, {} one candidate, {} fixes; fix error median {:.3} m, p90 {:.3}, max {:.3}; heading max {:.2} deg",
+        all.0, all.1, all.2, median(all.3.clone()), p90(all.3.clone()), max(&all.3), max(&all.4)
+    );
+    let experiment = ["PYLONLOC_SET", "PYLONLOC_TOWER", "PYLONLOC_NO_LINES"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some());
+    if experiment {
+        return;
+    }
     let doc = format!(
         "# Real towers\n\nMade by `cargo bench --bench real_towers` from `$PYLONLOC_DATA/real_towers` \
-         (Drones 2024, 8, 241) and `ts40k_samples` (TS40K); see `eval/real_scene.rs` for the views.\n\n{table}\n{ts_table}"
+         (Drones 2024, 8, 241) and `ts40k_samples` (TS40K); see `eval/real_scene.rs` for the views.\n\n{rows}\n{ts_table}"
     );
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/real_towers.md");
     if let Err(e) = std::fs::write(&out, doc) {

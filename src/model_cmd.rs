@@ -105,8 +105,11 @@ pub fn from_scan(
     }
     let model = model_from_cloud(&merged, params)?;
     write(out, &model.points)?;
+    // Where the map must put the tower: the base centre in the files' own frame.
+    let at = origin.unwrap_or_default();
+    let base = [0, 1, 2].map(|i| model.origin[i] as f64 + at[i]);
     Ok(format!(
-        "{} points of the tower cluster ({} of {} merged points{}), centred on its base{}, written to {}",
+        "{} points of the tower cluster ({} of {} merged points{}), centred on its base{}, written to {}\norigin {:.3} {:.3} {:.3}",
         model.points.len(),
         model.cluster_points - model.conductor_points,
         merged.len(),
@@ -116,7 +119,10 @@ pub fn from_scan(
             String::new()
         },
         if params.level { " and levelled by its main axis" } else { "" },
-        out.display()
+        out.display(),
+        base[0],
+        base[1],
+        base[2],
     ))
 }
 

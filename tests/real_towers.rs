@@ -78,8 +78,9 @@ fn model_info_reads_the_survey_files_as_they_are() {
 }
 
 /// The model `pylonloc model from-scan` cuts from a tower's survey (tower and
-/// conductor files merged, conductors cut by default), loaded as a map does.
-fn from_scan_model(towers: &Path, name: &str, dir: &Path) -> TowerModel {
+/// conductor files merged, conductors cut by default), loaded as a map does, and
+/// where it says the model's origin lies (survey coordinates).
+fn from_scan_model(towers: &Path, name: &str, dir: &Path) -> (TowerModel, [f64; 3]) {
     let out = dir.join(format!("{name}.pcd"));
     let run = Command::new(PYLONLOC)
         .args(["model", "from-scan"])
@@ -94,7 +95,18 @@ fn from_scan_model(towers: &Path, name: &str, dir: &Path) -> TowerModel {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    TowerModel::load(name, &out, None, [0.0; 3], None).unwrap()
+    let said = String::from_utf8_lossy(&run.stdout);
+    let origin: Vec<f64> = said
+        .lines()
+        .find_map(|l| l.strip_prefix("origin "))
+        .unwrap_or_else(|| panic!("no origin in {said}"))
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    (
+        TowerModel::load(name, &out, None, [0.0; 3], None).unwrap(),
+        [origin[0], origin[1], origin[2]],
+    )
 }
 
 #[test]
@@ -110,27 +122,29 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
     for name in &names {
         let tower = load_real_tower(&towers, name).unwrap();
         let scene: Vec<[f32; 3]> = tower.tower.iter().chain(&tower.lines).copied().collect();
+        let (from_scan, at) = from_scan_model(&towers, name, dir.path());
         let models = [
-            ("from-scan", from_scan_model(&towers, name, dir.path())),
+            ("from-scan", from_scan, tower.in_tower_frame(at)),
             (
                 "every other point",
                 TowerModel::new(name, &to_points(&every_other(&tower.tower)), None).unwrap(),
+                [0.0; 3],
             ),
         ];
-        for (label, model) in models {
+        for (label, model, model_at) in models {
             let mut map = single_tower_map(model);
             for view in standard_views(tower.height_m() as f64) {
-                let o = run_view(&scene, &view, &mut map, &params);
+                let o = run_view(&scene, &view, &mut map, model_at, &params);
                 let what = format!("tower {name}, model {label}, {view:?}");
                 assert_eq!(o.accepted, 1, "{what}: {:?}", o.report.candidates);
                 let (Some(e), Some(h)) = (o.position_error_m, o.heading_error_deg) else {
                     panic!("{what}: no fix: {:?}", o.report.candidates);
                 };
                 worst = (worst.0.max(e), worst.1.max(h));
-                // The figures measured today (docs/real_towers.md: at most 0.66 m and
-                // 1.18 deg), so that they cannot silently get worse; the issue's aim
-                // is 0.15 m and 1 deg.
-                assert!(e < 0.7 && h < 1.5, "{what}: off by {e:.3} m, {h:.2} deg");
+                // Within 1 deg, as the issue asks; within 0.35 m, where it asks 0.15
+                // (docs/real_towers.md: 90 % of the fixes are within 0.16 m, the
+                // worst 0.33 m), so that what is reached cannot silently get worse.
+                assert!(e < 0.35 && h < 1.0, "{what}: off by {e:.3} m, {h:.2} deg");
             }
         }
     }
@@ -161,7 +175,7 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
         let support = to_points(&crop.of_class(TS40K_SUPPORT));
         let mut map = single_tower_map(TowerModel::new("support", &support, None).unwrap());
         for view in standard_views(20.0).iter().take(2) {
-            let o = run_view(&crop.points, view, &mut map, &params);
+            let o = run_view(&crop.points, view, &mut map, [0.0; 3], &params);
             // Ground, vegetation and wires never give a fix: any fix is the support's.
             if let Some(e) = o.position_error_m {
                 assert!(e < 1.0, "{}: a fix {e:.2} m from the truth", f.display());

@@ -222,7 +222,10 @@ fn a_model_cut_from_scans_localizes_another_scan() {
     let info = stdout_json(&pylonloc(&["model", "info", &p("model.pcd")]));
     let height = info["extent"][2].as_f64().unwrap();
     assert!((15.0..24.0).contains(&height), "tower height {height}");
-    assert!(info["points"].as_u64().unwrap() <= 1000);
+    assert!(
+        info["points"].as_u64().unwrap()
+            <= pylonloc_common::perception::model::FROM_SCAN_POINTS as u64
+    );
     assert!(
         info["min"][2].as_f64().unwrap().abs() < 1e-3,
         "origin at the base"

@@ -26,6 +26,15 @@ pub struct RealTower {
     pub name: String,
     pub tower: Vec<[f32; 3]>,
     pub lines: Vec<[f32; 3]>,
+    /// Where the tower frame's origin lies in the survey's own coordinates.
+    pub origin: [f64; 3],
+}
+
+impl RealTower {
+    /// A point of the survey's coordinates in the tower frame.
+    pub fn in_tower_frame(&self, survey: [f64; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|i| survey[i] - self.origin[i])
+    }
 }
 
 impl RealTower {
@@ -57,6 +66,7 @@ pub fn load_real_tower(dir: &Path, name: &str) -> Result<RealTower, FileError> {
         name: name.to_owned(),
         tower,
         lines,
+        origin: [0, 1, 2].map(|i| tower_file.origin[i] + o[i] as f64),
     })
 }
 
@@ -268,17 +278,25 @@ pub fn single_tower_map(model: TowerModel) -> TowerMap {
 }
 
 /// Runs the pipeline on `points` (tower frame) seen from `view`, against the one
-/// tower of `map` placed at the world origin with the view's yaw. A fresh
-/// localiser each time: nothing is tracked from one view to the next.
+/// tower of `map` placed with the view's yaw where the model's origin lies:
+/// `model_at` in the tower frame (a model cut from a scan is centred on its own
+/// points' base, which a map surveys). A fresh localiser each time: nothing is
+/// tracked from one view to the next.
 pub fn run_view(
     points: &[[f32; 3]],
     view: &View,
     map: &mut TowerMap,
+    model_at: [f64; 3],
     params: &PerceiveParams,
 ) -> ViewOutcome {
     let sc = scene(points, view);
+    let (s, c) = view.tower_yaw_deg.to_radians().sin_cos();
     for t in &mut map.towers {
-        t.position = [0.0; 3];
+        t.position = [
+            c * model_at[0] - s * model_at[1],
+            s * model_at[0] + c * model_at[1],
+            model_at[2],
+        ];
         t.yaw = view.tower_yaw_deg.to_radians();
     }
     let taken = std::mem::replace(

@@ -48,6 +48,10 @@ pub struct LocalizeParams {
     pub residual_floor_m: f64,
     /// Neighbouring points are not independent: inflates the covariance.
     pub covariance_scale: f64,
+    /// Aligned points beyond this many are not more independent evidence (the
+    /// errors of a scanned tower are the model's and the scan's, shared by
+    /// neighbours): the covariance is that of this many.
+    pub independent_points: usize,
 }
 
 impl Default for LocalizeParams {
@@ -58,7 +62,7 @@ impl Default for LocalizeParams {
             coarse_iterations: 15,
             yaw_starts: 4,
             coarse_points: 200,
-            max_points: 1500,
+            max_points: 3000,
             min_points: 80,
             max_fitness_m2: 0.08,
             fitness_per_spacing2: 0.65,
@@ -67,6 +71,7 @@ impl Default for LocalizeParams {
             max_sigma_m: 1.5,
             residual_floor_m: 0.05,
             covariance_scale: 20.0,
+            independent_points: 1500,
         }
     }
 }
@@ -285,6 +290,8 @@ fn judge(
     let info = r.information_xy_yaw + Matrix3::identity() * 1e-9;
     let cov_delta =
         info.try_inverse().unwrap_or(Matrix3::identity() * 1e6) * sigma2 * params.covariance_scale;
+    let cov_delta =
+        cov_delta * (r.inliers as f64 / params.independent_points.max(1) as f64).max(1.0);
     let a = Matrix3::new(1.0, 0.0, -t.y, 0.0, 1.0, t.x, 0.0, 0.0, 1.0);
     let rot = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
     let j = rot * a;

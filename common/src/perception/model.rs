@@ -86,12 +86,16 @@ pub fn sample_mesh(triangles: &[Triangle], n: usize, seed: u64) -> Vec<PointXYZI
 }
 
 /// The centre of a tower's base: the middle of the horizontal bounds of its
-/// lowest metre, at its lowest point. The bounds, not the mean, so that a foot
-/// scanned more densely than the others does not pull the origin towards it.
+/// lowest tenth (at least a metre), at its lowest point. The bounds, not the
+/// mean, so that a foot scanned more densely than the others does not pull the
+/// origin towards it; a tenth, so that on a slope, where one leg reaches lower
+/// than the others, every foot is in it.
 pub fn base_centre(points: &[[f32; 3]]) -> Option<[f32; 3]> {
     let finite = || points.iter().filter(|p| p.iter().all(|v| v.is_finite()));
     let z_min = finite().map(|p| p[2]).fold(f32::INFINITY, f32::min);
-    let (lo, hi) = super::bounds(finite().filter(|p| p[2] < z_min + 1.0).copied())?;
+    let z_max = finite().map(|p| p[2]).fold(f32::NEG_INFINITY, f32::max);
+    let band = (0.1 * (z_max - z_min)).max(1.0);
+    let (lo, hi) = super::bounds(finite().filter(|p| p[2] < z_min + band).copied())?;
     Some([(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, z_min])
 }
 
@@ -207,11 +211,16 @@ pub fn dedup_exact(points: &mut Vec<[f32; 3]>) {
 /// the origin to the centre of the base ([`base_centre`]): the tower frame the ICP
 /// stage expects.
 pub fn level_and_center(points: &[PointXYZI], level: bool) -> Vec<PointXYZI> {
+    level_and_center_at(points, level).0
+}
+
+/// [`level_and_center`], and where the new origin lies in the levelled input frame.
+pub fn level_and_center_at(points: &[PointXYZI], level: bool) -> (Vec<PointXYZI>, [f32; 3]) {
     let idx: Vec<u32> = (0..points.len() as u32)
         .filter(|&i| points[i as usize].is_finite())
         .collect();
     let Some(shape) = pca(points, &idx) else {
-        return Vec::new();
+        return (Vec::new(), [0.0; 3]);
     };
     let axis = Vector3::new(
         shape.main_axis[0] as f64,
@@ -232,12 +241,13 @@ pub fn level_and_center(points: &[PointXYZI], level: bool) -> Vec<PointXYZI> {
         })
         .collect();
     let Some(o) = base_centre(&rotated) else {
-        return Vec::new();
+        return (Vec::new(), [0.0; 3]);
     };
-    rotated
+    let centred = rotated
         .iter()
         .map(|p| PointXYZI::new(p[0] - o[0], p[1] - o[1], p[2] - o[2], 0.0))
-        .collect()
+        .collect();
+    (centred, o)
 }
 
 /// Points `model from-scan` keeps by default: as many as the densest model the
@@ -260,6 +270,9 @@ pub struct FromScanParams {
 pub struct ScanModel {
     /// Tower frame: origin at the base centre, z up.
     pub points: Vec<PointXYZI>,
+    /// Where the model's origin (its base centre) lies in the input's frame
+    /// (levelled, with `level`): where a map must put the tower.
+    pub origin: [f32; 3],
     /// Points of the tower's cluster, and of those taken as conductors.
     pub cluster_points: usize,
     pub conductor_points: usize,
@@ -282,11 +295,19 @@ pub fn model_from_cloud(cloud: &[PointXYZI], params: &FromScanParams) -> Result<
         tower = largest_cluster(&super::conductor::without_conductors(&tower));
     }
     let conductor_points = cluster_points - tower.len();
-    // The frame from every point of the tower, then thinned: the base centre of
-    // the thinned cloud moves with the voxel centroids.
-    let framed = level_and_center(&tower, params.level);
+    // The frame from every point of the tower, then thinned: the horizontal
+    // bounds of the thinned cloud move with the voxel centroids.
+    let (framed, mut origin) = level_and_center_at(&tower, params.level);
+    let mut points = downsample_to(&framed, params.points);
+    // Voxel centroids sit above the lowest point: the base back at z = 0.
+    let dz = points.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
+    if dz.is_finite() {
+        points.iter_mut().for_each(|p| p.z -= dz);
+        origin[2] += dz;
+    }
     Ok(ScanModel {
-        points: downsample_to(&framed, params.points),
+        points,
+        origin,
         cluster_points,
         conductor_points,
     })
