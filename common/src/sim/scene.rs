@@ -139,27 +139,20 @@ impl SceneBuilder {
     }
 
     /// A tower model placed at `world_from_tower`: each model point becomes a small
-    /// disc (a sphere of the model's disc radius, which a ray sees as a disc).
+    /// disc (a sphere of the model's disc radius, which a ray sees as a disc), and
+    /// each surveyed conductor point one of the line radius.
     pub fn tower(mut self, model: &TowerModel, world_from_tower: &Isometry3<f32>) -> Self {
-        for p in &model.points {
-            let c = (world_from_tower * Point3::from(*p)).coords;
-            self.prims.push(Primitive {
-                shape: Shape::Sphere {
-                    center: c,
-                    radius: model.disc_radius_m,
-                },
-                material: Material::Steel,
-            });
-        }
-        for p in &model.lines {
-            let c = (world_from_tower * Point3::from(*p)).coords;
-            self.prims.push(Primitive {
-                shape: Shape::Sphere {
-                    center: c,
-                    radius: model.line_radius_m,
-                },
-                material: Material::Steel,
-            });
+        for (points, radius) in [
+            (&model.points, model.disc_radius_m),
+            (&model.lines, model.line_radius_m),
+        ] {
+            for p in points {
+                let c = (world_from_tower * Point3::from(*p)).coords;
+                self.prims.push(Primitive {
+                    shape: Shape::Sphere { center: c, radius },
+                    material: Material::Steel,
+                });
+            }
         }
         let base = (world_from_tower * Point3::origin()).coords;
         self.emi_segments
