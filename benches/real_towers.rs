@@ -11,7 +11,7 @@ use std::path::Path;
 
 use pylonloc_common::eval::real_scene::{
     every_other, load_real_tower, load_ts40k, real_tower_names, run_view, scene, single_tower_map,
-    standard_views, ViewOutcome, TS40K_SUPPORT,
+    standard_views, ts40k_files, ViewOutcome, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::FROM_SCAN_POINTS;
 use pylonloc_common::perception::model::{model_from_cloud, to_points, FromScanParams};
@@ -74,21 +74,6 @@ fn main() {
     writeln!(rows, "|---|---|---|---|---|---|---|---|---|---|").unwrap();
     let only = std::env::var("PYLONLOC_TOWER").ok();
     let mut all = (0, 0, 0, Vec::new(), Vec::new());
-    if verbose {
-        let emi = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/emi.toml");
-        if let Ok(map) = pylonloc_common::perception::tower_map::TowerMap::load(&emi) {
-            for m in &map.models {
-                eprintln!(
-                    "emi {}: {} points, spacing {:.3} m, height {:.1}, reach {:.1}",
-                    m.name,
-                    m.points.len(),
-                    pylonloc_common::perception::model::mean_spacing(&m.points),
-                    m.height_m,
-                    m.radius_m
-                );
-            }
-        }
-    }
     for name in real_tower_names(&dir) {
         if only.as_ref().is_some_and(|o| *o != name) {
             continue;
@@ -115,28 +100,6 @@ fn main() {
             },
         )
         .expect("a model from the survey");
-        if verbose {
-            use pylonloc_common::perception::conductor::{conductor_mask, ConductorParams};
-            for radius_m in [1.0, 1.5, 2.0] {
-                for min_linearity in [0.8, 0.9] {
-                    let mask = conductor_mask(
-                        &to_points(&scene),
-                        &ConductorParams {
-                            radius_m,
-                            min_linearity,
-                            ..Default::default()
-                        },
-                    );
-                    let n = tower.tower.len();
-                    let cut_tower = mask[..n].iter().filter(|&&m| m).count();
-                    let cut_lines = mask[n..].iter().filter(|&&m| m).count();
-                    eprintln!(
-                        "{name} conductors r {radius_m} lin {min_linearity}: cut {cut_lines} of {} line points, {cut_tower} of {n} tower points",
-                        tower.lines.len()
-                    );
-                }
-            }
-        }
         let models = [
             (
                 "from-scan",
@@ -210,14 +173,7 @@ fn main() {
         )
         .unwrap();
         writeln!(ts_table, "|---|---|---|---|---|---|---|").unwrap();
-        let mut files: Vec<_> = std::fs::read_dir(&ts)
-            .into_iter()
-            .flatten()
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|e| e == "npy"))
-            .collect();
-        files.sort();
+        let files = ts40k_files(&ts);
         for f in files {
             let crop = load_ts40k(&f).expect("a TS40K sample");
             let support = crop.of_class(TS40K_SUPPORT);

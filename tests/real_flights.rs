@@ -8,14 +8,7 @@ use std::path::Path;
 use std::time::Duration;
 
 fn fly(scenario: &str) -> Option<serde_json::Value> {
-    let data = pylonloc_common::sim::scenario::data_dir().join("real_towers");
-    if !data.is_dir() {
-        eprintln!(
-            "skipped: {} not found (set PYLONLOC_DATA to the shared data folder)",
-            data.display()
-        );
-        return None;
-    }
+    support::data("real_towers")?;
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let (emi, real) = (
         format!("{:?}", root.join("scenarios/emi.toml")),

@@ -11,30 +11,16 @@ use std::process::Command;
 
 use pylonloc_common::eval::real_scene::{
     every_other, load_real_tower, load_ts40k, real_tower_names, run_view, single_tower_map,
-    standard_views, TS40K_SUPPORT,
+    standard_views, ts40k_files, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::to_points;
 use pylonloc_common::perception::perceive::PerceiveParams;
 use pylonloc_common::perception::tower_map::TowerModel;
-use support::{stdout_json, PYLONLOC};
-
-fn data_folder(name: &str) -> Option<std::path::PathBuf> {
-    let dir = pylonloc_common::sim::scenario::data_dir().join(name);
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "skipped: {} not found (set PYLONLOC_DATA to the shared data folder)",
-            dir.display()
-        );
-        None
-    }
-}
+use support::{data, stdout_json, PYLONLOC};
 
 #[test]
 fn model_info_reads_the_survey_files_as_they_are() {
-    let (Some(towers), Some(ts)) = (data_folder("real_towers"), data_folder("ts40k_samples"))
-    else {
+    let (Some(towers), Some(ts)) = (data("real_towers"), data("ts40k_samples")) else {
         return;
     };
     // SOURCE.txt: 001 has 28,208 distinct points, extent 16.7 x 12.9 x 45.2 m,
@@ -111,7 +97,7 @@ fn from_scan_model(towers: &Path, name: &str, dir: &Path) -> (TowerModel, [f64; 
 
 #[test]
 fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_from_every_view() {
-    let Some(towers) = data_folder("real_towers") else {
+    let Some(towers) = data("real_towers") else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
@@ -158,17 +144,11 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
 
 #[test]
 fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
-    let Some(ts) = data_folder("ts40k_samples") else {
+    let Some(ts) = data("ts40k_samples") else {
         return;
     };
     let params = PerceiveParams::default();
-    let mut files: Vec<_> = std::fs::read_dir(&ts)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|e| e == "npy"))
-        .collect();
-    files.sort();
+    let files = ts40k_files(&ts);
     assert_eq!(files.len(), 8);
     for f in &files {
         let crop = load_ts40k(f).unwrap();

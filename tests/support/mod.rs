@@ -577,10 +577,11 @@ pub fn python_with(modules: &[&str]) -> Option<String> {
     }
 }
 
-/// `$PYLONLOC_DATA/<rel>`, or `None` (with the reason printed) when it is absent.
+/// `$PYLONLOC_DATA/<rel>` (a file or a folder), or `None` (with the reason
+/// printed) when it is absent.
 pub fn data(rel: &str) -> Option<PathBuf> {
     let path = pylonloc_common::sim::scenario::data_dir().join(rel);
-    if path.is_file() {
+    if path.exists() {
         Some(path)
     } else {
         eprintln!(

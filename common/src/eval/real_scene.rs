@@ -85,6 +85,19 @@ pub fn real_tower_names(dir: &Path) -> Vec<String> {
     names
 }
 
+/// The TS40K crops (`sample_NNN.npy`) of `dir`, sorted.
+pub fn ts40k_files(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "npy"))
+        .collect();
+    files.sort();
+    files
+}
+
 /// Where the sensor is and what the prior says.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct View {
@@ -336,7 +349,7 @@ mod tests {
 
     #[test]
     fn a_scene_puts_the_truth_where_the_sensor_is_and_keeps_what_it_sees() {
-        // A point 10 m north of the tower's axis at 5 m, seen from 10 m east of it.
+        // The tower turned by 90 deg, the sensor 10 m east of it facing north.
         let view = View {
             tower_yaw_deg: 90.0,
             sensor: [10.0, 0.0, 5.0],
@@ -346,7 +359,6 @@ mod tests {
             half_fov_deg: 45.0,
             range_m: 100.0,
         };
-        // (0, -10) in the tower frame is (10, 0) turned by 90 deg: the sensor's spot.
         let s = scene(&[[-10.0, 0.0, 5.0], [0.0, 0.0, 50.0]], &view);
         // The first is at world (0, -10): 10 m west and 10 m south of the sensor;
         // facing north, that is 10 m behind and 10 m left. The second is out of view.

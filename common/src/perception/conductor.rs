@@ -7,9 +7,9 @@
 //! break into short runs, while a wire runs on past the tower.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 use super::cluster::{euclidean_clusters, ClusterParams};
+use super::pca::pca;
 use crate::msg::PointXYZI;
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -50,30 +50,24 @@ pub fn conductor_mask(points: &[PointXYZI], params: &ConductorParams) -> Vec<boo
     };
     let r2 = params.radius_m * params.radius_m;
     let max_z = params.max_slope_deg.to_radians().sin() as f64;
+    let mut near = Vec::new();
     let wire_like: Vec<u32> = (0..xyz.len())
         .filter(|&i| {
-            let (mut n, mut sum, mut outer) = (0.0, Vector3::zeros(), Matrix3::zeros());
+            near.clear();
             tree.query(&xyz[i])
                 .within::<SquaredEuclidean<f32>>(r2)
                 .unsorted()
-                .visit(|nb| {
-                    let q = xyz[nb.item as usize];
-                    let v = Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64);
-                    n += 1.0;
-                    sum += v;
-                    outer += v * v.transpose();
-                });
-            if n < 4.0 {
+                .visit(|nb| near.push(nb.item));
+            if near.len() < 4 {
                 return false;
             }
-            let mean: Vector3<f64> = sum / n;
-            let cov: Matrix3<f64> = outer / n - mean * mean.transpose();
-            let eig = SymmetricEigen::new(cov);
-            let mut order = [0, 1, 2];
-            order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-            let (l1, l2) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
-            let along = eig.eigenvectors.column(order[0]);
-            l1 > 0.0 && (l1 - l2) / l1 >= params.min_linearity as f64 && along[2].abs() <= max_z
+            let Some(shape) = pca(points, &near) else {
+                return false;
+            };
+            let [l1, l2, _] = shape.eigenvalues.map(f64::from);
+            l1 > 0.0
+                && (l1 - l2) / l1 >= params.min_linearity as f64
+                && (shape.main_axis[2] as f64).abs() <= max_z
         })
         .map(|i| i as u32)
         .collect();
