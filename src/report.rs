@@ -149,6 +149,13 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
         2,
         "deg",
     );
+    row(
+        "largest heading error",
+        errors_max(&s, "fused"),
+        errors_max(&s, "gps_only"),
+        2,
+        "deg",
+    );
     let errors = &s["errors"];
     for (k, length) in errors["relative_lengths_m"]
         .as_array()
@@ -179,7 +186,9 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
         "\nTower fixes: {:.2} Hz used, {} rejected by the gate; GPS fixes rejected: {}, \
          compass readings rejected as jumps: {}, persistent offsets taken as the new bias: \
          GPS {}, compass {}. \
-         Valid fixes against ground truth: {:.3} m horizontal, {:.2} deg heading (RMSE).",
+         Valid fixes against ground truth: {:.3} m horizontal, {:.2} deg heading (RMSE). \
+         From a second after the first fix the fused heading stays within {:.2} deg; the longest pause \
+         between valid fixes is {:.1} s.",
         f("fix_rate_hz"),
         s["fixes_rejected"],
         s["gps_rejected"],
@@ -188,6 +197,8 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
         s["compass_reacquired"],
         f("fix_error_m"),
         f("fix_heading_error_deg"),
+        f("heading_max_once_localised_deg"),
+        f("longest_fix_gap_s"),
     );
     let nees = |k: &str, field: &str| s[k][field].as_f64().unwrap_or(f64::NAN);
     let _ = writeln!(
@@ -242,6 +253,13 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
         writeln!(md, "Plots: {}", plots.join(", "))
     };
     Some(md)
+}
+
+/// The largest heading error of one estimate in a summary, deg.
+fn errors_max(s: &serde_json::Value, estimate: &str) -> f64 {
+    s["errors"][estimate]["heading_deg"]["max"]
+        .as_f64()
+        .unwrap_or(f64::NAN)
 }
 
 #[cfg(test)]

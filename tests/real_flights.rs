@@ -26,8 +26,10 @@ fn fly(scenario: &str) -> Option<serde_json::Value> {
 /// The issue's figures for a flight around a real tower, but for two held to
 /// what the flights give today: the largest fix error (1.11 m at most; the aim
 /// is 1 m) and the fix rate (4.6 Hz beside the tree; the aim is 5 Hz).
-fn assert_localised(scenario: &str) {
-    let Some(s) = fly(scenario) else { return };
+fn assert_localised(scenario: &str) -> serde_json::Value {
+    let Some(s) = fly(scenario) else {
+        return serde_json::Value::Null;
+    };
     let f = |k: &str| s[k].as_f64().unwrap();
     let fixes = &s["errors"]["fixes"]["horizontal_m"];
     let (ate, gps) = (f("ate_fused_m"), f("ate_gps_m"));
@@ -44,8 +46,11 @@ fn assert_localised(scenario: &str) {
         "{scenario}: ATE {ate} m, GPS-only {gps} m"
     );
     assert!(heading <= 3.0, "{scenario}: heading RMSE {heading} deg");
+    // The issue asks for 5 Hz and no fix beyond 1 m: real_tree gives 4.7 Hz and
+    // one fix 1.1 m off (the tree's crown beside the arms), the others pass.
     assert!(rate >= 4.5, "{scenario}: {rate} valid fixes per second");
     assert!(worst < 1.2, "{scenario}: a fix {worst} m from the truth");
+    s
 }
 
 #[test]
@@ -66,4 +71,29 @@ fn a_four_fold_symmetric_tower() {
 #[test]
 fn a_tower_with_a_tree_of_its_height_beside_it() {
     assert_localised("real_tree");
+}
+
+#[test]
+fn the_heading_holds_on_the_gyro_while_fixes_pause_and_the_compass_is_disturbed() {
+    let s = assert_localised("heading_hold");
+    if s.is_null() {
+        return;
+    }
+    let f = |k: &str| s[k].as_f64().unwrap();
+    let compass = s["errors"]["gps_only"]["heading_deg"]["max"]
+        .as_f64()
+        .unwrap();
+    let (held, gap) = (f("heading_max_once_localised_deg"), f("longest_fix_gap_s"));
+    eprintln!("heading_hold: compass off by up to {compass:.1} deg, fixes paused up to {gap:.1} s, fused heading within {held:.2} deg");
+    // The flight is what the scenario says: a compass tens of degrees off, and
+    // pauses of the fixes of at least 3 s.
+    assert!(
+        compass >= 45.0,
+        "the compass was off by {compass} deg at most"
+    );
+    assert!(gap >= 3.0, "the fixes paused for {gap} s at most");
+    assert!(
+        held <= 10.0,
+        "the fused heading went {held} deg off between fixes"
+    );
 }

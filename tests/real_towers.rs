@@ -150,6 +150,7 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
     let params = PerceiveParams::default();
     let files = ts40k_files(&ts);
     assert_eq!(files.len(), 8);
+    let mut fixes = 0;
     for f in &files {
         let crop = load_ts40k(f).unwrap();
         let support = to_points(&crop.of_class(TS40K_SUPPORT));
@@ -160,6 +161,18 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
             if let Some(e) = o.position_error_m {
                 assert!(e < 1.0, "{}: a fix {e:.2} m from the truth", f.display());
             }
+            // These supports are poles with cross-arms and narrow lattices: their
+            // few arm points do not fix a heading, so a fix gives a position only.
+            if let Some(fix) = &o.report.fix {
+                fixes += 1;
+                assert!(
+                    !fix.heading_known(),
+                    "{}: a heading from a pole ({fix:?})",
+                    f.display()
+                );
+            }
         }
     }
+    // sample_584's support is found from the first view: the check above ran.
+    assert!(fixes >= 1, "no TS40K view gave a fix");
 }

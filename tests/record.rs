@@ -80,7 +80,7 @@ fn a_recorded_flight_reads_back_in_mcap_and_rosbags_with_the_estimates_of_the_ru
     ] {
         let native = topic(&format!("{name}/native"));
         assert_eq!(native["type"], "std_msgs/msg/UInt8MultiArray", "{name}");
-        assert_eq!(native["label"], "pylonloc-native-1", "{name}");
+        assert_eq!(native["label"], "pylonloc-native-2", "{name}");
         assert!(native["bytes"].as_u64().unwrap() > 50, "{name}: {native}");
     }
     assert_eq!(topic("scan/native")["count"], topic("scan")["count"]);

@@ -122,6 +122,7 @@ impl FcuLink {
                     horizontal_sigma: sigma(g.h_acc, g.eph),
                     vertical_sigma: sigma(g.v_acc, g.epv),
                     heading_sigma: f64::INFINITY,
+                    yaw_rate: f64::NAN,
                     ..Default::default()
                 }))
             }
@@ -182,6 +183,8 @@ impl FcuLink {
                     horizontal_sigma: f64::INFINITY,
                     vertical_sigma: f64::INFINITY,
                     heading_sigma: self.params.heading_sigma_deg.to_radians(),
+                    // NED's yaw turns clockwise, ENU's counter-clockwise.
+                    yaw_rate: -f64::from(a.yawspeed),
                 }))
             }
             _ => {

@@ -114,6 +114,41 @@ pub struct FlightErrors {
     /// The valid tower fixes against ground truth at their stamps (when the sweep
     /// passed the tower).
     pub fixes: Errors,
+    pub heading_hold: HeadingHold,
+}
+
+/// How the fused heading holds once the towers have given it: between fixes it
+/// rests on the gyro and the compass, which the towers disturb most.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct HeadingHold {
+    /// The largest fused heading error from a second after the first valid fix,
+    /// deg. Before it the heading is the compass's; and the first fix reaches the
+    /// filter up to a scan period after its capture, when the estimates it would
+    /// have corrected are already published.
+    pub max_once_localised_deg: f64,
+    /// The longest time between two valid fixes after the first, s.
+    pub longest_fix_gap_s: f64,
+}
+
+impl HeadingHold {
+    pub fn of(fused: &[Paired], fixes: &[FixSample]) -> Self {
+        let mut stamps: Vec<f64> = fixes.iter().map(|f| f.pose.t).collect();
+        stamps.sort_by(f64::total_cmp);
+        let first = stamps.first().copied().unwrap_or(f64::INFINITY) + 1.0;
+        let max = fused
+            .iter()
+            .filter(|(e, _)| e.t >= first)
+            .map(|(e, t)| wrap(e.rpy[2] - t.rpy[2]).to_degrees().abs())
+            .fold(f64::NAN, f64::max);
+        let gap = stamps
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(f64::NAN, f64::max);
+        Self {
+            max_once_localised_deg: max,
+            longest_fix_gap_s: gap,
+        }
+    }
 }
 
 impl Flight {
@@ -137,6 +172,7 @@ impl Flight {
             // Fixes come at 10 Hz from scattered scans: relative errors between
             // them say little, the absolute ones are what matters.
             fixes: Errors::of(&self.fixes_paired(), &[]),
+            heading_hold: HeadingHold::of(&self.fused, &self.fixes),
             relative_lengths_m: lengths,
         }
     }

@@ -14,10 +14,15 @@ pub enum Measurement {
     Gps { x: f64, y: f64, sigma: f64 },
     /// Flight-controller velocity (world frame).
     Velocity { vx: f64, vy: f64 },
-    /// Compass (flight-controller) heading.
-    Compass { heading: f64, sigma: f64 },
+    /// Compass (flight-controller) heading, and the gyro's turn rate (rad/s; NaN
+    /// when the flight controller does not report it).
+    Compass {
+        heading: f64,
+        sigma: f64,
+        yaw_rate: f64,
+    },
     /// A tower fix: position (2x2 row-major covariance) and heading (variance,
-    /// symmetric ambiguity).
+    /// symmetric ambiguity; an ambiguity of 0 is a position-only fix).
     Fix {
         x: f64,
         y: f64,
@@ -229,12 +234,19 @@ fn apply(f: &mut Filters, t: f64, m: &Measurement, p: &FusionParams) -> Option<b
             }
             None
         }
-        Measurement::Compass { heading, sigma } => {
+        Measurement::Compass {
+            heading,
+            sigma,
+            yaw_rate,
+        } => {
             match f.hdg.as_mut() {
                 Some(h) => {
                     h.compass(t, heading, sigma, p);
                 }
                 None => f.hdg = Some(HeadingFilter::new(heading, p)),
+            }
+            if let (Some(h), true) = (f.hdg.as_mut(), yaw_rate.is_finite()) {
+                h.turn_rate(yaw_rate, p);
             }
             None
         }
@@ -252,7 +264,7 @@ fn apply(f: &mut Filters, t: f64, m: &Measurement, p: &FusionParams) -> Option<b
             if !ok(pos.fix(x, y, cov, p)) {
                 return Some(false);
             }
-            if !ok(hdg.fix(heading, heading_var, ambiguity, p)) {
+            if ambiguity > 0.0 && !ok(hdg.fix(heading, heading_var, ambiguity, p)) {
                 *pos = backup.0;
                 *hdg = backup.1;
                 return Some(false);
@@ -297,6 +309,7 @@ mod tests {
                 Measurement::Compass {
                     heading: 0.35,
                     sigma: 0.02,
+                    yaw_rate: f64::NAN,
                 },
             );
             if (100..300).contains(&i) {
@@ -334,6 +347,7 @@ mod tests {
                 Measurement::Compass {
                     heading: 3.1,
                     sigma: 0.02,
+                    yaw_rate: f64::NAN,
                 },
             );
             f.add(t, fix(if i == 200 { 15.0 } else { 0.0 }, 0.0, -3.1));
@@ -368,10 +382,103 @@ mod tests {
                 Measurement::Compass {
                     heading,
                     sigma: 0.02,
+                    yaw_rate: f64::NAN,
                 },
             );
         }
         f
+    }
+
+    /// Standing still facing east: fixes at heading 0 for 20 s, then none while
+    /// the compass swings 40 deg off within 3 s (a conductor's field); the gyro,
+    /// when there is one, says the UAV did not turn. The heading after the swing.
+    fn heading_after_compass_swing(yaw_rate: f64) -> f64 {
+        let mut f = Fuser::new(FusionParams::default(), 1.0);
+        for i in 0..230 {
+            let t = i as f64 * 0.1;
+            let swing = (t - 20.0).clamp(0.0, 3.0) / 3.0 * 40f64.to_radians();
+            f.add(
+                t,
+                Measurement::Gps {
+                    x: 0.0,
+                    y: 0.0,
+                    sigma: 0.3,
+                },
+            );
+            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
+            f.add(
+                t,
+                Measurement::Compass {
+                    heading: 0.1 + swing,
+                    sigma: 0.02,
+                    yaw_rate,
+                },
+            );
+            if t < 20.0 {
+                f.add(t, fix(0.0, 0.0, 0.0));
+            }
+        }
+        f.state_at(23.0).unwrap().heading.to_degrees()
+    }
+
+    #[test]
+    fn the_gyro_holds_the_heading_while_the_compass_swings_between_fixes() {
+        let held = heading_after_compass_swing(0.0);
+        let followed = heading_after_compass_swing(f64::NAN);
+        assert!(held.abs() < 3.0, "with the gyro: {held} deg");
+        assert!(
+            followed > 10.0,
+            "without it the compass pulls: {followed} deg"
+        );
+    }
+
+    #[test]
+    fn a_position_only_fix_moves_the_position_and_leaves_the_heading() {
+        let mut f = Fuser::new(FusionParams::default(), 1.0);
+        for i in 0..100 {
+            let t = i as f64 * 0.1;
+            f.add(
+                t,
+                Measurement::Gps {
+                    x: 2.0,
+                    y: 0.0,
+                    sigma: 0.3,
+                },
+            );
+            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
+            f.add(
+                t,
+                Measurement::Compass {
+                    heading: 0.3,
+                    sigma: 0.02,
+                    yaw_rate: 0.0,
+                },
+            );
+            // A pole: its fit's heading (here 1.0 rad off) is not to be used.
+            let pole = match fix(0.0, 0.0, 1.3) {
+                Measurement::Fix {
+                    x,
+                    y,
+                    cov,
+                    heading,
+                    heading_var,
+                    ..
+                } => Measurement::Fix {
+                    x,
+                    y,
+                    cov,
+                    heading,
+                    heading_var,
+                    ambiguity: 0.0,
+                },
+                m => m,
+            };
+            f.add(t, pole);
+        }
+        let s = f.state_at(10.0).unwrap();
+        assert!(s.x.abs() < 0.3, "x {}", s.x);
+        assert!((s.heading - 0.3).abs() < 0.01, "heading {}", s.heading);
+        assert_eq!(f.counts.fixes_used, 100, "{:?}", f.counts);
     }
 
     #[test]

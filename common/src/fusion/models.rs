@@ -31,6 +31,10 @@ pub struct FusionParams {
     pub fix_heading_var_scale: f64,
     /// White angular acceleration driving the heading rate, rad/s².
     pub yaw_accel_sigma: f64,
+    /// Noise of the gyro's turn rate, deg/s. Between tower fixes the gyro, which
+    /// no magnetic field disturbs, holds the heading, and a change of the compass
+    /// that the gyro did not see goes into the compass bias.
+    pub gyro_sigma_dps: f64,
     /// Compass bias (EMI, lag) as a Gauss-Markov process, rad and s.
     pub compass_bias_sigma: f64,
     pub compass_bias_tau_s: f64,
@@ -58,6 +62,7 @@ impl Default for FusionParams {
             fix_cov_scale: 1.0,
             fix_heading_var_scale: 1.0,
             yaw_accel_sigma: 2.0,
+            gyro_sigma_dps: 0.5,
             compass_bias_sigma: 25f64.to_radians(),
             compass_bias_tau_s: 20.0,
             compass_sigma_floor: 2f64.to_radians(),
@@ -197,10 +202,16 @@ impl PositionFilter {
     }
 }
 
-/// State (heading, rate, compass bias).
+/// A gyro silent for longer than this no longer drives the heading, s.
+const GYRO_TIMEOUT_S: f64 = 0.5;
+
+/// State (heading, rate, compass bias). With a gyro the rate is its reading (an
+/// input, as in an autopilot's attitude estimator); without one, a random walk.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HeadingFilter {
     pub kf: Kalman,
+    /// Time since the last gyro reading, s (infinite: none yet).
+    since_gyro: f64,
     /// The compass's jump in force: since when (s) and by how much (rad).
     compass_jump: Option<(f64, f64)>,
     pub compass_rejected: u32,
@@ -213,6 +224,7 @@ impl HeadingFilter {
         let b2 = p.compass_bias_sigma.powi(2);
         Self {
             kf: Kalman::new(&[heading, 0.0, 0.0], &[b2 + 0.01, 1.0, b2]),
+            since_gyro: f64::INFINITY,
             compass_jump: None,
             compass_rejected: 0,
             compass_reacquired: 0,
@@ -225,23 +237,16 @@ impl HeadingFilter {
         }
         let a = (-dt / p.compass_bias_tau_s).exp();
         let f = mat(3, 3, &[1.0, dt, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, a]);
-        let qa = p.yaw_accel_sigma.powi(2);
         let qb = p.compass_bias_sigma.powi(2) * (1.0 - a * a);
-        let q = mat(
-            3,
-            3,
-            &[
-                qa * dt.powi(3) / 3.0,
-                qa * dt.powi(2) / 2.0,
-                0.0,
-                qa * dt.powi(2) / 2.0,
-                qa * dt,
-                0.0,
-                0.0,
-                0.0,
-                qb,
-            ],
-        );
+        self.since_gyro += dt;
+        let [qhh, qhr, qrr] = if self.since_gyro <= GYRO_TIMEOUT_S {
+            // The rate is the gyro's, white noise integrated over the step.
+            [(p.gyro_sigma_dps.to_radians() * dt).powi(2), 0.0, 0.0]
+        } else {
+            let qa = p.yaw_accel_sigma.powi(2);
+            [qa * dt.powi(3) / 3.0, qa * dt.powi(2) / 2.0, qa * dt]
+        };
+        let q = mat(3, 3, &[qhh, qhr, 0.0, qhr, qrr, 0.0, 0.0, 0.0, qb]);
         self.kf.predict(&f, &q);
         self.kf.x[(0, 0)] = wrap(self.kf.x[(0, 0)]);
     }
@@ -281,6 +286,20 @@ impl HeadingFilter {
         let u = self.kf.update(&h, &[z], &r, f64::INFINITY, |_, v| wrap(v));
         self.kf.x[(0, 0)] = wrap(self.kf.x[(0, 0)]);
         u
+    }
+
+    /// The gyro's turn rate, rad/s: the rate until the next reading. Taken as an
+    /// input, not a measurement: a measurement would leave the rate free to
+    /// wander between readings, and the heading with it, so that the compass
+    /// would move the heading where only its bias moved.
+    pub fn turn_rate(&mut self, rate: f64, p: &FusionParams) {
+        self.kf.x[(1, 0)] = rate;
+        for j in 0..self.kf.dim() {
+            self.kf.p[(1, j)] = 0.0;
+            self.kf.p[(j, 1)] = 0.0;
+        }
+        self.kf.p[(1, 1)] = p.gyro_sigma_dps.to_radians().powi(2);
+        self.since_gyro = 0.0;
     }
 
     /// An ICP heading, ambiguous by multiples of `ambiguity` (resolved towards the

@@ -14,8 +14,9 @@ use crate::msg::{Estimate, Header, Odometry, TowerFix};
 use crate::ros::msgs::LabelledBytes;
 use crate::ros::Encoding;
 
-/// The label of a native message's bytes; a replay ignores any other.
-pub const LABEL: &str = "pylonloc-native-1";
+/// The label of a native message's bytes; a replay ignores any other (2: the
+/// odometry carries the gyro rate).
+pub const LABEL: &str = "pylonloc-native-2";
 
 /// The suffix of the topic that carries a topic's native form.
 pub const TOPIC_SUFFIX: &str = "/native";
@@ -164,7 +165,7 @@ mod tests {
         });
         assert_eq!(
             (bytes.len(), digest),
-            (222, 18_205_075_704_534_822_245),
+            (230, 15_242_618_485_270_662_149),
             "the native encoding changed: bump LABEL"
         );
     }
@@ -177,9 +178,9 @@ mod tests {
         longer.push(0);
         assert!(NativeRecord::decode(&longer).is_err());
         let mut bad_enum = bytes;
-        // The payload variant before the odometry (its source and 12 f64): a wild
+        // The payload variant before the odometry (its source and 13 f64): a wild
         // variant is refused.
-        let at = bad_enum.len() - 98;
+        let at = bad_enum.len() - 106;
         bad_enum[at] = 0x7f;
         assert!(NativeRecord::decode(&bad_enum).is_err());
     }

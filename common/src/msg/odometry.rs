@@ -39,6 +39,9 @@ pub struct Odometry {
     pub vertical_sigma: f64,
     /// Compass heading accuracy, 1 sigma, rad.
     pub heading_sigma: f64,
+    /// The gyro's turn rate about the vertical (ENU, counter-clockwise), rad/s;
+    /// NaN when not reported.
+    pub yaw_rate: f64,
 }
 
 impl Odometry {
@@ -58,6 +61,7 @@ impl Odometry {
             horizontal_sigma,
             vertical_sigma,
             heading_sigma: f64::NAN,
+            yaw_rate: f64::NAN,
         }
     }
 }

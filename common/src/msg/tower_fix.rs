@@ -47,6 +47,7 @@ pub struct TowerFix {
     pub fitness: f64,
     /// Share of the cluster's points within the correspondence radius of the model.
     pub inlier_fraction: f64,
-    /// Candidate heading spacing from the model's symmetry, rad (pi for 2-fold).
+    /// Candidate heading spacing from the model's symmetry, rad (pi for 2-fold);
+    /// 0: the heading is unknown (a pole), the fix gives a position only.
     pub heading_ambiguity: f64,
 }

@@ -8,7 +8,7 @@
 
 use std::f64::consts::TAU;
 
-use nalgebra::{Isometry3, Matrix3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 
 use super::icp::{align_with, xy_yaw, yaw_of, IcpParams, IcpResult, IcpScratch};
 use super::tower_map::{MapTower, TowerModel};
@@ -28,9 +28,14 @@ pub struct LocalizeParams {
     /// Source points used by the coarse alignment and in all (subsampled evenly).
     pub coarse_points: usize,
     pub max_points: usize,
+    /// The final alignment and its gates take only the cluster points within this
+    /// distance of the model's profile where the coarse alignment puts it
+    /// (`profile.rs`): vegetation at the base, a tree beside the tower and
+    /// conductors beyond the arms are not the model's to explain, m.
+    pub profile_margin_m: f32,
     /// Fewer cluster points give no fix: a few rings of a distant tower fit anywhere.
     pub min_points: usize,
-    /// Rejected above this mean squared inlier distance, m², or above
+    /// Rejected above this trimmed fitness (`IcpParams::fitness_trim`), m², or above
     /// `fitness_per_spacing2` times the square of the model's point spacing when
     /// that is more: a perfect scan of a tower scores about 0.4 of it against a
     /// model thinned by voxels (measured on the real towers), and a large tower's
@@ -44,6 +49,11 @@ pub struct LocalizeParams {
     /// Rejected when the fit leaves a horizontal direction this uncertain (1 sigma,
     /// m): a few rings of a distant tower slide along it.
     pub max_sigma_m: f64,
+    /// A fix whose heading is known no better than this (1 sigma, deg) gives its
+    /// position only, the heading marked unknown: a pole's few cross-arm points
+    /// turn it by degrees (3 deg on TS40K's poles; 0.9-1.9 on the real lattice
+    /// towers).
+    pub max_heading_sigma_deg: f64,
     /// Residual standard deviation never taken below this, m (model error).
     pub residual_floor_m: f64,
     /// Neighbouring points are not independent: inflates the covariance.
@@ -63,12 +73,14 @@ impl Default for LocalizeParams {
             yaw_starts: 4,
             coarse_points: 200,
             max_points: 3000,
+            profile_margin_m: 1.0,
             min_points: 80,
             max_fitness_m2: 0.08,
             fitness_per_spacing2: 0.65,
             min_inlier_fraction: 0.6,
             max_jump_m: 25.0,
             max_sigma_m: 1.5,
+            max_heading_sigma_deg: 2.5,
             residual_floor_m: 0.05,
             covariance_scale: 20.0,
             independent_points: 1500,
@@ -84,6 +96,12 @@ impl LocalizeParams {
         }
         if self.coarse_correspondence_m.is_nan() || self.coarse_correspondence_m <= 0.0 {
             return Err("coarse_correspondence_m must be > 0".into());
+        }
+        if self.profile_margin_m.is_nan() || self.profile_margin_m < 0.0 {
+            return Err(format!(
+                "profile_margin_m = {} must be >= 0",
+                self.profile_margin_m
+            ));
         }
         Ok(())
     }
@@ -127,8 +145,15 @@ pub struct Fix {
     pub heading: f64,
     /// Row-major covariance of (x, y, heading).
     pub covariance: [f64; 9],
-    /// Spacing of the symmetric heading candidates, rad.
+    /// Spacing of the symmetric heading candidates, rad; 0 when the heading is
+    /// unknown (a position-only fix: `heading` is the fit's, not to be used).
     pub heading_ambiguity: f64,
+}
+
+impl Fix {
+    pub fn heading_known(&self) -> bool {
+        self.heading_ambiguity > 0.0
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -151,6 +176,7 @@ fn subsample_into(points: &[PointXYZI], n: usize, out: &mut Vec<PointXYZI>) {
 pub struct LocalizeScratch {
     source: Vec<PointXYZI>,
     coarse: Vec<PointXYZI>,
+    inside: Vec<PointXYZI>,
     starts: Vec<Isometry3<f64>>,
     icp: IcpScratch,
 }
@@ -168,6 +194,7 @@ pub fn localize(
     let LocalizeScratch {
         source,
         coarse,
+        inside,
         starts,
         icp,
     } = scratch;
@@ -241,8 +268,22 @@ pub fn localize(
     } else {
         xy_yaw(0.0, 0.0, 0.0, k * period) * best
     };
+    inside.clear();
+    inside.extend(source.iter().copied().filter(|p| {
+        let q = best * Point3::new(p.x as f64, p.y as f64, p.z as f64);
+        model
+            .profile
+            .contains([q.x, q.y, q.z], params.profile_margin_m)
+    }));
+    if inside.len() < params.min_points.max(10) {
+        return Outcome {
+            icp: None,
+            result: Err(Rejection::TooFewPoints),
+            alignments,
+        };
+    }
     alignments += 1;
-    let r = align_with(source, &model.target, &best, &params.icp, icp);
+    let r = align_with(inside, &model.target, &best, &params.icp, icp);
     let result = judge(&r, prior, tower, model, params);
     Outcome {
         icp: Some(r),
@@ -261,7 +302,7 @@ fn judge(
     let max_fitness = params
         .max_fitness_m2
         .max(params.fitness_per_spacing2 * model.spacing_m.powi(2));
-    if r.fitness_m2 > max_fitness {
+    if r.trimmed_fitness_m2 > max_fitness {
         return Err(Rejection::Fitness);
     }
     if r.inlier_fraction < params.min_inlier_fraction {
@@ -306,11 +347,12 @@ fn judge(
             covariance[r * 3 + c] = cov[(r, c)];
         }
     }
+    let heading_known = cov[(2, 2)].sqrt() <= params.max_heading_sigma_deg.to_radians();
     Ok(Fix {
         position,
         heading,
         covariance,
-        heading_ambiguity: period,
+        heading_ambiguity: if heading_known { period } else { 0.0 },
     })
 }
 

@@ -15,6 +15,7 @@ pub mod model;
 pub mod nearest;
 pub mod pca;
 pub mod perceive;
+pub mod profile;
 pub mod segment;
 pub mod timing;
 pub mod tower_localizer;

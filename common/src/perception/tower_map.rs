@@ -10,6 +10,7 @@ use super::icp::IcpTarget;
 use super::model::{
     downsample_to, estimate_symmetry, mean_spacing, read_model_source, to_points, Half, ModelSource,
 };
+use super::profile::Profile;
 use crate::msg::PointXYZI;
 use crate::sim::scenario::{resolve_path, TowerSpec};
 
@@ -90,6 +91,8 @@ pub struct TowerModel {
     /// scan's fitness against the model grows with its square, and the fitness
     /// gate with it (`LocalizeParams::fitness_per_spacing2`).
     pub spacing_m: f64,
+    /// How far the model reaches at each height: what of a cluster it can explain.
+    pub profile: Profile,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -165,6 +168,7 @@ impl TowerModel {
             spacing_m: spacing,
             height_m: points.iter().map(|p| p.z).fold(0.0, f32::max),
             radius_m: points.iter().map(|p| p.x.hypot(p.y)).fold(0.0, f32::max),
+            profile: Profile::of(&points),
             points,
             target,
             symmetry,

@@ -44,6 +44,8 @@ pub fn odometry(ros: &RosOdometry, source: OdometrySource) -> Option<Odometry> {
         horizontal_sigma: sigma((c(0) + c(7)) / 2.0),
         vertical_sigma: sigma(c(14)),
         heading_sigma: sigma(c(35)),
+        // The twist is in the body frame: its z is the turn rate for small tilts.
+        yaw_rate: ros.angular[2],
     })
 }
 
@@ -180,7 +182,7 @@ pub fn to_ros_odometry(o: &Odometry, header: Header, child_frame_id: &str) -> Ro
         orientation,
         pose_covariance,
         linear,
-        angular: [0.0; 3],
+        angular: [0.0, 0.0, known(o.yaw_rate)],
         twist_covariance: vec![0.0; 36],
     }
 }

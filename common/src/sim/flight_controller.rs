@@ -36,6 +36,9 @@ pub struct FcuConfig {
     /// How slowly the autopilot's estimator follows GPS, s.
     pub gps_lag_s: f64,
     pub heading_lag_s: f64,
+    /// White noise of the gyro's turn rate, deg/s (the magnetic field does not
+    /// reach it: it is what holds a heading through a compass disturbance).
+    pub gyro_sigma_dps: f64,
 }
 
 impl Default for FcuConfig {
@@ -46,6 +49,7 @@ impl Default for FcuConfig {
             velocity_sigma_mps: 0.05,
             gps_lag_s: 2.0,
             heading_lag_s: 0.5,
+            gyro_sigma_dps: 0.3,
         }
     }
 }
@@ -76,6 +80,8 @@ pub struct FcuSample {
     pub heading: f64,
     /// Raw compass heading (disturbed, noisy).
     pub compass: f64,
+    /// The gyro's turn rate, rad/s.
+    pub yaw_rate: f64,
 }
 
 impl FcuConfig {
@@ -90,6 +96,9 @@ impl FcuConfig {
         compass_error: impl Fn(usize) -> f64,
     ) -> Vec<FcuSample> {
         let mut rng = Rng::new(seed ^ 0x0FC0_0000);
+        // Its own stream: the other readings stay those of a flight without a gyro.
+        let mut gyro = Rng::new(seed ^ 0x0FC0_6E70);
+        let gyro_sigma = self.gyro_sigma_dps.to_radians();
         let dt = 1.0 / self.rate_hz;
         let a_pos = dt / (self.gps_lag_s + dt);
         let a_hdg = dt / (self.heading_lag_s + dt);
@@ -113,6 +122,7 @@ impl FcuConfig {
                     pitch: s.pitch + att * rng.normal(),
                     heading: wrap(s.yaw + hdg_err),
                     compass: wrap(s.yaw + raw),
+                    yaw_rate: s.yaw_rate + gyro_sigma * gyro.normal(),
                 }
             })
             .collect()
@@ -132,6 +142,7 @@ mod tests {
             roll: 0.0,
             pitch: 0.0,
             yaw: 0.3,
+            yaw_rate: 0.0,
         };
         let at = |d: f64| c.disturbance(&s, Some((d, 0.0))).to_degrees();
         assert!(at(5.0) > 15.0, "{}", at(5.0));

@@ -110,6 +110,41 @@ pub enum Distractor {
     },
 }
 
+/// Cells of the surveyed conductor points that each become one straight piece, m.
+const LINE_CELL_M: f32 = 3.0;
+
+/// Surveyed conductor points as straight pieces: in each cell, a segment through
+/// the points' centroid along their main horizontal direction, as long as they
+/// reach along it. Cells hold points in survey order within each, so the pieces
+/// come out in a fixed order.
+fn line_segments(points: &[V3]) -> Vec<(V3, V3)> {
+    let mut cells: std::collections::BTreeMap<(i32, i32, i32), Vec<V3>> = Default::default();
+    for p in points {
+        let key = (p / LINE_CELL_M).map(|v| v.floor() as i32);
+        cells.entry((key.x, key.y, key.z)).or_default().push(*p);
+    }
+    cells
+        .values()
+        .filter(|c| c.len() >= 2)
+        .map(|c| {
+            let n = c.len() as f32;
+            let m = c.iter().sum::<V3>() / n;
+            let (mut xx, mut xy, mut yy) = (0.0f32, 0.0f32, 0.0f32);
+            for p in c {
+                let d = p - m;
+                (xx, xy, yy) = (xx + d.x * d.x, xy + d.x * d.y, yy + d.y * d.y);
+            }
+            let angle = 0.5 * (2.0 * xy).atan2(xx - yy);
+            let dir = V3::new(angle.cos(), angle.sin(), 0.0);
+            let (lo, hi) = c.iter().fold((0.0f32, 0.0f32), |(lo, hi), p| {
+                let s = (p - m).dot(&dir);
+                (lo.min(s), hi.max(s))
+            });
+            (m + dir * lo, m + dir * hi)
+        })
+        .collect()
+}
+
 pub struct Scene {
     pub ground: Option<Ground>,
     bvh: Bvh,
@@ -157,6 +192,16 @@ impl SceneBuilder {
         let base = (world_from_tower * Point3::origin()).coords;
         self.emi_segments
             .push((base, base + V3::new(0.0, 0.0, model.height_m())));
+        // The surveyed conductors carry the current that disturbs the compass.
+        let lines: Vec<V3> = model
+            .lines
+            .iter()
+            .map(|p| (world_from_tower * Point3::from(*p)).coords)
+            .collect();
+        for s in line_segments(&lines) {
+            self.emi_segments.push(s);
+            self.conductors.push(s);
+        }
         self
     }
 

@@ -19,6 +19,8 @@ pub struct FlightState {
     pub roll: f64,
     pub pitch: f64,
     pub yaw: f64,
+    /// Turn rate about the vertical, rad/s.
+    pub yaw_rate: f64,
 }
 
 /// One leg of an orbit: radius and height, flown for `duration_s`.
@@ -237,6 +239,7 @@ impl Trajectory {
         let v_prev = (p(ta) - p(ta - 2.0 * h)) / (2.0 * h);
         let acc = (v_next - v_prev) / (2.0 * h);
         let yaw = self.lerp_scalar(t);
+        let yaw_rate = (self.lerp_scalar(tv + h) - self.lerp_scalar(tv - h)) / (2.0 * h);
         // Coordinated flight: the thrust vector tilts into the acceleration.
         let (s, c) = yaw.sin_cos();
         let forward = acc.x * c + acc.y * s;
@@ -247,6 +250,7 @@ impl Trajectory {
             roll: (-left / G).atan(),
             pitch: (forward / G).atan(),
             yaw: wrap(yaw),
+            yaw_rate,
         }
     }
 

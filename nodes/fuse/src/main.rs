@@ -155,6 +155,7 @@ impl Stage for Fuse {
                     Measurement::Compass {
                         heading: f.heading,
                         sigma: f.heading_sigma,
+                        yaw_rate: f.yaw_rate,
                     },
                 );
                 // The control loop's input: every flight-controller sample.

@@ -284,6 +284,7 @@ impl SimStage {
                 horizontal_sigma: f64::NAN,
                 vertical_sigma: f64::NAN,
                 heading_sigma: self.sim.scenario.compass.white_sigma_deg.to_radians(),
+                yaw_rate: f.yaw_rate,
             },
         )?;
         out.send(
