@@ -14,6 +14,9 @@ pub fn scan(
     out: &Path,
 ) -> Result<String, String> {
     let sim = load_with_overrides(scenario, overrides)?;
+    if let Some(why) = &sim.default_reason {
+        eprintln!("pylonloc: scenario {}: {why}", scenario.display());
+    }
     if !(0.0..=sim.duration_s()).contains(&at_s) {
         return Err(format!(
             "--at {at_s}: the flight lasts {:.1} s",

@@ -77,6 +77,26 @@ impl Pipeline {
 
     /// [`Pipeline::spawn`], inside the network namespace `netns` if one is given.
     pub fn spawn_in(netns: Option<&str>, test: &str, launch_toml: &str, args: &[&str]) -> Self {
+        Self::spawn_with(netns, test, launch_toml, args, &[])
+    }
+
+    /// [`Pipeline::spawn`] with `env` set for the launcher and its stages.
+    pub fn spawn_env(
+        test: &str,
+        launch_toml: &str,
+        args: &[&str],
+        env: &[(&str, &std::ffi::OsStr)],
+    ) -> Self {
+        Self::spawn_with(None, test, launch_toml, args, env)
+    }
+
+    fn spawn_with(
+        netns: Option<&str>,
+        test: &str,
+        launch_toml: &str,
+        args: &[&str],
+        env: &[(&str, &std::ffi::OsStr)],
+    ) -> Self {
         build_stage_binaries();
         let domain = domain(test);
         let dir = tempfile::tempdir().expect("temp dir");
@@ -101,6 +121,7 @@ impl Pipeline {
             .arg(dir.path().join("out"))
             .args(args)
             .env("PYLONLOC_DOMAIN", &domain)
+            .envs(env.iter().copied())
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

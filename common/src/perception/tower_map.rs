@@ -263,6 +263,8 @@ impl TowerMap {
     }
 
     pub fn load(path: &Path) -> Result<Self, MapError> {
+        let (path, _) = crate::sim::scenario::without_data(path);
+        let path = path.as_path();
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| MapError::Read {
             file: file.clone(),

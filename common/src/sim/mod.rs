@@ -26,6 +26,8 @@ pub fn load_with_overrides(
     path: &Path,
     overrides: &[String],
 ) -> Result<simulation::Simulation, String> {
+    let (path, why) = scenario::without_data(path);
+    let path = path.as_path();
     let file = path.display().to_string();
     let mut text =
         std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
@@ -37,8 +39,11 @@ pub fn load_with_overrides(
         text = toml::to_string(&table).map_err(|e| e.to_string())?;
     }
     let scenario = scenario::Scenario::parse(&text, &file).map_err(|e| e.to_string())?;
-    simulation::Simulation::new(scenario, path.parent().unwrap_or(Path::new(".")), &file)
-        .map_err(|e| e.to_string())
+    let mut sim =
+        simulation::Simulation::new(scenario, path.parent().unwrap_or(Path::new(".")), &file)
+            .map_err(|e| e.to_string())?;
+    sim.default_reason = why;
+    Ok(sim)
 }
 
 /// Sets `a.b.c=value` in a TOML table; the key must exist unless its table does

@@ -57,6 +57,10 @@ pub struct Scenario {
     /// Sensor faults during the flight.
     #[serde(default)]
     pub faults: Vec<super::faults::Fault>,
+    /// The scenario flown instead when a file this one reads from
+    /// `$PYLONLOC_DATA` is missing ([`without_data`]), relative to this file.
+    #[serde(default)]
+    pub without_data: Option<String>,
 }
 
 /// A tower model: a PCD file, or pylonloc's generator.
@@ -152,6 +156,48 @@ pub fn resolve_path(raw: &str, base: &Path) -> PathBuf {
         Some(rest) => data_dir().join(rest),
         None if Path::new(raw).is_absolute() => PathBuf::from(raw),
         None => base.join(raw),
+    }
+}
+
+/// The file to read for the scenario or map `path`: itself, or the one its
+/// `without_data` names when a model file (or its `lines`) that it takes from
+/// `$PYLONLOC_DATA` is missing, with the reason in one line. Third-party data may
+/// not live in the repository, so a scenario that needs it names a default made
+/// of what the repository holds; a map that names the scenario follows it the
+/// same way, so flight and map cannot disagree.
+pub fn without_data(path: &Path) -> (PathBuf, Option<String>) {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return (path.to_owned(), None);
+    };
+    let Ok(table) = text.parse::<toml::Table>() else {
+        return (path.to_owned(), None);
+    };
+    let Some(default) = table.get("without_data").and_then(|v| v.as_str()) else {
+        return (path.to_owned(), None);
+    };
+    let base = path.parent().unwrap_or(Path::new("."));
+    let models = table.get("models").and_then(|m| m.as_table());
+    let missing = models
+        .into_iter()
+        .flat_map(|m| m.values())
+        .filter_map(|m| m.as_table())
+        .flat_map(|m| ["file", "lines"].map(|k| m.get(k).and_then(|v| v.as_str())))
+        .flatten()
+        .filter(|raw| raw.starts_with("${PYLONLOC_DATA}/"))
+        .map(|raw| resolve_path(raw, base))
+        .find(|p| !p.is_file());
+    match missing {
+        Some(m) => {
+            let fallback = base.join(default);
+            let why = format!(
+                "{} not found (PYLONLOC_DATA={}): flying the repository's own default {}",
+                m.display(),
+                data_dir().display(),
+                fallback.display()
+            );
+            (fallback, Some(why))
+        }
+        None => (path.to_owned(), None),
     }
 }
 

@@ -42,6 +42,8 @@ pub struct Simulation {
     /// At the GPS rate.
     gps: Vec<GpsError>,
     duration_s: f64,
+    /// Why the scenario's default was flown instead of it, if it was.
+    pub default_reason: Option<String>,
 }
 
 fn to_f32(p: &V3d) -> V3 {
@@ -49,13 +51,18 @@ fn to_f32(p: &V3d) -> V3 {
 }
 
 impl Simulation {
+    /// The scenario `path`, or the default it names when its data are missing
+    /// (`scenario::without_data`; the reason in `default_reason`).
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let (scenario, _) = Scenario::load(path)?;
-        Self::new(
+        let (path, why) = super::scenario::without_data(path);
+        let (scenario, _) = Scenario::load(&path)?;
+        let mut sim = Self::new(
             scenario,
             path.parent().unwrap_or(Path::new(".")),
             &path.display().to_string(),
-        )
+        )?;
+        sim.default_reason = why;
+        Ok(sim)
     }
 
     pub fn new(scenario: Scenario, base: &Path, file: &str) -> Result<Self, ScenarioError> {
@@ -275,6 +282,7 @@ impl Simulation {
             fcu,
             gps,
             duration_s,
+            default_reason: None,
         })
     }
 

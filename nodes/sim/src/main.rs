@@ -104,6 +104,9 @@ impl Stage for SimStage {
             reason: e.to_string(),
         })?;
         let sim = Arc::new(sim);
+        if let Some(why) = &sim.default_reason {
+            eprintln!("scenario {}: {why}", params.scenario);
+        }
         eprintln!(
             "scenario `{}`: {:.0} s flight, {} scans of {} points, {} primitives, beams from {}",
             sim.scenario.name,
