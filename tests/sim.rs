@@ -134,10 +134,15 @@ fn beam_elevations_match_the_table() {
         }
     }
     assert!(checked > 128 * 20, "{checked} beams checked");
-    // The real table is non-uniform; the spans match the datasheet.
     let first = lidar.beams.altitudes_deg[0];
     let last = *lidar.beams.altitudes_deg.last().unwrap();
-    assert!(first > 44.0 && last < -45.0, "{first} {last}");
+    if support::data("ouster/os0_128_beam_intrinsics.json").is_some() {
+        // The real table is non-uniform; the spans match the datasheet.
+        assert!(first > 44.0 && last < -45.0, "{first} {last}");
+    } else {
+        // The nominal table spans the datasheet's 90 deg exactly.
+        assert_eq!((first, last), (45.0, -45.0));
+    }
 }
 
 #[test]
