@@ -279,14 +279,39 @@ mod tests {
     use super::*;
 
     fn fix(x: f64, y: f64, heading: f64) -> Measurement {
+        fix_of_ambiguity(x, y, heading, std::f64::consts::PI)
+    }
+
+    fn fix_of_ambiguity(x: f64, y: f64, heading: f64, ambiguity: f64) -> Measurement {
         Measurement::Fix {
             x,
             y,
             cov: [0.01, 0.0, 0.0, 0.01],
             heading,
             heading_var: 1e-4,
-            ambiguity: std::f64::consts::PI,
+            ambiguity,
         }
+    }
+
+    /// Standing still: GPS at (`gps_x`, 0), no velocity, the compass and gyro.
+    fn standing(f: &mut Fuser, t: f64, gps_x: f64, heading: f64, yaw_rate: f64) {
+        f.add(
+            t,
+            Measurement::Gps {
+                x: gps_x,
+                y: 0.0,
+                sigma: 0.3,
+            },
+        );
+        f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
+        f.add(
+            t,
+            Measurement::Compass {
+                heading,
+                sigma: 0.02,
+                yaw_rate,
+            },
+        );
     }
 
     #[test]
@@ -295,23 +320,7 @@ mod tests {
         // Standing still at the origin; GPS reads 3 m east, the compass 20 deg off.
         for i in 0..600 {
             let t = i as f64 * 0.1;
-            f.add(
-                t,
-                Measurement::Gps {
-                    x: 3.0,
-                    y: 0.0,
-                    sigma: 0.3,
-                },
-            );
-            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
-            f.add(
-                t,
-                Measurement::Compass {
-                    heading: 0.35,
-                    sigma: 0.02,
-                    yaw_rate: f64::NAN,
-                },
-            );
+            standing(&mut f, t, 3.0, 0.35, f64::NAN);
             if (100..300).contains(&i) {
                 f.add(t - 0.05, fix(0.0, 0.0, 0.0));
             }
@@ -333,23 +342,7 @@ mod tests {
         for i in 0..300 {
             let t = i as f64 * 0.1;
             let jump = if i == 250 { 20.0 } else { 0.0 };
-            f.add(
-                t,
-                Measurement::Gps {
-                    x: jump,
-                    y: 0.0,
-                    sigma: 0.3,
-                },
-            );
-            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
-            f.add(
-                t,
-                Measurement::Compass {
-                    heading: 3.1,
-                    sigma: 0.02,
-                    yaw_rate: f64::NAN,
-                },
-            );
+            standing(&mut f, t, jump, 3.1, f64::NAN);
             f.add(t, fix(if i == 200 { 15.0 } else { 0.0 }, 0.0, -3.1));
         }
         assert_eq!(f.counts.fixes_rejected, 1, "{:?}", f.counts);
@@ -367,24 +360,7 @@ mod tests {
         let mut f = Fuser::new(FusionParams::default(), 1.0);
         for i in 0..(until * 10.0) as usize {
             let t = i as f64 * 0.1;
-            let (x, heading) = (gps_off(t), compass_off(t));
-            f.add(
-                t,
-                Measurement::Gps {
-                    x,
-                    y: 0.0,
-                    sigma: 0.3,
-                },
-            );
-            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
-            f.add(
-                t,
-                Measurement::Compass {
-                    heading,
-                    sigma: 0.02,
-                    yaw_rate: f64::NAN,
-                },
-            );
+            standing(&mut f, t, gps_off(t), compass_off(t), f64::NAN);
         }
         f
     }
@@ -397,23 +373,7 @@ mod tests {
         for i in 0..230 {
             let t = i as f64 * 0.1;
             let swing = (t - 20.0).clamp(0.0, 3.0) / 3.0 * 40f64.to_radians();
-            f.add(
-                t,
-                Measurement::Gps {
-                    x: 0.0,
-                    y: 0.0,
-                    sigma: 0.3,
-                },
-            );
-            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
-            f.add(
-                t,
-                Measurement::Compass {
-                    heading: 0.1 + swing,
-                    sigma: 0.02,
-                    yaw_rate,
-                },
-            );
+            standing(&mut f, t, 0.0, 0.1 + swing, yaw_rate);
             if t < 20.0 {
                 f.add(t, fix(0.0, 0.0, 0.0));
             }
@@ -437,43 +397,9 @@ mod tests {
         let mut f = Fuser::new(FusionParams::default(), 1.0);
         for i in 0..100 {
             let t = i as f64 * 0.1;
-            f.add(
-                t,
-                Measurement::Gps {
-                    x: 2.0,
-                    y: 0.0,
-                    sigma: 0.3,
-                },
-            );
-            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
-            f.add(
-                t,
-                Measurement::Compass {
-                    heading: 0.3,
-                    sigma: 0.02,
-                    yaw_rate: 0.0,
-                },
-            );
+            standing(&mut f, t, 2.0, 0.3, 0.0);
             // A pole: its fit's heading (here 1.0 rad off) is not to be used.
-            let pole = match fix(0.0, 0.0, 1.3) {
-                Measurement::Fix {
-                    x,
-                    y,
-                    cov,
-                    heading,
-                    heading_var,
-                    ..
-                } => Measurement::Fix {
-                    x,
-                    y,
-                    cov,
-                    heading,
-                    heading_var,
-                    ambiguity: 0.0,
-                },
-                m => m,
-            };
-            f.add(t, pole);
+            f.add(t, fix_of_ambiguity(0.0, 0.0, 1.3, 0.0));
         }
         let s = f.state_at(10.0).unwrap();
         assert!(s.x.abs() < 0.3, "x {}", s.x);

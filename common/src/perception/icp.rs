@@ -44,12 +44,6 @@ pub struct IcpParams {
     pub translation_epsilon_m: f64,
     /// ... and turns less than this, rad.
     pub rotation_epsilon_rad: f64,
-    /// The trimmed fitness averages this share of the inliers, the nearest: a
-    /// tree's crown or a bush grown into a tower lies within the correspondence
-    /// radius of its members without being the model's to explain. 1 (all) by
-    /// default: at 0.8 the real_tree flight gains fixes, but the 45 m tower's
-    /// flight then accepts a fix 1.9 m off.
-    pub fitness_trim: f64,
 }
 
 impl Default for IcpParams {
@@ -61,7 +55,6 @@ impl Default for IcpParams {
             max_correspondence_m: 1.0,
             translation_epsilon_m: 1e-4,
             rotation_epsilon_rad: 1e-4,
-            fitness_trim: 1.0,
         }
     }
 }
@@ -72,12 +65,6 @@ impl IcpParams {
             return Err(format!(
                 "max_correspondence_m = {} must be > 0",
                 self.max_correspondence_m
-            ));
-        }
-        if !(self.fitness_trim > 0.0 && self.fitness_trim <= 1.0) {
-            return Err(format!(
-                "fitness_trim = {} must be in (0, 1]",
-                self.fitness_trim
             ));
         }
         if self.max_iterations == 0 {
@@ -222,8 +209,6 @@ pub struct IcpResult {
     /// Mean squared distance of the inlier correspondences, m² (PCL's fitness score
     /// restricted to the correspondence radius).
     pub fitness_m2: f64,
-    /// The same over the nearest `fitness_trim` of the inliers, m².
-    pub trimmed_fitness_m2: f64,
     pub inliers: usize,
     /// Inliers over source points.
     pub inlier_fraction: f64,
@@ -239,7 +224,6 @@ pub struct IcpScratch {
     src: Vec<Vector3<f64>>,
     pairs: Vec<(Vector3<f64>, usize)>,
     last: Vec<Option<usize>>,
-    d2: Vec<f64>,
 }
 
 /// Aligns `source` to `target` starting from `init`.
@@ -261,12 +245,7 @@ pub fn align_with(
     scratch: &mut IcpScratch,
 ) -> IcpResult {
     let r2 = params.max_correspondence_m * params.max_correspondence_m;
-    let IcpScratch {
-        src,
-        pairs,
-        last,
-        d2,
-    } = scratch;
+    let IcpScratch { src, pairs, last } = scratch;
     src.clear();
     src.extend(
         source
@@ -297,29 +276,11 @@ pub fn align_with(
         }
     }
     correspondences(src, target, &transform, r2, last, pairs);
-    d2.clear();
-    d2.extend(
-        pairs
-            .iter()
-            .map(|(p, j)| (p - target_point(target, *j)).norm_squared()),
-    );
-    let sq: f64 = d2.iter().sum();
+    let sq: f64 = pairs
+        .iter()
+        .map(|(p, j)| (p - target_point(target, *j)).norm_squared())
+        .sum();
     let inliers = pairs.len();
-    let fitness = if inliers > 0 {
-        sq / inliers as f64
-    } else {
-        f64::MAX
-    };
-    let kept =
-        ((inliers as f64 * params.fitness_trim.clamp(0.0, 1.0)).ceil() as usize).min(inliers);
-    let trimmed = if kept == inliers {
-        fitness
-    } else if kept > 0 {
-        d2.select_nth_unstable_by(kept - 1, f64::total_cmp);
-        d2[..kept].iter().sum::<f64>() / kept as f64
-    } else {
-        f64::MAX
-    };
     let (h, _) = normal_equations(pairs, target);
     let idx = free(Dof::XyYaw);
     let information = Matrix3::from_fn(|r, c| h[(idx[r], idx[c])]);
@@ -327,8 +288,11 @@ pub fn align_with(
         transform,
         iterations,
         converged,
-        fitness_m2: fitness,
-        trimmed_fitness_m2: trimmed,
+        fitness_m2: if inliers > 0 {
+            sq / inliers as f64
+        } else {
+            f64::MAX
+        },
         inliers,
         inlier_fraction: if src.is_empty() {
             0.0

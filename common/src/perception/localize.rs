@@ -35,7 +35,7 @@ pub struct LocalizeParams {
     pub profile_margin_m: f32,
     /// Fewer cluster points give no fix: a few rings of a distant tower fit anywhere.
     pub min_points: usize,
-    /// Rejected above this trimmed fitness (`IcpParams::fitness_trim`), m², or above
+    /// Rejected above this mean squared inlier distance, m², or above
     /// `fitness_per_spacing2` times the square of the model's point spacing when
     /// that is more: a perfect scan of a tower scores about 0.4 of it against a
     /// model thinned by voxels (measured on the real towers), and a large tower's
@@ -302,7 +302,7 @@ fn judge(
     let max_fitness = params
         .max_fitness_m2
         .max(params.fitness_per_spacing2 * model.spacing_m.powi(2));
-    if r.trimmed_fitness_m2 > max_fitness {
+    if r.fitness_m2 > max_fitness {
         return Err(Rejection::Fitness);
     }
     if r.inlier_fraction < params.min_inlier_fraction {

@@ -235,7 +235,7 @@ impl TowerLocalizer {
                 r.alignments = alignments;
             }
             if let Some(icp) = &r.icp {
-                outcome.fitness_m2 = Some(icp.trimmed_fitness_m2);
+                outcome.fitness_m2 = Some(icp.fitness_m2);
                 outcome.inlier_fraction = Some(icp.inlier_fraction);
                 outcome.iterations = Some(icp.iterations);
                 outcome.converged = Some(icp.converged);
