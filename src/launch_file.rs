@@ -10,6 +10,8 @@ use pylonloc_common::text_position::line_column;
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::sched::{CpuSet, Placement, Policy, Priority};
+
 /// 16 Mi points (256 MiB per sample): far beyond any LiDAR, small enough that the
 /// shared-memory preflight still means something.
 pub const MAX_CLOUD_CAPACITY: usize = 1 << 24;
@@ -114,6 +116,41 @@ struct RawStage {
     /// sleeping (trades a core for the wake-up latency). 0: always sleep.
     #[serde(default)]
     spin_us: u64,
+    /// The CPUs the stage may run on: `[1]`, `"1-3"` (`sched.rs`).
+    cpus: Option<Spanned<RawCpus>>,
+    /// A real-time policy: `{ policy = "fifo", level = 10 }` ...
+    priority: Option<Spanned<Priority>>,
+    /// ... or a nice value for the normal one.
+    nice: Option<Spanned<i32>>,
+    /// A placement the machine refuses is an error (true) or a warning (false).
+    #[serde(default = "yes")]
+    sched_required: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+enum RawCpus {
+    List(Vec<i64>),
+    Text(String),
+}
+
+impl RawCpus {
+    fn parse(&self) -> Result<CpuSet, String> {
+        match self {
+            RawCpus::Text(t) => t.parse(),
+            RawCpus::List(l) => CpuSet::new(
+                l.iter()
+                    .map(|&c| {
+                        usize::try_from(c).map_err(|_| format!("CPU {c} is not a CPU number"))
+                    })
+                    .collect::<Result<_, _>>()?,
+            ),
+        }
+    }
 }
 
 fn default_deadline_ms() -> u64 {
@@ -191,6 +228,9 @@ pub struct StageSpec {
     pub liveness_ms: u64,
     pub ends_run: bool,
     pub spin_us: u64,
+    /// Its CPUs and scheduling (`sched.rs`), and the line that asks for them.
+    pub placement: Placement,
+    pub placement_line: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -347,6 +387,31 @@ impl LaunchFile {
                     ),
                 )
             })?;
+            let placement = Placement {
+                cpus: match &stage.cpus {
+                    Some(c) => Some(
+                        c.get_ref()
+                            .parse()
+                            .map_err(|e| at(c.span(), format!("stages.{name}.cpus: {e}")))?,
+                    ),
+                    None => None,
+                },
+                priority: stage.priority.as_ref().map(|p| *p.get_ref()),
+                nice: stage.nice.as_ref().map(|n| *n.get_ref()),
+                required: stage.sched_required,
+            };
+            let placement_span = [
+                stage.cpus.as_ref().map(|c| c.span()),
+                stage.priority.as_ref().map(|p| p.span()),
+                stage.nice.as_ref().map(|n| n.span()),
+            ]
+            .into_iter()
+            .flatten()
+            .next()
+            .unwrap_or(span.clone());
+            placement
+                .validate()
+                .map_err(|e| at(placement_span.clone(), format!("stages.{name}: {e}")))?;
             stages.push((
                 stage.order.unwrap_or(i64::MAX),
                 index,
@@ -372,6 +437,8 @@ impl LaunchFile {
                     liveness_ms: stage.liveness_ms,
                     ends_run: stage.ends_run,
                     spin_us: stage.spin_us,
+                    placement,
+                    placement_line: line_column(text, placement_span.start).0,
                 },
             ));
         }
@@ -408,8 +475,90 @@ impl LaunchFile {
             .iter_mut()
             .find(|s| s.name == stage)
             .ok_or_else(|| err(format!("unknown stage `{stage}` (stages: {known:?})")))?;
-        set_param(&mut spec.params, key, value).map_err(err)
+        match key {
+            "cpus" | "priority" | "nice" | "sched_required" => {
+                set_placement(&mut spec.placement, key, value).map_err(err)
+            }
+            _ => set_param(&mut spec.params, key, value).map_err(err),
+        }
     }
+
+    /// Asks the machine for every stage's placement before any stage starts: a
+    /// part it refuses is an error naming the stage and line, or, where the stage
+    /// says `sched_required = false`, dropped with a warning (returned).
+    pub fn check_placements(&mut self) -> Result<Vec<String>, LaunchFileError> {
+        let mut warnings = Vec::new();
+        for spec in &mut self.stages {
+            for (part, why) in spec.placement.probe() {
+                let at = format!(
+                    "{}:{}: stages.{}",
+                    self.path.display(),
+                    spec.placement_line,
+                    spec.name
+                );
+                if spec.placement.required {
+                    return Err(LaunchFileError::Invalid {
+                        file: self.path.display().to_string(),
+                        line: spec.placement_line,
+                        column: 1,
+                        message: format!(
+                            "stages.{}: {why} (sched_required = false runs it without)",
+                            spec.name
+                        ),
+                    });
+                }
+                warnings.push(format!(
+                    "{at}: {why}; runs without it (sched_required = false)"
+                ));
+                spec.placement = spec.placement.without(part);
+            }
+        }
+        Ok(warnings)
+    }
+}
+
+/// `--set STAGE.cpus=1-3`, `STAGE.nice=-5`, `STAGE.priority=fifo:10` or `none`,
+/// `STAGE.sched_required=false`.
+fn set_placement(p: &mut Placement, key: &str, value: &str) -> Result<(), String> {
+    let none = value.is_empty() || value == "none";
+    match key {
+        "cpus" => p.cpus = if none { None } else { Some(value.parse()?) },
+        "nice" => {
+            p.nice = if none {
+                None
+            } else {
+                Some(
+                    value
+                        .parse()
+                        .map_err(|_| format!("`{value}` is not a nice value"))?,
+                )
+            }
+        }
+        "priority" => {
+            p.priority = if none {
+                None
+            } else {
+                let (policy, level) = value
+                    .split_once(':')
+                    .ok_or_else(|| format!("`{value}`: expected POLICY:LEVEL (fifo:10, rr:5)"))?;
+                let policy = match policy {
+                    "fifo" => Policy::Fifo,
+                    "rr" => Policy::Rr,
+                    other => return Err(format!("policy `{other}`: expected fifo or rr")),
+                };
+                let level = level
+                    .parse()
+                    .map_err(|_| format!("`{level}` is not a priority level"))?;
+                Some(Priority { policy, level })
+            }
+        }
+        _ => {
+            p.required = value
+                .parse()
+                .map_err(|_| format!("`{value}` is not true or false"))?
+        }
+    }
+    p.validate()
 }
 
 /// Sets `key` (which must exist in `params`; `a.b` reaches into the table `a`) to

@@ -13,6 +13,7 @@ mod remote_cmd;
 mod report;
 mod scan_cmd;
 mod scan_view;
+mod sched;
 mod shm;
 mod supervisor;
 
@@ -430,6 +431,12 @@ fn launch(
     }
     let domain = Domain::from_env_or(&launch.pipeline.domain).map_err(|e| e.to_string())?;
     preflight::check_stages(&launch)?;
+    for warning in launch.check_placements().map_err(|e| e.to_string())? {
+        log(&format!("warning: {warning}"));
+    }
+    for s in launch.stages.iter().filter(|s| !s.placement.is_empty()) {
+        log(&format!("stage `{}` placed: {}", s.name, s.placement));
+    }
     let stats: Vec<String> = launch
         .stages
         .iter()
@@ -550,7 +557,7 @@ fn status(
         return Ok(ExitCode::SUCCESS);
     }
     println!(
-        "{:<14} {:>8} {:<10} {:>8} {:>8} {:>8} {:>10} {:>8} {:>8} {:>12} {:>12}",
+        "{:<14} {:>8} {:<10} {:>8} {:>8} {:>8} {:>10} {:>8} {:>8} {:>12} {:>12}  placement",
         "stage",
         "pid",
         "state",
@@ -566,7 +573,7 @@ fn status(
     for s in &report.stages {
         let st = s.stats.unwrap_or_default();
         println!(
-            "{:<14} {:>8} {:<10} {:>8} {:>8.1} {:>8.1} {:>10} {:>8} {:>8} {:>12.3} {:>12.3}",
+            "{:<14} {:>8} {:<10} {:>8} {:>8.1} {:>8.1} {:>10} {:>8} {:>8} {:>12.3} {:>12.3}  {}",
             s.name,
             s.pid.map_or("-".into(), |p| p.to_string()),
             s.state,
@@ -577,7 +584,12 @@ fn status(
             s.totals.gaps,
             s.totals.duplicates,
             st.latency_p50_us / 1e3,
-            st.latency_p99_us / 1e3
+            st.latency_p99_us / 1e3,
+            if s.placement.is_empty() {
+                "-"
+            } else {
+                &s.placement
+            }
         );
     }
     Ok(ExitCode::SUCCESS)

@@ -146,6 +146,7 @@ impl StageProc {
             restarts: self.restarts,
             swaps: self.swaps,
             hangs: self.hangs,
+            placement: pid.and_then(crate::sched::describe).unwrap_or_default(),
             // A stage that exited for good keeps showing its last process's final
             // report; one waiting for a restart shows none until the new one reports.
             stats: pid
@@ -549,9 +550,13 @@ impl Supervisor {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
         let launcher = std::process::id() as libc::pid_t;
+        let placement = spec.placement.prepare();
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
             command.pre_exec(move || {
+                // Its CPUs and scheduling before its first instruction; a refusal
+                // here (checked at launch, so rare) fails the spawn with its errno.
+                placement.apply()?;
                 // Own process group: Ctrl-C reaches the launcher only, which then stops
                 // the stages in reverse order.
                 libc::setpgid(0, 0);

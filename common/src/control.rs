@@ -56,6 +56,10 @@ pub struct StageStatus {
     /// Processes the launcher killed because their heartbeat stopped.
     #[serde(default)]
     pub hangs: u32,
+    /// Its process's CPUs and scheduling as the kernel has them (`cpus 1 fifo
+    /// 10`), empty while it has none.
+    #[serde(default)]
+    pub placement: String,
     /// The latest report of the running process.
     pub stats: Option<StageStats>,
     /// Counters summed over every process this stage has had (restarts, swaps).

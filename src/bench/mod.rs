@@ -96,6 +96,7 @@ pub struct Bench {
     pub settings: Settings,
     pub transport: Vec<transport::TransportRow>,
     pub wake_up: Vec<transport::WakeRow>,
+    pub wake_limit: transport::WakeLimit,
     pub stages: stages::Stages,
     pub e2e: e2e::E2e,
     /// `rss_mb` per stage process of the end-to-end run (peak).
@@ -112,6 +113,7 @@ pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
     std::fs::create_dir_all(&work).map_err(|e| format!("{}: {e}", work.display()))?;
     let transport = transport::run(&settings, &work)?;
     let wake_up = transport::wake_up(&settings, &work)?;
+    let wake_limit = transport::wake_limit(&settings)?;
     let (mut stages, scan_points) = stages::run(&settings)?;
     let e2e = e2e::run(&settings, &work)?;
     let bridge = bridge::run(&settings, &work)?;
@@ -137,6 +139,7 @@ pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
         settings,
         transport,
         wake_up,
+        wake_limit,
         stages,
         e2e,
         rss_mb,

@@ -193,6 +193,66 @@ pub fn markdown(b: &Bench) -> String {
         );
     }
 
+    let l = &b.wake_limit;
+    let _ = writeln!(
+        md,
+        "\n### Pinned (launch.toml `cpus`)\n\nThe same hops with sender and receiver on one core, and on two fixed cores; the bare pair on the same one core. The machine's own wake-up limit, the smallest message through the bare pair: {:.1} / {:.1} us unpinned, {:.1} / {:.1} us pinned to one core (p50 / p99).\n",
+        l.p50_us, l.p99_us, l.pinned_p50_us, l.pinned_p99_us
+    );
+    let _ = writeln!(
+        md,
+        "| bytes | pylonloc one core p50 / p99 us | two cores p50 / p99 us | bare one core p50 / p99 us | one core / limit | one core / bare | socket / one core |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+    for r in &b.transport {
+        let _ = writeln!(
+            md,
+            "| {} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2}x | {:.2}x | {:.1}x |",
+            r.bytes,
+            r.pinned_p50_us,
+            r.pinned_p99_us,
+            r.pinned_two_p50_us,
+            r.pinned_two_p99_us,
+            r.bare_pinned_p50_us,
+            r.bare_pinned_p99_us,
+            r.pinned_p50_us / l.pinned_p50_us.max(1e-9),
+            r.pinned_p50_us / r.bare_pinned_p50_us.max(1e-9),
+            r.socket_p50_us / r.pinned_p50_us.max(1e-9),
+        );
+    }
+    if let (Some(first), Some(last), Some(r4)) =
+        (b.transport.first(), b.transport.last(), at(4 << 20))
+    {
+        let flat = last.pinned_p50_us / first.pinned_p50_us.max(1e-9);
+        let _ = writeln!(
+            md,
+            "\n- Pinned, 4 MiB: {:.2}x the pinned wake-up limit (goal <= 1.2x: {}), {:.2}x the bare pair pinned alike (goal <= 1.1x: {}), {:.1}x faster than the socket (goal >= 15x: {}); {} B is {flat:.2}x the {} B median (goal <= 1.5x: {}).",
+            r4.pinned_p50_us / l.pinned_p50_us.max(1e-9),
+            verdict(r4.pinned_p50_us <= 1.2 * l.pinned_p50_us),
+            r4.pinned_p50_us / r4.bare_pinned_p50_us.max(1e-9),
+            verdict(r4.pinned_p50_us <= 1.1 * r4.bare_pinned_p50_us),
+            r4.socket_p50_us / r4.pinned_p50_us.max(1e-9),
+            verdict(r4.socket_p50_us >= 15.0 * r4.pinned_p50_us),
+            last.bytes,
+            first.bytes,
+            verdict(flat <= 1.5)
+        );
+        if let Some(r16) = at(16 << 20) {
+            let _ = writeln!(
+                md,
+                "- Pinned, 16 MiB: {:.1}x faster than the socket (goal >= 50x: {}).",
+                r16.socket_p50_us / r16.pinned_p50_us.max(1e-9),
+                verdict(r16.socket_p50_us >= 50.0 * r16.pinned_p50_us)
+            );
+        }
+        let _ = writeln!(
+            md,
+            "- Spinning, 4 MiB: {:.2}x the 1 KiB spinning hop (goal <= 2x: {}).",
+            r4.spin_p50_us / first.spin_p50_us.max(1e-9),
+            verdict(r4.spin_p50_us <= 2.0 * first.spin_p50_us)
+        );
+    }
+
     if !b.wake_up.is_empty() {
         let _ = writeln!(
             md,

@@ -9,6 +9,7 @@
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
+use std::os::unix::process::CommandExt;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -19,6 +20,7 @@ use pylonloc_common::domain::{Domain, DOMAIN_ENV};
 use pylonloc_common::msg::{PointXYZI, CLOUD_CAPACITY};
 
 use super::{Quantiles, Settings};
+use crate::sched::{CpuSet, Placement};
 
 /// Latency of one hop of `bytes`, each variant in µs.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -38,6 +40,103 @@ pub struct TransportRow {
     pub socket_max_us: f64,
     /// socket p50 / iceoryx2 p50.
     pub socket_over_iceoryx2: f64,
+    /// Sender and receiver pinned to one core (launch.toml `cpus`), and to two
+    /// fixed cores; the bare pair pinned to the same one core.
+    pub pinned_p50_us: f64,
+    pub pinned_p99_us: f64,
+    pub pinned_two_p50_us: f64,
+    pub pinned_two_p99_us: f64,
+    pub bare_pinned_p50_us: f64,
+    pub bare_pinned_p99_us: f64,
+}
+
+/// The machine's own limit: the smallest message, waking a sleeping receiver in
+/// another process, unpinned and with both on one core.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct WakeLimit {
+    pub samples: usize,
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub pinned_p50_us: f64,
+    pub pinned_p99_us: f64,
+}
+
+/// Where the two sides of a hop run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pinning {
+    Free,
+    /// Both on this CPU.
+    Same(usize),
+    /// Sender on the first, receiver on the second.
+    Two(usize, usize),
+}
+
+impl Pinning {
+    fn sender(self) -> Option<usize> {
+        match self {
+            Pinning::Free => None,
+            Pinning::Same(c) | Pinning::Two(c, _) => Some(c),
+        }
+    }
+
+    fn receiver(self) -> Option<usize> {
+        match self {
+            Pinning::Free => None,
+            Pinning::Same(c) | Pinning::Two(_, c) => Some(c),
+        }
+    }
+
+    /// The machine's last CPU for one core, its first and last for two (the
+    /// launcher and the bench itself stay unpinned).
+    pub fn of_machine() -> (Self, Self) {
+        let cpus = CpuSet::available();
+        let (first, last) = (cpus.cpus()[0], *cpus.cpus().last().unwrap_or(&0));
+        (Pinning::Same(last), Pinning::Two(first, last))
+    }
+
+    fn key(self) -> String {
+        match self {
+            Pinning::Free => String::new(),
+            Pinning::Same(c) => format!("p{c}"),
+            Pinning::Two(a, b) => format!("p{a}{b}"),
+        }
+    }
+}
+
+/// Runs `f` with the calling thread on `cpu` (if any), then puts it back.
+fn on_cpu<T>(cpu: Option<usize>, f: impl FnOnce() -> T) -> Result<T, String> {
+    let Some(cpu) = cpu else { return Ok(f()) };
+    let before = CpuSet::available();
+    let pin = |set: &CpuSet| {
+        Placement {
+            cpus: Some(set.clone()),
+            ..Placement::default()
+        }
+        .prepare()
+        .apply()
+        .map_err(|e| format!("pinning the sender to CPU {set}: {e}"))
+    };
+    pin(&CpuSet::new(vec![cpu])?)?;
+    let out = f();
+    pin(&before)?;
+    Ok(out)
+}
+
+/// A child command pinned to `cpu` (if any) before it starts.
+fn pinned_command(cpu: Option<usize>) -> Result<Command, String> {
+    let mut c = Command::new(std::env::current_exe().map_err(|x| x.to_string())?);
+    if let Some(cpu) = cpu {
+        let prepared = Placement {
+            cpus: Some(CpuSet::new(vec![cpu])?),
+            ..Placement::default()
+        }
+        .prepare();
+        // SAFETY: `apply` makes system calls only, as pre_exec requires.
+        unsafe {
+            c.pre_exec(move || prepared.apply());
+        }
+    }
+    Ok(c)
 }
 
 /// One size at several message rates: how long a sleeping receiver takes to wake
@@ -65,12 +164,16 @@ pub fn run(settings: &Settings, work: &Path) -> Result<Vec<TransportRow>, String
         let points = points_of(bytes);
         let bytes = points * size_of::<PointXYZI>();
         super::progress(&format!("transport: {bytes} bytes"));
-        let framework = through_runtime(settings, work, points, 0, rate)?;
+        let framework = through_runtime(settings, work, points, 0, rate, Pinning::Free)?;
         // Spinning longer than the period: the receiver never sleeps.
         let spin_us = (2e6 / rate) as u64;
-        let spin = through_runtime(settings, work, points, spin_us, rate)?;
-        let bare = bare_iceoryx2(settings, bytes, rate)?;
+        let spin = through_runtime(settings, work, points, spin_us, rate, Pinning::Free)?;
+        let bare = bare_iceoryx2(settings, bytes, rate, Pinning::Free)?;
         let socket = unix_socket(settings, work, bytes, rate)?;
+        let (one, two) = Pinning::of_machine();
+        let pinned = Quantiles::of(through_runtime(settings, work, points, 0, rate, one)?);
+        let pinned_two = Quantiles::of(through_runtime(settings, work, points, 0, rate, two)?);
+        let bare_pinned = Quantiles::of(bare_iceoryx2(settings, bytes, rate, one)?);
         let (f, s, b, u) = (
             Quantiles::of(framework),
             Quantiles::of(spin),
@@ -91,6 +194,12 @@ pub fn run(settings: &Settings, work: &Path) -> Result<Vec<TransportRow>, String
             socket_p99_us: u.p99,
             socket_max_us: u.max,
             socket_over_iceoryx2: u.p50 / f.p50.max(1e-9),
+            pinned_p50_us: pinned.p50,
+            pinned_p99_us: pinned.p99,
+            pinned_two_p50_us: pinned_two.p50,
+            pinned_two_p99_us: pinned_two.p99,
+            bare_pinned_p50_us: bare_pinned.p50,
+            bare_pinned_p99_us: bare_pinned.p99,
         });
     }
     Ok(rows)
@@ -102,8 +211,15 @@ pub fn wake_up(settings: &Settings, work: &Path) -> Result<Vec<WakeRow>, String>
     let mut rows = Vec::new();
     for &rate in &settings.wake_rates_hz {
         super::progress(&format!("wake-up: {bytes} bytes at {rate} Hz"));
-        let framework = Quantiles::of(through_runtime(settings, work, points, 0, rate)?);
-        let bare = Quantiles::of(bare_iceoryx2(settings, bytes, rate)?);
+        let framework = Quantiles::of(through_runtime(
+            settings,
+            work,
+            points,
+            0,
+            rate,
+            Pinning::Free,
+        )?);
+        let bare = Quantiles::of(bare_iceoryx2(settings, bytes, rate, Pinning::Free)?);
         rows.push(WakeRow {
             rate_hz: rate,
             bytes,
@@ -135,8 +251,11 @@ fn through_runtime(
     points: usize,
     spin_us: u64,
     rate_hz: f64,
+    pin: Pinning,
 ) -> Result<Vec<f64>, String> {
-    let dir = work.join(format!("hop-{points}-{spin_us}-{rate_hz}"));
+    let key = pin.key();
+    let dir = work.join(format!("hop-{points}-{spin_us}-{rate_hz}{key}"));
+    let cpus = |cpu: Option<usize>| cpu.map_or(String::new(), |c| format!("cpus = [{c}]"));
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let log = dir.join("sink.log");
     let launch = dir.join("hop.toml");
@@ -154,21 +273,25 @@ executable = "sink"
 inputs = {{ in = "cloud" }}
 spin_us = {spin_us}
 params = {{ seq_log = "{}" }}
+{}
 
 [stages.source]
 executable = "synth-source"
 outputs = {{ out = "cloud" }}
 params = {{ points = {points}, rate_hz = {} }}
+{}
 "#,
         log.display(),
-        rate_hz
+        cpus(pin.receiver()),
+        rate_hz,
+        cpus(pin.sender()),
     );
     std::fs::write(&launch, text).map_err(|e| format!("{}: {e}", launch.display()))?;
     let seconds = samples_needed(settings) as f64 / rate_hz + 1.0;
     super::launch(
         &launch,
         &dir.join("out"),
-        &settings.domain_name(&format!("hop{points}s{spin_us}r{rate_hz}")),
+        &settings.domain_name(&format!("hop{points}s{spin_us}r{rate_hz}{key}")),
         seconds,
         &[],
     )?;
@@ -195,8 +318,14 @@ fn bare_service(bytes: usize) -> String {
 }
 
 /// A publisher here, a subscriber woken by an event in a child process.
-fn bare_iceoryx2(settings: &Settings, bytes: usize, rate_hz: f64) -> Result<Vec<f64>, String> {
-    let domain = Domain::new(&settings.domain_name(&format!("bare{bytes}r{rate_hz}")))
+fn bare_iceoryx2(
+    settings: &Settings,
+    bytes: usize,
+    rate_hz: f64,
+    pin: Pinning,
+) -> Result<Vec<f64>, String> {
+    let key = pin.key();
+    let domain = Domain::new(&settings.domain_name(&format!("bare{bytes}r{rate_hz}{key}")))
         .map_err(|e| e.to_string())?;
     let node = NodeBuilder::new()
         .config(&domain.iceoryx2_config())
@@ -230,7 +359,7 @@ fn bare_iceoryx2(settings: &Settings, bytes: usize, rate_hz: f64) -> Result<Vec<
         .create()
         .map_err(ipc_error("bare iceoryx2", "notifier"))?;
     let count = samples_needed(settings);
-    let child = Command::new(std::env::current_exe().map_err(|x| x.to_string())?)
+    let child = pinned_command(pin.receiver())?
         .args(["bench-peer", "iceoryx2"])
         .arg(bare_service(bytes))
         .args([bytes.to_string(), count.to_string()])
@@ -247,19 +376,37 @@ fn bare_iceoryx2(settings: &Settings, bytes: usize, rate_hz: f64) -> Result<Vec<
         std::thread::sleep(Duration::from_millis(5));
     }
     let payload = vec![7u8; bytes];
-    pace(rate_hz, count, || {
-        let sample = publisher
-            .loan_slice_uninit(bytes)
-            .map_err(ipc_error("bare iceoryx2", "loan"))?;
-        let mut sample = sample.write_from_slice(&payload);
-        sample.user_header_mut().sent_ns = monotonic_ns();
-        sample.send().map_err(ipc_error("bare iceoryx2", "send"))?;
-        notifier
-            .notify()
-            .map_err(ipc_error("bare iceoryx2", "notify"))?;
-        Ok(())
-    })?;
+    on_cpu(pin.sender(), || {
+        pace(rate_hz, count, || {
+            let sample = publisher
+                .loan_slice_uninit(bytes)
+                .map_err(ipc_error("bare iceoryx2", "loan"))?;
+            let mut sample = sample.write_from_slice(&payload);
+            sample.user_header_mut().sent_ns = monotonic_ns();
+            sample.send().map_err(ipc_error("bare iceoryx2", "send"))?;
+            notifier
+                .notify()
+                .map_err(ipc_error("bare iceoryx2", "notify"))?;
+            Ok(())
+        })
+    })??;
     collect(child, "bare iceoryx2 receiver")
+}
+
+/// [`WakeLimit`]: the bare pair with the smallest message (its 8-byte stamp and
+/// one byte), so that nothing but the wake-up is measured.
+pub fn wake_limit(settings: &Settings) -> Result<WakeLimit, String> {
+    let (one, _) = Pinning::of_machine();
+    super::progress("wake-up limit: the smallest message, unpinned and pinned");
+    let free = Quantiles::of(bare_iceoryx2(settings, 1, settings.rate_hz, Pinning::Free)?);
+    let pinned = Quantiles::of(bare_iceoryx2(settings, 1, settings.rate_hz, one)?);
+    Ok(WakeLimit {
+        samples: free.n,
+        p50_us: free.p50,
+        p99_us: free.p99,
+        pinned_p50_us: pinned.p50,
+        pinned_p99_us: pinned.p99,
+    })
 }
 
 /// The same bytes through a Unix stream socket, read by a child process.
