@@ -48,9 +48,13 @@ fn the_quick_bench_writes_a_complete_report() {
             "socket_p99_us",
             "spin_p50_us",
             "bare_iceoryx2_p50_us",
+            "pinned_p50_us",
+            "pinned_two_p50_us",
+            "bare_pinned_p50_us",
         ] {
             positive(&r[key], key);
         }
+        assert!(r["pinned_p50_us"].as_f64() <= r["pinned_p99_us"].as_f64());
         assert!(r["iceoryx2_p50_us"].as_f64() <= r["iceoryx2_p99_us"].as_f64());
         assert!(r["samples"].as_u64().unwrap() >= 10, "{r}");
     }
@@ -90,6 +94,19 @@ fn the_quick_bench_writes_a_complete_report() {
     assert!(p50 <= p99 && p99 <= max, "{e2e}");
     assert!(e2e["scans"].as_u64().unwrap() >= 5, "{e2e}");
     positive(&e2e["shm_budget_mb"], "shm budget");
+    // The wake-up limit, and the same flight with its chain on one core.
+    let limit = &bench["wake_limit"];
+    positive(&limit["p50_us"], "wake-up limit");
+    positive(&limit["pinned_p50_us"], "pinned wake-up limit");
+    let pinned = &bench["e2e_pinned"];
+    positive(&pinned["p99_ms"], "pinned e2e p99");
+    let chain: Vec<&str> = pinned["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|s| s.as_str())
+        .collect();
+    assert_eq!(chain, ["filter", "segment", "icp", "fuse"], "{pinned}");
     positive(&e2e["shm_used_mb"], "shm used");
     for stage in ["sim", "filter", "segment", "icp", "fuse", "eval"] {
         positive(&bench["rss_mb"][stage], &format!("rss_mb.{stage}"));
@@ -134,6 +151,8 @@ fn the_quick_bench_writes_a_complete_report() {
         "## Transport",
         "## Stages",
         "## End to end",
+        "### Pinned (launch.toml `cpus`)",
+        "p99 pinned / unpinned",
         "## Bridge",
         "| stalled subscriber |",
         "| 65536 |",

@@ -61,18 +61,64 @@ fn growth_percent(from: f64, to: f64) -> f64 {
     }
 }
 
+/// The stages between a scan and its estimate, pinned together by [`pinned`].
+const CHAIN: [&str; 4] = ["filter", "segment", "icp", "fuse"];
+
+/// The same flight with the chain's stages of the launch file on one core (the
+/// machine's last), for its latency beside the unpinned run's.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Pinned {
+    pub cpu: usize,
+    pub stages: Vec<String>,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+}
+
+pub fn pinned(settings: &Settings, work: &Path) -> Result<Pinned, String> {
+    let file = crate::launch_file::LaunchFile::load(&settings.launch).map_err(|e| e.to_string())?;
+    let cpu = *crate::sched::CpuSet::available()
+        .cpus()
+        .last()
+        .unwrap_or(&0);
+    let stages: Vec<String> = file
+        .stages
+        .iter()
+        .filter(|s| CHAIN.contains(&s.name.as_str()))
+        .map(|s| s.name.clone())
+        .collect();
+    let sets: Vec<String> = stages.iter().map(|s| format!("{s}.cpus={cpu}")).collect();
+    let e2e = flight(settings, work, "e2e-pinned", &sets)?;
+    Ok(Pinned {
+        cpu,
+        stages,
+        p50_ms: e2e.p50_ms,
+        p99_ms: e2e.p99_ms,
+        max_ms: e2e.max_ms,
+    })
+}
+
 pub fn run(settings: &Settings, work: &Path) -> Result<E2e, String> {
+    flight(settings, work, "e2e", &[])
+}
+
+fn flight(settings: &Settings, work: &Path, part: &str, sets: &[String]) -> Result<E2e, String> {
     super::progress(&format!(
-        "end to end: {} through {}",
+        "end to end: {} through {}{}",
         if settings.e2e_seconds > 0.0 {
             format!("{} s", settings.e2e_seconds)
         } else {
             "the whole flight".into()
         },
-        settings.launch.display()
+        settings.launch.display(),
+        if sets.is_empty() {
+            String::new()
+        } else {
+            format!(", {}", sets.join(" "))
+        }
     ));
-    let out = work.join("e2e");
-    let domain_name = settings.domain_name("e2e");
+    let out = work.join(part);
+    let domain_name = settings.domain_name(part);
     let domain = Domain::new(&domain_name).map_err(|e| e.to_string())?;
     let mut shm_peak = 0u64;
     super::launch_watching(
@@ -80,7 +126,10 @@ pub fn run(settings: &Settings, work: &Path) -> Result<E2e, String> {
         &out,
         &domain_name,
         settings.e2e_seconds,
-        &["sim.pacing=lockstep", "sim.render_ahead=false"],
+        &["sim.pacing=lockstep", "sim.render_ahead=false"]
+            .into_iter()
+            .chain(sets.iter().map(String::as_str))
+            .collect::<Vec<_>>(),
         || {
             shm_peak = shm_peak.max(shm_bytes(&domain));
             Duration::from_millis(250)

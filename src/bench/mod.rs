@@ -99,6 +99,8 @@ pub struct Bench {
     pub wake_limit: transport::WakeLimit,
     pub stages: stages::Stages,
     pub e2e: e2e::E2e,
+    /// The same flight with its chain on one core.
+    pub e2e_pinned: e2e::Pinned,
     /// `rss_mb` per stage process of the end-to-end run (peak).
     pub rss_mb: std::collections::BTreeMap<String, f64>,
     /// The bridge stage: rate, bandwidth and added latency per topic on the wire.
@@ -116,6 +118,7 @@ pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
     let wake_limit = transport::wake_limit(&settings)?;
     let (mut stages, scan_points) = stages::run(&settings)?;
     let e2e = e2e::run(&settings, &work)?;
+    let e2e_pinned = e2e::pinned(&settings, &work)?;
     let bridge = bridge::run(&settings, &work)?;
     if let Some(fuse) = e2e.stages.iter().find(|s| s.stage == "fuse") {
         stages.insert(
@@ -142,6 +145,7 @@ pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
         wake_limit,
         stages,
         e2e,
+        e2e_pinned,
         rss_mb,
         bridge,
     };

@@ -320,6 +320,18 @@ pub fn markdown(b: &Bench) -> String {
         verdict(e.p50_ms <= 10.0),
         verdict(e.p99_ms <= 20.0)
     );
+    let p = &b.e2e_pinned;
+    let _ = writeln!(
+        md,
+        "The same flight with {} on CPU {} (launch.toml `cpus`): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; p99 pinned / unpinned {:.2} (goal <= 1: {}).\n",
+        p.stages.join(", "),
+        p.cpu,
+        p.p50_ms,
+        p.p99_ms,
+        p.max_ms,
+        p.p99_ms / e.p99_ms.max(1e-9),
+        verdict(p.p99_ms <= e.p99_ms)
+    );
     let _ = writeln!(md, "| stage | in stage p50 / p99 ms | per message p50 / p99 ms | received | CPU s | CPU % | RSS MiB | peak | after warm-up | growth | private MiB | private growth |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     let ms = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
