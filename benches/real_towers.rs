@@ -208,7 +208,7 @@ fn main() {
                 .unwrap();
                 if verbose {
                     eprintln!(
-                        "{:?}: {}",
+                        "{:?}: support seen at ({sx:.2}, {sy:.2}): {}",
                         f.file_stem(),
                         serde_json::to_string(&o.report.candidates).unwrap_or_default()
                     );

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::Command;
 
 use pylonloc_common::eval::real_scene::{
-    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, single_tower_map,
+    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, scene, single_tower_map,
     standard_views, ts40k_files, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::to_points;
@@ -150,13 +150,26 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
     let params = PerceiveParams::default();
     let files = ts40k_files(&ts);
     assert_eq!(files.len(), 8);
-    let mut fixes = 0;
+    let (mut fixes, mut found) = (0, 0);
     for f in &files {
         let crop = load_ts40k(f).unwrap();
         let support = to_points(&crop.of_class(TS40K_SUPPORT));
         let mut map = single_tower_map(TowerModel::new("support", &support, None).unwrap());
         for view in standard_views(20.0).iter().take(2) {
             let o = run_view(&crop.points, view, &mut map, [0.0; 3], &params);
+            // The support as the sensor sees it, and a candidate standing there.
+            let seen = scene(&crop.of_class(TS40K_SUPPORT), view).points;
+            let n = seen.len().max(1) as f32;
+            let (sx, sy) = seen
+                .iter()
+                .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
+            if o.report
+                .candidates
+                .iter()
+                .any(|c| c.accepted && (c.centroid[0] - sx).hypot(c.centroid[1] - sy) < 1.0)
+            {
+                found += 1;
+            }
             // Ground, vegetation and wires never give a fix: any fix is the support's.
             if let Some(e) = o.position_error_m {
                 assert!(e < 1.0, "{}: a fix {e:.2} m from the truth", f.display());
@@ -175,4 +188,13 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
     }
     // sample_584's support is found from the first view: the check above ran.
     assert!(fixes >= 1, "no TS40K view gave a fix");
+    // Samples 578, 581, 584 and 585 from both views: a candidate stands on the
+    // support (its height-balanced centre, which the bushes at its foot do not
+    // pull off). In 575, 577, 588 and 591 a stand of trees 1.5-2 m from the pole,
+    // up to 30 m tall and ten times its points, joins it into one cluster whose
+    // axis is the trees'.
+    assert!(
+        found >= 8,
+        "a candidate on the support in {found} of 16 views"
+    );
 }

@@ -41,6 +41,9 @@ pub struct Candidate {
     /// Points in the cluster (also for rejected ones).
     pub size: u32,
     pub verdict: Verdict,
+    /// Where the tower stands: x, y the height-balanced centre of its core
+    /// (`perception/axis.rs`, which a bush at its foot does not pull off), z the
+    /// points' mean height.
     pub centroid: [f32; 3],
     pub min: [f32; 3],
     pub max: [f32; 3],

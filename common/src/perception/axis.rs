@@ -22,6 +22,8 @@ const MAX_CELLS: usize = 1 << 18;
 #[derive(Debug, Default)]
 pub struct AxisScratch {
     masks: Vec<u128>,
+    slices: Vec<(i32, f32, f32)>,
+    medians: Vec<f32>,
 }
 
 /// The horizontal position (x, y) of the cluster `idx` of `points` whose column
@@ -81,6 +83,43 @@ pub fn tower_axis(
     ])
 }
 
+/// Where the points of `idx` stand, horizontally, with every height slice
+/// weighing the same: the median over slices of each slice's median. A bush at a
+/// pole's foot fills a few slices with many points, a wire one or two; the tower
+/// fills all of them, so its axis wins where the mean would be pulled metres off.
+pub fn balanced_centre(
+    points: &[PointXYZI],
+    idx: impl Iterator<Item = u32>,
+    scratch: &mut AxisScratch,
+) -> Option<[f32; 2]> {
+    let AxisScratch {
+        slices, medians, ..
+    } = scratch;
+    slices.clear();
+    slices.extend(idx.map(|i| {
+        let p = &points[i as usize];
+        ((p.z / SLICE_M).floor() as i32, p.x, p.y)
+    }));
+    slices.sort_unstable_by_key(|s| s.0);
+    let mut centre = [0.0; 2];
+    for (axis, out) in centre.iter_mut().enumerate() {
+        medians.clear();
+        for run in slices.chunk_by_mut(|a, b| a.0 == b.0) {
+            let at = run.len() / 2;
+            let key = |s: &(i32, f32, f32)| if axis == 0 { s.1 } else { s.2 };
+            run.select_nth_unstable_by(at, |a, b| key(a).total_cmp(&key(b)));
+            medians.push(key(&run[at]));
+        }
+        if medians.is_empty() {
+            return None;
+        }
+        let at = medians.len() / 2;
+        medians.select_nth_unstable_by(at, f32::total_cmp);
+        *out = medians[at];
+    }
+    Some(centre)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,5 +137,29 @@ mod tests {
         let idx: Vec<u32> = (0..pts.len() as u32).collect();
         let [x, y] = tower_axis(&pts, &idx, &mut AxisScratch::default()).unwrap();
         assert!((x - 3.0).abs() <= 1.0 && (y - 4.0).abs() <= 1.0, "{x} {y}");
+    }
+
+    #[test]
+    fn the_balanced_centre_is_the_pole_not_the_bush_at_its_foot() {
+        let mut pts: Vec<PointXYZI> = (0..150)
+            .map(|k| PointXYZI::new(2.0, -1.0, k as f32 * 0.1, 0.0))
+            .collect();
+        // 1,000 bush points 1.5-2.5 m east of it, up to 2 m high: the mean would
+        // lie 1.7 m east.
+        for k in 0..1000 {
+            let a = k as f32 * 0.37;
+            let r = 1.5 + (k % 10) as f32 * 0.1;
+            pts.push(PointXYZI::new(
+                2.0 + r,
+                -1.0 + 0.5 * a.sin(),
+                (k % 20) as f32 * 0.1,
+                0.0,
+            ));
+        }
+        let c = balanced_centre(&pts, 0..pts.len() as u32, &mut AxisScratch::default()).unwrap();
+        assert!(
+            (c[0] - 2.0).abs() < 0.05 && (c[1] + 1.0).abs() < 0.05,
+            "{c:?}"
+        );
     }
 }

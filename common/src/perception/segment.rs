@@ -8,7 +8,7 @@
 //! cluster's tower axis (`axis.rs`): conductors that run through a tower, and
 //! bushes that grow into its base, join its cluster but mostly lie outside.
 
-use super::axis::{tower_axis, AxisScratch};
+use super::axis::{balanced_centre, tower_axis, AxisScratch};
 use super::cluster::{euclidean_clusters_into, ClusterParams, ClusterScratch, Clusters};
 use super::pca::pca;
 use super::tower_map::TowerEnvelope;
@@ -139,7 +139,11 @@ pub fn segment_into(
             continue;
         };
         push_core(points, idx, axis, params.core_radius_m(), &mut out.cores);
-        let Some(shape) = pca(points, out.cores.get(out.cores.len() - 1)) else {
+        let core = out.cores.get(out.cores.len() - 1);
+        let (Some(shape), Some(centre)) = (
+            pca(points, core),
+            balanced_centre(points, core.iter().copied(), &mut scratch.axis),
+        ) else {
             out.cores.pop();
             continue;
         };
@@ -155,7 +159,8 @@ pub fn segment_into(
         out.candidates.push(Candidate {
             size: out.cores.get(out.cores.len() - 1).len() as u32,
             verdict,
-            centroid: shape.centroid,
+            // Where it stands, not the mean: bushes at a pole's foot outnumber it.
+            centroid: [centre[0], centre[1], shape.centroid[2]],
             min: shape.min,
             max: shape.max,
             eigenvalues: shape.eigenvalues,
