@@ -87,10 +87,42 @@ fn the_uav_launch_file_runs_on_real_packets_and_answers_the_flight_controller() 
     let fc = fc.wait_with_output().unwrap();
     assert!(fc.status.success());
     let summary: serde_json::Value = serde_json::from_slice(&fc.stdout).unwrap();
-    let stopped = p.stop();
+    // launch.uav.toml puts the chain on core 1 at nice -5 (a machine without
+    // core 1 or the right to lower nice runs it without, with a warning).
+    let cpu1 = std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
+    let root = unsafe { libc::geteuid() } == 0;
     for stage in stages {
-        let n = published(&status, stage);
-        assert!(n >= 3, "{stage} published {n}\n{}", stopped.stderr);
+        let placement = support::Pipeline::stage(&status, stage)["placement"]
+            .as_str()
+            .unwrap_or_default()
+            .to_owned();
+        assert_eq!(
+            placement.starts_with("cpus 1 "),
+            cpu1,
+            "{stage}: {placement}"
+        );
+        assert_eq!(
+            placement.ends_with(" nice -5"),
+            root,
+            "{stage}: {placement}"
+        );
+    }
+    let stopped = p.stop();
+    assert!(stopped.status.success(), "{}", stopped.stderr);
+    // Every scan the driver published went through filter and segment: none lost
+    // between them, whatever the beat of their reports.
+    let report = p.final_report();
+    let totals = |stage: &str| &support::Pipeline::stage(&report["status"], stage)["totals"];
+    let scans = totals("ouster")["published"].as_u64().unwrap();
+    assert!(
+        scans >= 3,
+        "the driver published {scans} scans\n{}",
+        stopped.stderr
+    );
+    for stage in ["filter", "segment"] {
+        let t = totals(stage);
+        assert_eq!(t["received"].as_u64(), Some(scans), "{stage}: {t}");
+        assert_eq!(t["gaps"].as_u64(), Some(0), "{stage}: {t}");
     }
     // And the fused estimate reached the flight controller.
     let n = summary["odometry"].as_u64().unwrap();
