@@ -712,6 +712,52 @@ inputs = { in = "scan" }
     }
 
     #[test]
+    fn a_placement_is_read_from_the_file_and_set_from_the_command_line() {
+        let text = GOOD.replace("order = -1", "order = -1\ncpus = \"0-1,3\"\nnice = 5");
+        let mut f = LaunchFile::parse(&text, Path::new("t.toml")).unwrap();
+        let snk = &f.stage("snk").unwrap().placement;
+        assert_eq!(snk.to_string(), "cpus 0-1,3 nice 5");
+        assert_eq!(f.stage("snk").unwrap().placement_line, 16);
+        assert!(snk.required);
+        // Nice and a real-time policy exclude each other, from either side.
+        let e = f
+            .apply_override("snk.priority=fifo:10")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("exclude"), "{e}");
+        f.apply_override("snk.nice=none").unwrap();
+        f.apply_override("snk.priority=fifo:10").unwrap();
+        f.apply_override("src.cpus=[1]").unwrap_err();
+        f.apply_override("src.cpus=1").unwrap();
+        f.apply_override("src.sched_required=false").unwrap();
+        assert_eq!(
+            f.stage("snk").unwrap().placement.to_string(),
+            "cpus 0-1,3 fifo 10"
+        );
+        let src = &f.stage("src").unwrap().placement;
+        assert_eq!((src.to_string().as_str(), src.required), ("cpus 1", false));
+        for bad in [
+            "snk.priority=fifo",
+            "snk.priority=idle:3",
+            "snk.priority=rr:0",
+        ] {
+            assert!(f.apply_override(bad).is_err(), "{bad} was accepted");
+        }
+        // In the file, an out-of-range level names its line.
+        let text = GOOD.replace(
+            "order = -1",
+            "order = -1\npriority = { policy = \"rr\", level = 120 }",
+        );
+        let msg = LaunchFile::parse(&text, Path::new("t.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.starts_with("t.toml:16:") && msg.contains("1..=99"),
+            "{msg}"
+        );
+    }
+
+    #[test]
     fn a_cloud_topic_may_have_its_own_capacity_and_nothing_else_may() {
         let big = GOOD.replace(
             "scan = \"cloud\"",
