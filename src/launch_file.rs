@@ -490,26 +490,16 @@ impl LaunchFile {
         let mut warnings = Vec::new();
         for spec in &mut self.stages {
             for (part, why) in spec.placement.probe() {
-                let at = format!(
-                    "{}:{}: stages.{}",
-                    self.path.display(),
-                    spec.placement_line,
-                    spec.name
-                );
+                let refused = |then: &str| LaunchFileError::Invalid {
+                    file: self.path.display().to_string(),
+                    line: spec.placement_line,
+                    column: 1,
+                    message: format!("stages.{}: {why}{then}", spec.name),
+                };
                 if spec.placement.required {
-                    return Err(LaunchFileError::Invalid {
-                        file: self.path.display().to_string(),
-                        line: spec.placement_line,
-                        column: 1,
-                        message: format!(
-                            "stages.{}: {why} (sched_required = false runs it without)",
-                            spec.name
-                        ),
-                    });
+                    return Err(refused(" (sched_required = false runs it without)"));
                 }
-                warnings.push(format!(
-                    "{at}: {why}; runs without it (sched_required = false)"
-                ));
+                warnings.push(refused("; runs without it (sched_required = false)").to_string());
                 spec.placement = spec.placement.without(part);
             }
         }

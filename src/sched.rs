@@ -217,38 +217,28 @@ impl Placement {
                 ));
             }
         }
-        let tries = [
+        // Each policy part alone, so a refusal names the one that was refused.
+        let parts = [
             (
                 Part::Priority,
-                self.priority.map(|p| Prepared {
-                    policy: Some((p.policy.raw(), p.level)),
-                    ..Prepared::default()
-                }),
+                Placement {
+                    priority: self.priority,
+                    ..Placement::default()
+                },
             ),
             (
                 Part::Nice,
-                self.nice.map(|n| Prepared {
-                    nice: Some(n),
-                    ..Prepared::default()
-                }),
+                Placement {
+                    nice: self.nice,
+                    ..Placement::default()
+                },
             ),
         ];
-        for (part, prepared) in tries {
-            let Some(prepared) = prepared else { continue };
-            if let Err(e) = prepared.try_in_child() {
-                let what = match part {
-                    Part::Priority => {
-                        let p = self.priority.unwrap_or(Priority {
-                            policy: Policy::Fifo,
-                            level: 0,
-                        });
-                        format!("priority {:?} {}", p.policy, p.level)
-                    }
-                    _ => format!("nice = {}", self.nice.unwrap_or(0)),
-                };
+        for (part, alone) in parts.into_iter().filter(|(_, p)| !p.is_empty()) {
+            if let Err(e) = alone.prepare().try_in_child() {
                 refused.push((
                     part,
-                    format!("{what}: refused by the machine ({e}; real-time policies and negative nice need CAP_SYS_NICE or an RLIMIT_RTPRIO/RLIMIT_NICE)"),
+                    format!("{alone}: refused by the machine ({e}; real-time policies and negative nice need CAP_SYS_NICE or an RLIMIT_RTPRIO/RLIMIT_NICE)"),
                 ));
             }
         }

@@ -130,8 +130,7 @@ pub fn markdown(b: &Bench) -> String {
         "## Transport: one hop between two processes\n\n{} messages per size at {} Hz (the receiver is asleep when each arrives); latency from the stamp just before publication to the receiver holding the message, CLOCK_MONOTONIC. The spinning receiver polls instead of sleeping (`spin_us` in launch.toml).\n",
         s.transport_samples, s.rate_hz
     );
-    let _ = writeln!(md, "| bytes | pylonloc p50 / p99 / max us | spinning p50 / p99 us | bare iceoryx2 p50 / p99 us | Unix socket p50 / p99 / max us | socket / pylonloc |");
-    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    table_head(&mut md, "| bytes | pylonloc p50 / p99 / max us | spinning p50 / p99 us | bare iceoryx2 p50 / p99 us | Unix socket p50 / p99 / max us | socket / pylonloc |");
     for r in &b.transport {
         let _ = writeln!(
             md,
@@ -199,11 +198,7 @@ pub fn markdown(b: &Bench) -> String {
         "\n### Pinned (launch.toml `cpus`)\n\nThe same hops with sender and receiver on one core, and on two fixed cores; the bare pair on the same one core. The machine's own wake-up limit, the smallest message through the bare pair: {:.1} / {:.1} us unpinned, {:.1} / {:.1} us pinned to one core (p50 / p99).\n",
         l.p50_us, l.p99_us, l.pinned_p50_us, l.pinned_p99_us
     );
-    let _ = writeln!(
-        md,
-        "| bytes | pylonloc one core p50 / p99 us | two cores p50 / p99 us | bare one core p50 / p99 us | one core / limit | one core / bare | socket / one core |"
-    );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+    table_head(&mut md, "| bytes | pylonloc one core p50 / p99 us | two cores p50 / p99 us | bare one core p50 / p99 us | one core / limit | one core / bare | socket / one core |");
     for r in &b.transport {
         let _ = writeln!(
             md,
@@ -258,11 +253,10 @@ pub fn markdown(b: &Bench) -> String {
             md,
             "\n### Wake-up against the message rate\n\nThe same hop at higher rates: the receiver sleeps less between messages. On a VM an idle vCPU is parked by the host after a short polling window, and waking it costs about 100 us whatever carries the message.\n"
         );
-        let _ = writeln!(
-            md,
-            "| rate Hz | bytes | pylonloc p50 / p99 us | bare iceoryx2 p50 / p99 us |"
+        table_head(
+            &mut md,
+            "| rate Hz | bytes | pylonloc p50 / p99 us | bare iceoryx2 p50 / p99 us |",
         );
-        let _ = writeln!(md, "|---|---|---|---|");
         for w in &b.wake_up {
             let _ = writeln!(
                 md,
@@ -282,11 +276,10 @@ pub fn markdown(b: &Bench) -> String {
         s.stage_scans,
         s.scenario.display()
     );
-    let _ = writeln!(
-        md,
-        "| stage | points | p50 ms | p99 ms | heap allocations per scan (median) |"
+    table_head(
+        &mut md,
+        "| stage | points | p50 ms | p99 ms | heap allocations per scan (median) |",
     );
-    let _ = writeln!(md, "|---|---|---|---|---|");
     for (name, rows) in &b.stages {
         for r in rows {
             let allocs = r.allocs_per_scan.map_or("-".to_owned(), |a| a.to_string());
@@ -332,8 +325,7 @@ pub fn markdown(b: &Bench) -> String {
         p.p99_ms / e.p99_ms.max(1e-9),
         verdict(p.p99_ms <= e.p99_ms)
     );
-    let _ = writeln!(md, "| stage | in stage p50 / p99 ms | per message p50 / p99 ms | received | CPU s | CPU % | RSS MiB | peak | after warm-up | growth | private MiB | private growth |");
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    table_head(&mut md, "| stage | in stage p50 / p99 ms | per message p50 / p99 ms | received | CPU s | CPU % | RSS MiB | peak | after warm-up | growth | private MiB | private growth |");
     let ms = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
     for st in &e.stages {
         let _ = writeln!(
@@ -369,11 +361,10 @@ pub fn markdown(b: &Bench) -> String {
         "\n## Bridge: the link off the UAV\n\nThe main job in real time with a `bridge` stage, and a zenoh subscriber in the bench process on loopback for {:.1} s. Latency: from the producing stage's publication on iceoryx2 to the sample here (CLOCK_MONOTONIC, one machine).\n",
         b.bridge.connected_s
     );
-    let _ = writeln!(
-        md,
-        "| topic | messages | Hz | bytes / message | kB/s | latency p50 / p99 / max ms |"
+    table_head(
+        &mut md,
+        "| topic | messages | Hz | bytes / message | kB/s | latency p50 / p99 / max ms |",
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|");
     for t in &b.bridge.topics {
         let latency = match (t.latency_p50_ms, t.latency_p99_ms, t.latency_max_ms) {
             (Some(a), Some(b), Some(c)) => format!("{a:.3} / {b:.3} / {c:.3}"),
@@ -422,4 +413,10 @@ pub fn markdown(b: &Bench) -> String {
         }
     }
     md
+}
+
+/// A markdown table's header row and the separator under it, one column per `|`.
+fn table_head(md: &mut String, header: &str) {
+    let columns = header.matches('|').count().saturating_sub(1);
+    let _ = writeln!(md, "{header}\n|{}", "---|".repeat(columns));
 }
