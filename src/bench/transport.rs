@@ -159,6 +159,7 @@ fn points_of(bytes: usize) -> usize {
 
 pub fn run(settings: &Settings, work: &Path) -> Result<Vec<TransportRow>, String> {
     let rate = settings.rate_hz;
+    let (one, two) = Pinning::of_machine();
     let mut rows = Vec::new();
     for &bytes in &settings.transport_bytes {
         let points = points_of(bytes);
@@ -170,7 +171,6 @@ pub fn run(settings: &Settings, work: &Path) -> Result<Vec<TransportRow>, String
         let spin = through_runtime(settings, work, points, spin_us, rate, Pinning::Free)?;
         let bare = bare_iceoryx2(settings, bytes, rate, Pinning::Free)?;
         let socket = unix_socket(settings, work, bytes, rate)?;
-        let (one, two) = Pinning::of_machine();
         let pinned = Quantiles::of(through_runtime(settings, work, points, 0, rate, one)?);
         let pinned_two = Quantiles::of(through_runtime(settings, work, points, 0, rate, two)?);
         let bare_pinned = Quantiles::of(bare_iceoryx2(settings, bytes, rate, one)?);
