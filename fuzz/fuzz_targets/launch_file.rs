@@ -6,6 +6,10 @@
 #[allow(dead_code)]
 #[path = "../../src/launch_file.rs"]
 mod launch_file;
+// launch_file.rs names placements by `crate::sched`.
+#[allow(dead_code)]
+#[path = "../../src/sched.rs"]
+mod sched;
 
 use libfuzzer_sys::fuzz_target;
 
