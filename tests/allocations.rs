@@ -15,7 +15,10 @@ use pylonloc_common::perception::segment::{
 use pylonloc_common::perception::timing::simulated_scans;
 use pylonloc_common::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
 use pylonloc_common::perception::tower_map::TowerMap;
-use pylonloc_common::sim::scenario::data_dir;
+
+#[allow(dead_code)]
+#[path = "support/skip.rs"]
+mod skip;
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -29,8 +32,7 @@ fn counted(f: impl FnOnce()) -> u64 {
 
 #[test]
 fn filter_segment_and_icp_allocate_nothing_per_scan_once_their_buffers_have_grown() {
-    if !data_dir().join("ctu_aerialcore").is_dir() {
-        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
+    if !skip::emi_data() {
         return;
     }
     let scenario = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/emi.toml");

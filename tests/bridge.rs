@@ -365,10 +365,10 @@ impl Hosts {
                 |e| e.to_string(),
                 |o| String::from_utf8_lossy(&o.stderr).into_owned(),
             );
-            eprintln!(
-                "skipped: cannot create a network namespace ({})",
+            support::skip(format_args!(
+                "cannot create a network namespace ({})",
                 why.trim()
-            );
+            ));
             return None;
         }
         ip(&["netns", "add", &hosts.ground]);

@@ -7,15 +7,10 @@ mod support;
 
 use std::time::{Duration, Instant};
 
-use pylonloc_common::sim::scenario::data_dir;
 use support::{main_launch_file, signal, Echo, Pipeline};
 
 fn have_data() -> bool {
-    let ok = data_dir().join("ctu_aerialcore").is_dir();
-    if !ok {
-        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
-    }
-    ok
+    support::emi_data()
 }
 
 fn pid(status: &serde_json::Value, stage: &str) -> Option<u64> {

@@ -7,12 +7,10 @@ mod support;
 use std::path::Path;
 
 use pylonloc_common::eval::tum;
-use pylonloc_common::sim::scenario::data_dir;
 
 #[test]
 fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
-    if !data_dir().join("ctu_aerialcore").is_dir() {
-        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
+    if !support::emi_data() {
         return;
     }
     // The main job's own launch file, shortened to 12 s.
@@ -141,8 +139,7 @@ fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
 
 #[test]
 fn without_the_icp_stage_the_estimate_keeps_coming_from_gps_alone() {
-    if !data_dir().join("ctu_aerialcore").is_dir() {
-        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
+    if !support::emi_data() {
         return;
     }
     let mut toml = support::main_launch_file(&[

@@ -181,7 +181,10 @@ fn a_full_scenario_sees_the_real_tower_model_when_the_data_is_there() {
     let path = data_dir()
         .join("ctu_aerialcore/models/three_power_towers/pcd/three_power_towers_wo_sidewires.pcd");
     if !path.is_file() {
-        eprintln!("skipped: {} not found (set PYLONLOC_DATA)", path.display());
+        support::skip(format_args!(
+            "{} not found (set PYLONLOC_DATA)",
+            path.display()
+        ));
         return;
     }
     let sim = pylonloc_common::sim::load_with_overrides(&repo("scenarios/emi.toml"), &[]).unwrap();
@@ -408,8 +411,7 @@ fn the_filter_stage_turns_simulated_scans_into_levelled_groundless_clouds() {
             "[stages.sink]\nexecutable = \"sink\"\ninputs = { in = \"scan\" }",
             "[stages.filter]\nexecutable = \"filter\"\ninputs = { scan = \"scan\" }\noutputs = { filtered = \"filtered\" }\n\n[stages.sink]\nexecutable = \"sink\"\ninputs = { in = \"filtered\" }",
         );
-    if !data_dir().join("ctu_aerialcore").is_dir() {
-        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
+    if !support::emi_data() {
         return;
     }
     let mut p = support::Pipeline::spawn("filter-stage", &toml, &[]);
@@ -432,7 +434,10 @@ fn a_recorded_drone_flight_is_replayed_beside_the_tower_at_its_real_speeds() {
     let track =
         data_dir().join("ctu_slam_trajectories/bull_rock_cave/0_front/trajectory_groundtruth.txt");
     if !track.is_file() {
-        eprintln!("skipped: {} not found (set PYLONLOC_DATA)", track.display());
+        support::skip(format_args!(
+            "{} not found (set PYLONLOC_DATA)",
+            track.display()
+        ));
         return;
     }
     let sim =

@@ -13,7 +13,6 @@ use pylonloc_common::msg::{PointXYZI, Pose};
 use pylonloc_common::perception::perceive::{perceive, PerceiveParams};
 use pylonloc_common::perception::tower_localizer::TowerLocalizer;
 use pylonloc_common::perception::tower_map::TowerMap;
-use pylonloc_common::sim::scenario::data_dir;
 use pylonloc_common::sim::simulation::Simulation;
 use support::{stdout_json, PYLONLOC};
 
@@ -22,11 +21,7 @@ fn repo(rel: &str) -> PathBuf {
 }
 
 fn have_data() -> bool {
-    let ok = data_dir().join("ctu_aerialcore").is_dir();
-    if !ok {
-        eprintln!("skipped: the emi scenario needs the CTU tower model under PYLONLOC_DATA");
-    }
-    ok
+    support::emi_data()
 }
 
 fn pylonloc(args: &[&str]) -> std::process::Output {

@@ -8,6 +8,10 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
+mod skip;
+#[allow(unused_imports)]
+pub use skip::{data, emi_data, pymavlink_python, python_with, skip};
+
 pub const PYLONLOC: &str = env!("CARGO_BIN_EXE_pylonloc");
 
 /// The stage binaries live in other workspace packages; build them (same profile)
@@ -571,46 +575,6 @@ pub fn free_tcp_port() -> u16 {
         .and_then(|s| s.local_addr())
         .expect("a free loopback port")
         .port()
-}
-
-/// A Python that imports pymavlink (`PYLONLOC_PYTHON`, default `python3`), or `None`
-/// with the reason printed.
-pub fn pymavlink_python() -> Option<String> {
-    python_with(&["pymavlink"])
-}
-
-/// A Python (`PYLONLOC_PYTHON`, default `python3`) that imports every one of
-/// `modules`, or `None` with the reason printed.
-pub fn python_with(modules: &[&str]) -> Option<String> {
-    let python = std::env::var("PYLONLOC_PYTHON").unwrap_or_else(|_| "python3".into());
-    let ok = Command::new(&python)
-        .args(["-c", &format!("import {}", modules.join(", "))])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        Some(python)
-    } else {
-        eprintln!(
-            "skipped: {python} cannot import {} (set PYLONLOC_PYTHON)",
-            modules.join(", ")
-        );
-        None
-    }
-}
-
-/// `$PYLONLOC_DATA/<rel>` (a file or a folder), or `None` (with the reason
-/// printed) when it is absent.
-pub fn data(rel: &str) -> Option<PathBuf> {
-    let path = pylonloc_common::sim::scenario::data_dir().join(rel);
-    if path.exists() {
-        Some(path)
-    } else {
-        eprintln!(
-            "skipped: {} not found (set PYLONLOC_DATA to the shared data folder)",
-            path.display()
-        );
-        None
-    }
 }
 
 /// A Python client from `tests/fixtures` that prints `ready` once it listens, then
