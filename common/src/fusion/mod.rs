@@ -3,4 +3,5 @@
 
 pub mod fuser;
 pub mod kalman;
+pub mod messages;
 pub mod models;

@@ -5,7 +5,7 @@
 use super::filter::{filter_scan, FilterParams, FilterReport, FilterScratch};
 use super::localize::Fix;
 use super::segment::{pack, segment, SegmentParams};
-use super::tower_localizer::{CandidateOutcome, LocalizerParams, TowerLocalizer};
+use super::tower_localizer::{best_fix, CandidateOutcome, LocalizerParams, TowerLocalizer};
 use crate::msg::{Candidates, PointXYZI, Pose};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -34,7 +34,7 @@ pub struct PerceiveReport {
     pub filter: FilterReport,
     pub clusters_found: u32,
     pub candidates: Vec<CandidateReport>,
-    /// The fix from the best accepted candidate (lowest fitness).
+    /// The fix the icp stage would publish ([`best_fix`]).
     pub fix: Option<Fix>,
     pub fix_tower_id: Option<u32>,
 }
@@ -74,16 +74,12 @@ pub fn perceive(
             icp: outcomes.iter().find(|o| o.index == i).copied(),
         })
         .collect();
-    let best = outcomes.iter().filter(|o| o.fix.is_some()).min_by(|a, b| {
-        a.fitness_m2
-            .unwrap_or(f64::MAX)
-            .total_cmp(&b.fitness_m2.unwrap_or(f64::MAX))
-    });
+    let best = best_fix(outcomes);
     PerceiveReport {
         filter,
         clusters_found: candidates.clusters_found,
         candidates: reports,
-        fix: best.and_then(|o| o.fix),
-        fix_tower_id: best.and_then(|o| o.tower_id),
+        fix: best.map(|(_, fix, _)| fix),
+        fix_tower_id: best.map(|(_, _, id)| id),
     }
 }

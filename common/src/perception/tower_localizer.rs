@@ -83,6 +83,18 @@ pub struct CandidateOutcome {
     pub rejected: Option<&'static str>,
 }
 
+/// The fix a scan publishes when several candidates gave one: the most certain in
+/// position (smallest trace of its x, y covariance), which is what fusion weighs it
+/// by. The icp stage and `pylonloc perceive` both take it, so the fix a person
+/// debugs is the one the stage sends.
+pub fn best_fix(outcomes: &[CandidateOutcome]) -> Option<(&CandidateOutcome, Fix, u32)> {
+    let trace = |f: &Fix| f.covariance[0] + f.covariance[4];
+    outcomes
+        .iter()
+        .filter_map(|o| Some((o, o.fix?, o.tower_id?)))
+        .min_by(|a, b| trace(&a.1).total_cmp(&trace(&b.1)))
+}
+
 pub struct TowerLocalizer {
     pub map: TowerMap,
     params: LocalizerParams,
@@ -260,5 +272,54 @@ impl TowerLocalizer {
             outcomes.push(outcome);
         }
         outcomes
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(index: usize, tower_id: Option<u32>, fitness: f64, var_xy: f64) -> CandidateOutcome {
+        CandidateOutcome {
+            index,
+            tower_id,
+            points: 1000,
+            densified_points: 1000,
+            fitness_m2: Some(fitness),
+            inlier_fraction: Some(0.9),
+            iterations: Some(10),
+            converged: Some(true),
+            alignments: 1,
+            fix: Some(Fix {
+                position: [index as f64, 0.0, 0.0],
+                heading: 0.0,
+                covariance: [var_xy, 0.0, 0.0, 0.0, var_xy, 0.0, 0.0, 0.0, 1e-4],
+                heading_ambiguity: std::f64::consts::PI,
+            }),
+            rejected: None,
+        }
+    }
+
+    /// The most certain position wins, not the best fitness; a fix with no map
+    /// tower behind it is never published.
+    #[test]
+    fn the_best_fix_is_the_most_certain_position_of_a_map_tower() {
+        let tight_fit_loose_position = outcome(0, Some(1), 0.01, 0.5);
+        let loose_fit_tight_position = outcome(1, Some(2), 0.05, 0.01);
+        let no_tower = outcome(2, None, 0.001, 0.0001);
+        let rejected = CandidateOutcome {
+            fix: None,
+            rejected: Some("fitness above threshold"),
+            ..outcome(3, Some(3), 0.5, 0.0)
+        };
+        let all = [
+            tight_fit_loose_position,
+            loose_fit_tight_position,
+            no_tower,
+            rejected,
+        ];
+        let (o, fix, id) = best_fix(&all).unwrap();
+        assert_eq!((o.index, id, fix.position[0]), (1, 2, 1.0));
+        assert!(best_fix(&[no_tower, rejected]).is_none());
     }
 }

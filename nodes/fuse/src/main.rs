@@ -5,8 +5,9 @@
 use std::process::ExitCode;
 
 use pylonloc_common::fusion::fuser::{Fuser, Measurement, State};
+use pylonloc_common::fusion::messages;
 use pylonloc_common::fusion::models::FusionParams;
-use pylonloc_common::msg::{Estimate, FixStatus, FrameId, Header, MsgKind, Odometry};
+use pylonloc_common::msg::{Estimate, FrameId, Header, MsgKind};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
 #[derive(Debug, serde::Deserialize)]
@@ -44,6 +45,10 @@ struct Fuse {
     z: f64,
 }
 
+// Ports, in the order of INPUTS and OUTPUTS.
+const GPS: usize = 0;
+const FCU: usize = 1;
+const FIX: usize = 2;
 const ESTIMATE: usize = 0;
 const GPS_ONLY: usize = 1;
 const SCAN_DONE: usize = 2;
@@ -62,37 +67,8 @@ impl Fuse {
     }
 
     fn estimate(&self, s: &State, fuser: &Fuser, gps_only: bool) -> Estimate {
-        let mut pose_covariance = [0.0; 36];
-        pose_covariance[0] = s.pos_cov[0];
-        pose_covariance[1] = s.pos_cov[1];
-        pose_covariance[6] = s.pos_cov[2];
-        pose_covariance[7] = s.pos_cov[3];
-        pose_covariance[14] = 1.0; // z is the flight controller's, passed through
-        pose_covariance[35] = s.heading_var;
-        let mut twist_covariance = [0.0; 36];
-        twist_covariance[0] = s.vel_cov[0];
-        twist_covariance[1] = s.vel_cov[1];
-        twist_covariance[6] = s.vel_cov[2];
-        twist_covariance[7] = s.vel_cov[3];
-        Estimate {
-            child_frame_id: FrameId::new(&self.params.child_frame_id),
-            x: s.x,
-            y: s.y,
-            z: self.z,
-            heading: s.heading,
-            vx: s.vx,
-            vy: s.vy,
-            vz: 0.0,
-            pose_covariance,
-            twist_covariance,
-            fixes_used: fuser.counts.fixes_used,
-            fixes_rejected: fuser.counts.fixes_rejected,
-            gps_rejected: fuser.counts.gps_rejected,
-            compass_rejected: fuser.counts.compass_rejected,
-            gps_reacquired: fuser.counts.gps_reacquired,
-            compass_reacquired: fuser.counts.compass_reacquired,
-            gps_only: gps_only || fuser.counts.fixes_used == 0,
-        }
+        let child = FrameId::new(&self.params.child_frame_id);
+        messages::estimate(s, self.z, &fuser.counts, child, gps_only)
     }
 
     /// Both estimates at `t` on their ports, in the estimate frame.
@@ -140,41 +116,28 @@ impl Stage for Fuse {
 
     fn warn_when_silent(&self, port: usize) -> bool {
         // No tower in view is normal; GPS and the flight controller are not optional.
-        port != 2
+        port != FIX
     }
 
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
         let t = seconds(input.header, out.epoch_ns());
         match (input.port, input.payload) {
-            (0, Payload::Odometry(g)) => self.gps(t, g),
-            (1, Payload::Odometry(f)) => {
+            (GPS, Payload::Odometry(g)) => {
+                if let Some(m) = messages::gps(g) {
+                    self.both(t, m);
+                }
+            }
+            (FCU, Payload::Odometry(f)) => {
                 self.z = f.z;
-                self.both(t, Measurement::Velocity { vx: f.vx, vy: f.vy });
-                self.both(
-                    t,
-                    Measurement::Compass {
-                        heading: f.heading,
-                        sigma: f.heading_sigma,
-                        yaw_rate: f.yaw_rate,
-                    },
-                );
+                for m in messages::flight_controller(f) {
+                    self.both(t, m);
+                }
                 // The control loop's input: every flight-controller sample.
                 self.publish(t, out, [ESTIMATE, GPS_ONLY])?;
             }
-            (2, Payload::TowerFix(fix)) => {
-                if fix.status == FixStatus::Valid {
-                    let c = &fix.covariance;
-                    self.fused.add(
-                        t + self.params.fix_time_offset_s,
-                        Measurement::Fix {
-                            x: fix.x,
-                            y: fix.y,
-                            cov: [c[0], c[1], c[3], c[4]],
-                            heading: fix.yaw,
-                            heading_var: c[8],
-                            ambiguity: fix.heading_ambiguity,
-                        },
-                    );
+            (FIX, Payload::TowerFix(fix)) => {
+                if let Some(m) = messages::tower_fix(fix) {
+                    self.fused.add(t + self.params.fix_time_offset_s, m);
                 }
                 // This scan is done: the estimate at its capture, for lockstep pacing.
                 self.publish(self.fused.time(), out, [SCAN_DONE, SCAN_DONE])?;
@@ -182,26 +145,6 @@ impl Stage for Fuse {
             _ => return Err(StageError::BadInput("unexpected message kind".into())),
         }
         Ok(())
-    }
-}
-
-impl Fuse {
-    fn gps(&mut self, t: f64, g: &Odometry) {
-        if g.x.is_finite() && g.y.is_finite() {
-            let sigma = if g.horizontal_sigma.is_finite() {
-                g.horizontal_sigma
-            } else {
-                1.0
-            };
-            self.both(
-                t,
-                Measurement::Gps {
-                    x: g.x,
-                    y: g.y,
-                    sigma,
-                },
-            );
-        }
     }
 }
 

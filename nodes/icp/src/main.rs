@@ -7,8 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use pylonloc_common::msg::{Candidates, FixStatus, MsgKind, PointXYZI, TowerFix};
-use pylonloc_common::perception::localize::Fix;
-use pylonloc_common::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
+use pylonloc_common::perception::tower_localizer::{best_fix, LocalizerParams, TowerLocalizer};
 use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
@@ -91,12 +90,8 @@ impl Stage for Icp {
             tracing::debug!("seq {seq}: tower {:?}: {:?}", o.tower_id, o.rejected);
         }
         // One message per scan (downstream stages de-duplicate by seq): the best
-        // constrained fix if any tower gave one, else why there is none.
-        let trace = |f: &Fix| f.covariance[0] + f.covariance[4];
-        let best = outcomes
-            .iter()
-            .filter_map(|o| Some((*o, o.fix?, o.tower_id?)))
-            .min_by(|a, b| trace(&a.1).total_cmp(&trace(&b.1)));
+        // fix if any tower gave one, else why there is none.
+        let best = best_fix(outcomes).map(|(o, fix, id)| (*o, fix, id));
         let fitted = outcomes.iter().any(|o| o.fitness_m2.is_some());
         let message = match best {
             Some((o, fix, tower_id)) => {
