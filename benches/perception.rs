@@ -5,10 +5,10 @@
 
 use std::path::Path;
 
+use pylonloc_common::eval::timing::{simulated_scans, time_stages, TimedScan};
 use pylonloc_common::io::cloud_file;
 use pylonloc_common::msg::Pose;
 use pylonloc_common::perception::model::to_points;
-use pylonloc_common::perception::timing::{simulated_scans, time_stages, TimedScan};
 use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::runtime::Percentiles;
 

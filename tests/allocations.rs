@@ -7,12 +7,12 @@
 use std::path::PathBuf;
 
 use pylonloc_common::alloc_count::{allocations, Counting};
+use pylonloc_common::eval::timing::simulated_scans;
 use pylonloc_common::msg::Candidates;
 use pylonloc_common::perception::filter::{filter_scan, FilterParams, FilterScratch};
 use pylonloc_common::perception::segment::{
     pack, segment_into, SegmentParams, SegmentScratch, Segmented,
 };
-use pylonloc_common::perception::timing::simulated_scans;
 use pylonloc_common::perception::tower_localizer::{LocalizerParams, TowerLocalizer};
 use pylonloc_common::perception::tower_map::TowerMap;
 

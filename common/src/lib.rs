@@ -11,6 +11,7 @@ pub mod fcu;
 pub mod fusion;
 pub mod geo;
 pub mod io;
+pub mod map_file;
 pub mod msg;
 pub mod noise;
 pub mod ouster;

@@ -6,10 +6,10 @@
 
 use std::collections::BTreeMap;
 
+use pylonloc_common::eval::timing::{simulated_scans, thinned, time_stages, TimedScan};
 use pylonloc_common::ouster::encode::{frame_packets, plain_sensor};
 use pylonloc_common::ouster::timing::time_frames;
 use pylonloc_common::ouster::LidarProfile;
-use pylonloc_common::perception::timing::{simulated_scans, thinned, time_stages, TimedScan};
 use pylonloc_common::perception::tower_map::TowerMap;
 
 use super::{Quantiles, Settings};

@@ -8,4 +8,5 @@ pub mod plot;
 pub mod real_scene;
 pub mod rpe;
 pub mod spill;
+pub mod timing;
 pub mod tum;

@@ -17,7 +17,6 @@ pub mod pca;
 pub mod perceive;
 pub mod profile;
 pub mod segment;
-pub mod timing;
 pub mod tower_localizer;
 pub mod tower_map;
 pub mod voxel;

@@ -11,8 +11,8 @@ use super::model::{
     downsample_to, estimate_symmetry, mean_spacing, read_model_source, to_points, Half, ModelSource,
 };
 use super::profile::Profile;
+use crate::map_file::{resolve_path, TowerSpec};
 use crate::msg::PointXYZI;
-use crate::sim::scenario::{resolve_path, TowerSpec};
 
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
@@ -263,7 +263,7 @@ impl TowerMap {
     }
 
     pub fn load(path: &Path) -> Result<Self, MapError> {
-        let (path, _) = crate::sim::scenario::without_data(path);
+        let (path, _) = crate::map_file::without_data(path);
         let path = path.as_path();
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| MapError::Read {
