@@ -317,10 +317,7 @@ impl Stage for Eval {
 
     fn stop(&mut self) {
         if let Err(e) = self.write() {
-            eprintln!(
-                "eval: cannot write results into {}: {e}",
-                self.out.display()
-            );
+            tracing::error!("cannot write results into {}: {e}", self.out.display());
         }
     }
 }
@@ -411,7 +408,7 @@ impl Eval {
                     .collect::<Vec<_>>()
                     .into()
             }
-            Err(e) => eprintln!("eval: no plots: {e}"),
+            Err(e) => tracing::warn!("no plots: {e}"),
         }
         std::fs::write(
             self.out.join("summary.json"),

@@ -50,7 +50,7 @@ impl Stage for Filter {
             &mut self.out,
         );
         if report.after_ground == 0 {
-            eprintln!(
+            tracing::warn!(
                 "seq {}: nothing left after filtering ({report:?})",
                 input.header.seq
             );

@@ -21,7 +21,7 @@ impl Stage for Relay {
 
     fn new(params: Params) -> Result<Self, StageError> {
         if !params.tag.is_empty() {
-            eprintln!("relay tag: {}", params.tag);
+            tracing::info!("relay tag: {}", params.tag);
         }
         Ok(Relay)
     }

@@ -105,9 +105,9 @@ impl Stage for SimStage {
         })?;
         let sim = Arc::new(sim);
         if let Some(why) = &sim.default_reason {
-            eprintln!("scenario {}: {why}", params.scenario);
+            tracing::warn!("scenario {}: {why}", params.scenario);
         }
-        eprintln!(
+        tracing::info!(
             "scenario `{}`: {:.0} s flight, {} scans of {} points, {} primitives, beams from {}",
             sim.scenario.name,
             sim.duration_s(),
@@ -194,7 +194,7 @@ impl Stage for SimStage {
             // A restart in mid-flight: the scans of the downtime are gone, as a
             // sensor's would be; computing them now would only delay the live one.
             // (A first start that is late catches up: the flight has every scan.)
-            eprintln!("resuming the flight at scan {due} ({t:.1} s)");
+            tracing::warn!("resuming the flight at scan {due} ({t:.1} s)");
             self.next_scan = due;
         }
         // Every scan in order, each once it is due: a late one is late, not lost.
@@ -210,7 +210,7 @@ impl SimStage {
     fn resume_after(&mut self, answered: u64) {
         let scan = (answered + 1).min(self.sim.scans());
         let t = self.sim.scan_time(scan);
-        eprintln!(
+        tracing::warn!(
             "resuming the flight at scan {scan} ({t:.1} s): the pipeline answered scan {answered}"
         );
         self.next_scan = scan;
