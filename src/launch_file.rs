@@ -554,39 +554,8 @@ fn set_placement(p: &mut Placement, key: &str, value: &str) -> Result<(), String
 /// Sets `key` (which must exist in `params`; `a.b` reaches into the table `a`) to
 /// `value`, typed like the existing value.
 pub fn set_param(params: &mut toml::Table, key: &str, value: &str) -> Result<(), String> {
-    let (tables, key) = key.rsplit_once('.').unwrap_or(("", key));
-    let mut params = params;
-    for t in tables.split('.').filter(|t| !t.is_empty()) {
-        let known: Vec<_> = params.keys().cloned().collect();
-        params = params
-            .get_mut(t)
-            .ok_or_else(|| format!("unknown parameter `{t}` (parameters in the file: {known:?})"))?
-            .as_table_mut()
-            .ok_or_else(|| format!("`{t}` is not a table"))?;
-    }
-    let known: Vec<_> = params.keys().cloned().collect();
-    let current = params
-        .get(key)
-        .ok_or_else(|| format!("unknown parameter `{key}` (parameters in the file: {known:?})"))?;
-    let parsed = parse_like(current, value)
-        .ok_or_else(|| format!("`{value}` is not a {}", current.type_str()))?;
-    params.insert(key.to_owned(), parsed);
-    Ok(())
-}
-
-fn parse_like(current: &toml::Value, value: &str) -> Option<toml::Value> {
-    use toml::Value;
-    match current {
-        Value::String(_) => Some(Value::String(value.to_owned())),
-        Value::Integer(_) => value.parse().ok().map(Value::Integer),
-        Value::Float(_) => value.parse().ok().map(Value::Float),
-        Value::Boolean(_) => value.parse().ok().map(Value::Boolean),
-        other => {
-            let parsed: toml::Table = toml::from_str(&format!("v = {value}")).ok()?;
-            let v = parsed.get("v")?.clone();
-            (v.type_str() == other.type_str()).then_some(v)
-        }
-    }
+    use pylonloc_common::overrides::{set, Missing};
+    set(params, key, value, Missing::Refuse).map_err(|e| e.to_string())
 }
 
 /// A workspace binary name is looked up beside the running `pylonloc`, then on PATH;

@@ -15,6 +15,7 @@ pub mod map_file;
 pub mod msg;
 pub mod noise;
 pub mod ouster;
+pub mod overrides;
 pub mod perception;
 pub mod pose_history;
 pub mod remote;

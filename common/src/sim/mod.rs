@@ -46,41 +46,9 @@ pub fn load_with_overrides(
     Ok(sim)
 }
 
-/// Sets `a.b.c=value` in a TOML table; the key must exist unless its table does
-/// (then the value is parsed as TOML).
+/// Sets `a.b.c=value` in a scenario's table (a missing key is added; the
+/// scenario parser refuses what it does not know).
 pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), String> {
-    let (path, value) = assignment.split_once('=').ok_or("expected KEY=VALUE")?;
-    let keys: Vec<&str> = path.split('.').collect();
-    let (last, parents) = keys.split_last().ok_or("empty key")?;
-    let mut t = table;
-    for k in parents {
-        t = t
-            .entry(k.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-            .as_table_mut()
-            .ok_or_else(|| format!("`{k}` is not a table"))?;
-    }
-    let parsed = match t.get(*last) {
-        Some(toml::Value::String(_)) => toml::Value::String(value.to_owned()),
-        Some(current) => {
-            let v = parse_value(value).ok_or_else(|| format!("`{value}` is not a valid value"))?;
-            let compatible =
-                v.type_str() == current.type_str() || (current.is_float() && v.is_integer());
-            if !compatible {
-                return Err(format!("`{value}` is not a {}", current.type_str()));
-            }
-            match (current, &v) {
-                (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(*i as f64),
-                _ => v,
-            }
-        }
-        None => parse_value(value).unwrap_or_else(|| toml::Value::String(value.to_owned())),
-    };
-    t.insert(last.to_string(), parsed);
-    Ok(())
-}
-
-fn parse_value(value: &str) -> Option<toml::Value> {
-    let parsed: toml::Table = toml::from_str(&format!("v = {value}")).ok()?;
-    parsed.get("v").cloned()
+    crate::overrides::apply(table, assignment, crate::overrides::Missing::Insert)
+        .map_err(|e| e.to_string())
 }
