@@ -10,8 +10,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use pylonloc_common::eval::real_scene::{
-    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, scene, single_tower_map,
-    standard_views, ts40k_files, ViewOutcome, TS40K_SUPPORT,
+    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, seen_centre,
+    single_tower_map, standard_views, ts40k_files, ViewOutcome, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::FROM_SCAN_POINTS;
 use pylonloc_common::perception::model::{model_from_cloud, to_points, FromScanParams};
@@ -184,15 +184,8 @@ fn main() {
             for v in &views {
                 let o = run_view(&crop.points, v, &mut map, [0.0; 3], &params);
                 // The support's centroid as the sensor sees it.
-                let seen = scene(&support, v).points;
-                let n = seen.len().max(1) as f32;
-                let (sx, sy) = seen
-                    .iter()
-                    .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
-                let support_accepted =
-                    o.report.candidates.iter().any(|c| {
-                        c.accepted && (c.centroid[0] - sx).hypot(c.centroid[1] - sy) < 1.0
-                    });
+                let [sx, sy] = seen_centre(&support, v);
+                let support_accepted = o.accepted_near([sx, sy], 1.0);
                 writeln!(
                     ts_table,
                     "| {} | {} | {} | {} | {} | {} | {} |",

@@ -10,8 +10,8 @@ use std::path::Path;
 use std::process::Command;
 
 use pylonloc_common::eval::real_scene::{
-    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, scene, single_tower_map,
-    standard_views, ts40k_files, TS40K_SUPPORT,
+    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, seen_centre,
+    single_tower_map, standard_views, ts40k_files, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::to_points;
 use pylonloc_common::perception::perceive::PerceiveParams;
@@ -153,21 +153,13 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
     let (mut fixes, mut found) = (0, 0);
     for f in &files {
         let crop = load_ts40k(f).unwrap();
-        let support = to_points(&crop.of_class(TS40K_SUPPORT));
-        let mut map = single_tower_map(TowerModel::new("support", &support, None).unwrap());
+        let support = crop.of_class(TS40K_SUPPORT);
+        let model = TowerModel::new("support", &to_points(&support), None).unwrap();
+        let mut map = single_tower_map(model);
         for view in standard_views(20.0).iter().take(2) {
             let o = run_view(&crop.points, view, &mut map, [0.0; 3], &params);
             // The support as the sensor sees it, and a candidate standing there.
-            let seen = scene(&crop.of_class(TS40K_SUPPORT), view).points;
-            let n = seen.len().max(1) as f32;
-            let (sx, sy) = seen
-                .iter()
-                .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
-            if o.report
-                .candidates
-                .iter()
-                .any(|c| c.accepted && (c.centroid[0] - sx).hypot(c.centroid[1] - sy) < 1.0)
-            {
+            if o.accepted_near(seen_centre(&support, view), 1.0) {
                 found += 1;
             }
             // Ground, vegetation and wires never give a fix: any fix is the support's.

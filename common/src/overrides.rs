@@ -58,16 +58,15 @@ pub fn set(
     };
     let mut t = table;
     for &k in parents.iter().filter(|k| !k.is_empty()) {
-        if missing == Missing::Insert {
-            t.entry(k.to_owned())
-                .or_insert_with(|| Value::Table(Table::new()));
-        }
-        if !t.contains_key(k) {
-            return Err(unknown(k, t));
-        }
-        t = t
-            .get_mut(k)
-            .and_then(Value::as_table_mut)
+        let next = match missing {
+            Missing::Insert => t
+                .entry(k.to_owned())
+                .or_insert_with(|| Value::Table(Table::new())),
+            Missing::Refuse if !t.contains_key(k) => return Err(unknown(k, t)),
+            Missing::Refuse => &mut t[k],
+        };
+        t = next
+            .as_table_mut()
             .ok_or_else(|| OverrideError::NotATable(k.to_owned()))?;
     }
     let parsed = match (t.get(*last), missing) {

@@ -277,6 +277,26 @@ pub struct ViewOutcome {
     pub heading_error_deg: Option<f64>,
 }
 
+impl ViewOutcome {
+    /// Whether an accepted candidate stands within `radius_m` (horizontally) of
+    /// `at`, a place in the levelled sensor frame ([`seen_centre`]).
+    pub fn accepted_near(&self, at: [f32; 2], radius_m: f32) -> bool {
+        self.report
+            .candidates
+            .iter()
+            .any(|c| c.accepted && (c.centroid[0] - at[0]).hypot(c.centroid[1] - at[1]) < radius_m)
+    }
+}
+
+/// The horizontal centroid of `points` (tower frame) as the sensor sees them from
+/// `view`: where a candidate on them should stand.
+pub fn seen_centre(points: &[[f32; 3]], view: &View) -> [f32; 2] {
+    let seen = scene(points, view).points;
+    let n = seen.len().max(1) as f32;
+    seen.iter()
+        .fold([0.0, 0.0], |[x, y], p| [x + p.x / n, y + p.y / n])
+}
+
 /// A map of one tower with `model`; [`run_view`] places it.
 pub fn single_tower_map(model: TowerModel) -> TowerMap {
     TowerMap {

@@ -1,7 +1,6 @@
 //! Between the filters and the topics: the measurements a GPS, flight-controller
-//! or tower-fix message gives, and the estimate message of a filter state. The
-//! fuse stage and anything that feeds a [`Fuser`](super::fuser::Fuser) from
-//! messages (tests, replays) read them the same way.
+//! or tower-fix message gives, and the estimate message of a filter state, so that
+//! the fuse stage only routes its ports to a [`Fuser`](super::fuser::Fuser).
 
 use super::fuser::{Counts, Measurement, State};
 use crate::msg::{Estimate, FixStatus, FrameId, Odometry, TowerFix};

@@ -157,7 +157,7 @@ pub fn segment_into(
             Verdict::Accepted
         };
         out.candidates.push(Candidate {
-            size: out.cores.get(out.cores.len() - 1).len() as u32,
+            size: core.len() as u32,
             verdict,
             // Where it stands, not the mean: bushes at a pole's foot outnumber it.
             centroid: [centre[0], centre[1], shape.centroid[2]],
