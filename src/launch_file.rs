@@ -109,6 +109,10 @@ struct RawStage {
     /// When this stage finishes its work (a simulated flight, a recording), the run ends.
     #[serde(default)]
     ends_run: bool,
+    /// A stage declared but not started unless `--set STAGE.enabled=true` (the
+    /// main job's viz stage).
+    #[serde(default = "yes")]
+    enabled: bool,
     /// Only evaluation stages may read ground truth.
     #[serde(default)]
     evaluation: bool,
@@ -227,6 +231,8 @@ pub struct StageSpec {
     pub deadline_ms: u64,
     pub liveness_ms: u64,
     pub ends_run: bool,
+    /// Started at launch (`enabled = false` declares a stage that `--set STAGE.enabled=true` starts).
+    pub enabled: bool,
     pub spin_us: u64,
     /// Its CPUs and scheduling (`sched.rs`), and the line that asks for them.
     pub placement: Placement,
@@ -436,6 +442,7 @@ impl LaunchFile {
                     deadline_ms: stage.deadline_ms,
                     liveness_ms: stage.liveness_ms,
                     ends_run: stage.ends_run,
+                    enabled: stage.enabled,
                     spin_us: stage.spin_us,
                     placement,
                     placement_line: line_column(text, placement_span.start).0,
@@ -479,8 +486,20 @@ impl LaunchFile {
             "cpus" | "priority" | "nice" | "sched_required" => {
                 set_placement(&mut spec.placement, key, value).map_err(err)
             }
+            "enabled" => {
+                spec.enabled = value
+                    .parse()
+                    .map_err(|_| err(format!("`{value}` is not true or false")))?;
+                Ok(())
+            }
             _ => set_param(&mut spec.params, key, value).map_err(err),
         }
+    }
+
+    /// Leaves out the stages declared with `enabled = false` (after `--set`): what
+    /// is launched is what remains.
+    pub fn drop_disabled(&mut self) {
+        self.stages.retain(|s| s.enabled);
     }
 
     /// Asks the machine for every stage's placement before any stage starts: a
@@ -668,6 +687,21 @@ inputs = { in = "scan" }
             .unwrap_err()
             .to_string()
             .contains("unknown stage"));
+    }
+
+    #[test]
+    fn a_disabled_stage_is_left_out_unless_the_command_line_enables_it() {
+        let text = GOOD.replace("order = -1", "order = -1\nenabled = false");
+        let names = |f: &LaunchFile| f.stages.iter().map(|s| s.name.clone()).collect::<Vec<_>>();
+        let mut f = LaunchFile::parse(&text, Path::new("t.toml")).unwrap();
+        f.drop_disabled();
+        assert_eq!(names(&f), ["src"]);
+        let mut f = LaunchFile::parse(&text, Path::new("t.toml")).unwrap();
+        f.apply_override("snk.enabled=true").unwrap();
+        f.drop_disabled();
+        assert_eq!(names(&f), ["snk", "src"]);
+        let e = f.apply_override("snk.enabled=yes").unwrap_err().to_string();
+        assert!(e.contains("`yes` is not true or false"), "{e}");
     }
 
     #[test]

@@ -429,6 +429,7 @@ fn launch(
     for arg in set {
         launch.apply_override(arg).map_err(|e| e.to_string())?;
     }
+    launch.drop_disabled();
     let domain = Domain::from_env_or(&launch.pipeline.domain).map_err(|e| e.to_string())?;
     preflight::check_stages(&launch)?;
     for warning in launch.check_placements().map_err(|e| e.to_string())? {

@@ -33,6 +33,9 @@ fn the_uav_launch_file_runs_on_real_packets_and_answers_the_flight_controller() 
         format!("ouster.metadata={}", meta.canonicalize().unwrap().display()),
         format!("ouster.bind=127.0.0.1:{lidar_port}"),
         format!("fcu.listen=127.0.0.1:{mavlink_port}"),
+        // The viz stage on loopback, on a port of this test's own.
+        "viz.bind=127.0.0.1".to_owned(),
+        format!("viz.port={}", support::free_tcp_port()),
     ];
     let mut args = Vec::new();
     for s in &sets {
@@ -124,6 +127,11 @@ fn the_uav_launch_file_runs_on_real_packets_and_answers_the_flight_controller() 
         assert_eq!(t["received"].as_u64(), Some(scans), "{stage}: {t}");
         assert_eq!(t["gaps"].as_u64(), Some(0), "{stage}: {t}");
     }
+    // The viz stage watched it all (scans, clusters, fixes, estimates) on its
+    // own port, without a viewer: nothing held the chain for it.
+    let viz = totals("viz");
+    assert!(viz["received"].as_u64().unwrap_or(0) >= scans, "viz: {viz}");
+    assert_eq!(viz["errors"].as_u64(), Some(0), "viz: {viz}");
     // And the fused estimate reached the flight controller.
     let n = summary["odometry"].as_u64().unwrap();
     assert!(

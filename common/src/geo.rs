@@ -48,6 +48,23 @@ impl LocalFrame {
         let d = self.to_enu * (ecef(lat_deg, lon_deg, height_m) - self.ecef);
         [d.x, d.y, d.z]
     }
+
+    /// Latitude, longitude (deg) and height (m) of a local position: the inverse of
+    /// `enu`, by fixed-point iteration on the latitude (converges to well below a
+    /// millimetre in a few steps anywhere a UAV flies).
+    pub fn geodetic(&self, [e, n, u]: [f64; 3]) -> [f64; 3] {
+        let p = self.ecef + self.to_enu.transpose() * Vector3::new(e, n, u);
+        let lon = p.y.atan2(p.x);
+        let r = p.x.hypot(p.y);
+        let mut lat = p.z.atan2(r * (1.0 - E2));
+        let mut h = 0.0;
+        for _ in 0..5 {
+            let nr = A / (1.0 - E2 * lat.sin().powi(2)).sqrt();
+            h = r / lat.cos() - nr;
+            lat = p.z.atan2(r * (1.0 - E2 * nr / (nr + h)));
+        }
+        [lat.to_degrees(), lon.to_degrees(), h]
+    }
 }
 
 /// North-east-down to east-north-up.
@@ -74,6 +91,25 @@ pub fn attitude_ned_to_enu([roll, pitch, yaw]: [f64; 3]) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn geodetic_undoes_enu() {
+        let frame = LocalFrame::new(49.2, 16.6, 250.0);
+        for (lat, lon, h) in [
+            (49.2, 16.6, 250.0),
+            (49.2031, 16.5952, 312.5),
+            (49.17, 16.64, 180.0),
+        ] {
+            let back = frame.geodetic(frame.enu(lat, lon, h));
+            // 1e-9 deg is 0.1 mm.
+            assert!(
+                (back[0] - lat).abs() < 1e-9
+                    && (back[1] - lon).abs() < 1e-9
+                    && (back[2] - h).abs() < 1e-4,
+                "{back:?} from {lat} {lon} {h}"
+            );
+        }
+    }
 
     #[test]
     fn a_surveyed_offset_comes_out_east_and_north() {

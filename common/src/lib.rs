@@ -23,4 +23,6 @@ pub mod ros;
 pub mod runtime;
 pub mod sim;
 pub mod text_position;
+pub mod thin;
 pub mod topic;
+pub mod viz;

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 mod skip;
 #[allow(unused_imports)]
-pub use skip::{data, emi_data, pymavlink_python, python_with, skip};
+pub use skip::{chromium, data, emi_data, node_modules, pymavlink_python, python_with, skip};
 
 pub const PYLONLOC: &str = env!("CARGO_BIN_EXE_pylonloc");
 
@@ -589,10 +589,21 @@ pub struct JsonClient {
 impl JsonClient {
     /// Starts `tests/fixtures/<fixture>` with `args` and waits for its `ready`.
     pub fn spawn(python: &str, fixture: &str, args: &[&str]) -> Self {
+        Self::spawn_with(python, &[], fixture, args)
+    }
+
+    /// The same with any interpreter (`node`) and environment.
+    pub fn spawn_with(
+        program: &str,
+        env: &[(&str, &std::ffi::OsStr)],
+        fixture: &str,
+        args: &[&str],
+    ) -> Self {
         let script = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("tests/fixtures")
             .join(fixture);
-        let mut child = Command::new(python)
+        let mut child = Command::new(program)
+            .envs(env.iter().copied())
             .arg(script)
             .args(args)
             .stdout(Stdio::piped())

@@ -65,3 +65,53 @@ pub fn python_with(modules: &[&str]) -> Option<String> {
 pub fn pymavlink_python() -> Option<String> {
     python_with(&["pymavlink"])
 }
+
+/// Node.js and a `node_modules` folder (`PYLONLOC_NODE_MODULES`, default
+/// `target/node/node_modules`, where `.ci/run` installs them) holding every one of
+/// `modules`: the folder, or `None` (after [`skip`]).
+#[allow(dead_code)]
+pub fn node_modules(modules: &[&str]) -> Option<PathBuf> {
+    let dir = std::env::var_os("PYLONLOC_NODE_MODULES").map_or_else(
+        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/node/node_modules"),
+        PathBuf::from,
+    );
+    let node = Command::new("node")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let missing: Vec<&str> = modules
+        .iter()
+        .copied()
+        .filter(|m| !dir.join(m).join("package.json").exists())
+        .collect();
+    if node && missing.is_empty() {
+        Some(dir)
+    } else if !node {
+        skip("node (Node.js) not found");
+        None
+    } else {
+        skip(format_args!(
+            "{} lacks {} (npm install them there, or set PYLONLOC_NODE_MODULES)",
+            dir.display(),
+            missing.join(", ")
+        ));
+        None
+    }
+}
+
+/// A Chromium to drive headless (`PYLONLOC_CHROMIUM`, default Debian's
+/// `/usr/bin/chromium`), or `None` (after [`skip`]).
+#[allow(dead_code)]
+pub fn chromium() -> Option<PathBuf> {
+    let path = std::env::var_os("PYLONLOC_CHROMIUM")
+        .map_or_else(|| PathBuf::from("/usr/bin/chromium"), PathBuf::from);
+    if path.exists() {
+        Some(path)
+    } else {
+        skip(format_args!(
+            "{} not found (apt-get install chromium, or set PYLONLOC_CHROMIUM)",
+            path.display()
+        ));
+        None
+    }
+}

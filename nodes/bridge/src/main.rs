@@ -20,11 +20,11 @@ use std::collections::BTreeMap;
 use std::process::ExitCode;
 
 use pylonloc_common::clock::monotonic_ns;
-use pylonloc_common::msg::{MsgKind, PointXYZI};
-use pylonloc_common::perception::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
+use pylonloc_common::msg::MsgKind;
 use pylonloc_common::remote::session::LinkParams;
 use pylonloc_common::remote::wire::{self, WireHeader, WireType};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
+use pylonloc_common::thin::{ThinParams, Thinner};
 use zenoh::bytes::Encoding;
 use zenoh::pubsub::Publisher;
 use zenoh::qos::{CongestionControl, Priority};
@@ -44,32 +44,12 @@ struct Params {
     link: LinkParams,
     /// Status reports put per second (0: only on query).
     status_hz: f64,
-    cloud: CloudParams,
+    /// What the `scan` input sends: a coarse voxel grid at a low rate, which is
+    /// what a person watching needs and what a radio link carries.
+    cloud: ThinParams,
     /// Topics of other pipelines to publish here: output port -> `<uav>/<topic>`
     /// (e.g. `remote_estimate = "uav2/estimate"`).
     receive: BTreeMap<String, String>,
-}
-
-/// What the `scan` input sends: a coarse voxel grid at a low rate, which is what a
-/// person watching needs and what a radio link carries.
-#[derive(Debug, Clone, Copy, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct CloudParams {
-    leaf_m: f32,
-    /// Clouds sent per second at most.
-    max_hz: f64,
-    /// Points sent per cloud at most (evenly thinned beyond).
-    max_points: usize,
-}
-
-impl Default for CloudParams {
-    fn default() -> Self {
-        Self {
-            leaf_m: 1.0,
-            max_hz: 1.0,
-            max_points: 20_000,
-        }
-    }
 }
 
 impl Default for Params {
@@ -80,7 +60,7 @@ impl Default for Params {
             world_frame: "uav1/pylonloc_origin".into(),
             link: LinkParams::default(),
             status_hz: 1.0,
-            cloud: CloudParams::default(),
+            cloud: ThinParams::default(),
             receive: BTreeMap::new(),
         }
     }
@@ -105,9 +85,7 @@ struct Bridge {
     /// One per input port, declared at start; None in check mode.
     outgoing: Vec<Option<Outgoing>>,
     inbox: Option<Inbox>,
-    last_cloud_ns: Option<u64>,
-    voxel: VoxelScratch,
-    points: Vec<PointXYZI>,
+    thinner: Thinner,
     bytes: Vec<u8>,
     warned_drop: bool,
     // Kept alive: the publishers, subscribers and queryable live as long as it.
@@ -129,14 +107,7 @@ impl Params {
         if !(self.status_hz >= 0.0 && self.status_hz <= 100.0) {
             return Err(invalid("status_hz", "must be 0 (only on query) to 100"));
         }
-        let c = &self.cloud;
-        let valid = c.leaf_m > 0.0 && c.leaf_m.is_finite() && c.max_hz > 0.0 && c.max_points > 0;
-        if !valid {
-            return Err(invalid(
-                "cloud",
-                "leaf_m, max_hz and max_points must be above 0",
-            ));
-        }
+        self.cloud.validate().map_err(|e| invalid("cloud", e))?;
         for (port, remote) in &self.receive {
             receive::port_of(port).ok_or_else(|| {
                 invalid(
@@ -171,9 +142,7 @@ impl Stage for Bridge {
         let mut bridge = Self {
             outgoing: Vec::new(),
             inbox: None,
-            last_cloud_ns: None,
-            voxel: VoxelScratch::default(),
-            points: Vec::new(),
+            thinner: Thinner::new(params.cloud),
             bytes: Vec::new(),
             warned_drop: false,
             _session: None,
@@ -228,9 +197,9 @@ impl Stage for Bridge {
                 Some(wire::estimate_payload(e, h.stamp_ns, h.frame_id.as_str()))
             }
             Payload::TowerFix(f) => wire::fix_payload(f, h.stamp_ns, &self.params.world_frame),
-            Payload::Cloud(points) => self.thin(h.stamp_ns, points).then(|| {
+            Payload::Cloud(points) => self.thinner.thin(h.stamp_ns, points).then(|| {
                 wire::cloud_payload(
-                    &self.points,
+                    &self.thinner.points,
                     h.stamp_ns,
                     h.frame_id.as_str(),
                     &mut self.bytes,
@@ -298,34 +267,6 @@ impl Stage for Bridge {
         if let Some(inbox) = &self.inbox {
             inbox.log_counts();
         }
-    }
-}
-
-impl Bridge {
-    /// The cloud to send into `self.points`; false when it is not yet time for one.
-    fn thin(&mut self, stamp_ns: u64, points: &[PointXYZI]) -> bool {
-        let period_ns = (1e9 / self.params.cloud.max_hz) as u64;
-        // A little slack, so 10 Hz scans give 1 Hz and not every 11th scan.
-        if self
-            .last_cloud_ns
-            .is_some_and(|last| stamp_ns < last + period_ns - period_ns / 20)
-        {
-            return false;
-        }
-        self.last_cloud_ns = Some(stamp_ns);
-        let finite: Vec<PointXYZI> = points.iter().copied().filter(|p| p.is_finite()).collect();
-        let voxel = VoxelParams {
-            leaf_m: self.params.cloud.leaf_m,
-            min_points: 1,
-        };
-        voxel_downsample_into(&finite, &voxel, &mut self.voxel, &mut self.points);
-        let max = self.params.cloud.max_points;
-        if self.points.len() > max {
-            let n = self.points.len();
-            let kept: Vec<PointXYZI> = (0..max).map(|i| self.points[i * n / max]).collect();
-            self.points = kept;
-        }
-        true
     }
 }
 

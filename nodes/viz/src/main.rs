@@ -1,0 +1,143 @@
+//! The viz stage: the flight live for Foxglove, Lichtblick and `pylonloc view`,
+//! over the Foxglove WebSocket protocol (the Foxglove SDK's server). Whatever the
+//! launch file connects is shown: the scan (thinned), the clusters and their
+//! verdicts, the aligned tower model and the map's towers, the fixes, the fused
+//! estimate, the GPS-only baseline and the truth (an evaluation stage only) as
+//! poses and paths, the frames as transforms, and the launcher's status as logs.
+//! It sends nothing back into the pipeline and never waits for a viewer.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use pylonloc_common::clock::realtime_ns;
+use pylonloc_common::control::{self, Request, Response};
+use pylonloc_common::domain::{Domain, DEFAULT_DOMAIN};
+use pylonloc_common::msg::MsgKind;
+use pylonloc_common::perception::tower_map::TowerMap;
+use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
+use pylonloc_common::viz::server::{StatusFeed, Viewer, VizParams};
+
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct Params {
+    /// The tower map, for the towers and the aligned model (optional).
+    map: Option<PathBuf>,
+    /// Launcher status reports per second (0: none).
+    status_hz: f64,
+    #[serde(flatten)]
+    viz: VizParams,
+}
+
+struct Viz {
+    viewer: Option<Viewer>,
+}
+
+impl Stage for Viz {
+    type Params = Params;
+    const INPUTS: &'static [PortSpec] = &[
+        PortSpec::new("scan", MsgKind::Cloud),
+        PortSpec::new("clusters", MsgKind::Cloud),
+        PortSpec::new("candidates", MsgKind::Candidates),
+        PortSpec::new("fix", MsgKind::TowerFix),
+        PortSpec::new("estimate", MsgKind::Estimate),
+        PortSpec::new("gps_only", MsgKind::Estimate),
+        PortSpec::new("truth", MsgKind::GroundTruth),
+    ];
+    const OUTPUTS: &'static [PortSpec] = &[];
+
+    fn new(params: Params) -> Result<Self, StageError> {
+        let invalid = |key, reason| StageError::InvalidParam { key, reason };
+        params.viz.validate().map_err(|(k, e)| invalid(k, e))?;
+        if !(0.0..=10.0).contains(&params.status_hz) {
+            return Err(invalid(
+                "status_hz",
+                format!("{} is not in [0, 10]", params.status_hz),
+            ));
+        }
+        let map = match &params.map {
+            Some(path) => Some(TowerMap::load_param(path).map_err(|e| invalid("map", e))?),
+            None => None,
+        };
+        if std::env::var_os(pylonloc_common::runtime::ENV_CHECK).is_some() {
+            return Ok(Self { viewer: None });
+        }
+        let viewer = Viewer::start(params.viz, map).map_err(|e| invalid("port", e))?;
+        tracing::info!("viz: Foxglove WebSocket on port {}", viewer.port());
+        if params.status_hz > 0.0 {
+            let feed = viewer.status_feed();
+            let period = Duration::from_secs_f64(1.0 / params.status_hz);
+            std::thread::spawn(move || report_status(feed, period));
+        }
+        Ok(Self {
+            viewer: Some(viewer),
+        })
+    }
+
+    fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let Some(v) = &mut self.viewer else {
+            return Ok(());
+        };
+        let h = input.header;
+        match (Self::INPUTS[input.port].name, input.payload) {
+            ("scan", Payload::Cloud(p)) => v.scan(h, p),
+            ("clusters", Payload::Cloud(p)) => v.clusters(h, p),
+            ("candidates", Payload::Candidates(c)) => v.candidates(h, c),
+            ("fix", Payload::TowerFix(f)) => v.fix(h, f),
+            ("estimate", Payload::Estimate(e)) => v.estimate(h, e),
+            ("gps_only", Payload::Estimate(e)) => v.gps_only(h, e),
+            ("truth", Payload::GroundTruth(t)) => v.truth(h, t),
+            (port, other) => {
+                return Err(StageError::BadInput(format!(
+                    "{} on port {port}",
+                    other.kind()
+                )))
+            }
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) {
+        if let Some(v) = &self.viewer {
+            let c = v.counts;
+            tracing::info!(
+                "viz: scans sent {}, thinned out {}; updates {}",
+                c.scans_sent,
+                c.scans_thinned_out,
+                c.updates_sent
+            );
+        }
+    }
+}
+
+/// Asks the launcher's control socket for its status, forever: a launcher that
+/// does not answer is said once, not every period.
+fn report_status(mut feed: StatusFeed, period: Duration) {
+    let domain = match Domain::from_env_or(DEFAULT_DOMAIN) {
+        Ok(d) => d,
+        Err(e) => return tracing::warn!("viz: no status ({e})"),
+    };
+    let mut failing = false;
+    loop {
+        match control::request(domain.name(), &Request::Status) {
+            Ok(Response::Status(report)) => {
+                failing = false;
+                feed.send(&report, realtime_ns());
+            }
+            Ok(_) | Err(_) if failing => {}
+            Ok(other) => {
+                failing = true;
+                tracing::warn!("viz: the launcher answered {other:?}");
+            }
+            Err(e) => {
+                failing = true;
+                tracing::warn!("viz: no status from the launcher ({e})");
+            }
+        }
+        std::thread::sleep(period);
+    }
+}
+
+fn main() -> ExitCode {
+    run_main::<Viz>("viz")
+}

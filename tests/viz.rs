@@ -1,0 +1,148 @@
+//! The viz stage seen from outside: Foxglove's own WebSocket client
+//! (`@foxglove/ws-protocol`, run by Node.js) subscribes to a running flight and
+//! decodes what it gets with the schemas the server advertises.
+
+mod support;
+
+use std::time::{Duration, Instant};
+
+use support::{Echo, JsonClient, Pipeline};
+
+/// The main job with its viz stage started on `port`, flown in real time so a
+/// client has time to watch.
+fn flight_with_viz(test: &str, port: u16) -> Pipeline {
+    let toml = support::main_launch_file(&[
+        ("enabled = false", "enabled = true"),
+        ("port = 8765", &format!("port = {port}")),
+    ]);
+    Pipeline::start(
+        test,
+        &toml,
+        &[
+            "--set",
+            "sim.pacing=realtime",
+            "--set",
+            r#"sim.set=["duration_s=60"]"#,
+        ],
+    )
+}
+
+fn yaw_of(q: &serde_json::Value) -> f64 {
+    let f = |k: &str| q[k].as_f64().unwrap_or(0.0);
+    let (x, y, z, w) = (f("x"), f("y"), f("z"), f("w"));
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+#[test]
+fn an_independent_foxglove_client_decodes_the_scan_the_frames_and_the_estimate_echo_prints() {
+    let Some(modules) = support::node_modules(&["@foxglove/ws-protocol", "ws", "protobufjs"])
+    else {
+        return;
+    };
+    if !support::emi_data() {
+        return;
+    }
+    let port = support::free_tcp_port();
+    let mut p = flight_with_viz("viz-foxglove", port);
+    let echo = Echo::start(&p, "estimate");
+    let started = Instant::now();
+    while echo.len() == 0 {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "no estimate on echo"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let url = format!("ws://127.0.0.1:{port}");
+    let client = JsonClient::spawn_with(
+        "node",
+        &[("NODE_PATH", modules.as_os_str())],
+        "foxglove_client.js",
+        &[&url, "50", "60"],
+    );
+    let got = client.finish();
+    // What echo printed by then, and a little after (it reads the same topic).
+    std::thread::sleep(Duration::from_millis(500));
+    let echoed: std::collections::HashMap<String, serde_json::Value> = echo
+        .lines
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(_, v)| (v["stamp_ns"].to_string(), v["payload"].clone()))
+        .collect();
+    let of = |topic: &'static str| got.iter().filter(move |m| m["topic"] == topic);
+
+    let scan = of("/scan").next().expect("a scan");
+    assert_eq!(scan["schema"], "foxglove.PointCloud");
+    assert_eq!(scan["frame_id"], "uav1/os_sensor", "{scan}");
+    assert_eq!(
+        scan["fields"],
+        serde_json::json!(["x", "y", "z", "intensity"])
+    );
+    let points = scan["points"].as_f64().unwrap();
+    // Thinned (0.4 m voxels, at most 40,000), but a real scan.
+    assert!((1000.0..=40_000.0).contains(&points), "{points} points");
+
+    let edges: Vec<(String, String)> = of("/tf")
+        .flat_map(|m| m["transforms"].as_array().unwrap().clone())
+        .map(|t| {
+            (
+                t["parent"].as_str().unwrap().into(),
+                t["child"].as_str().unwrap().into(),
+            )
+        })
+        .collect();
+    for edge in [
+        ("uav1/pylonloc_origin", "uav1/fcu"),
+        ("uav1/fcu", "uav1/os_sensor"),
+        ("uav1/os_sensor", "uav1/os_sensor_untilted"),
+    ] {
+        assert!(
+            edges.contains(&(edge.0.into(), edge.1.into())),
+            "no transform {edge:?} in {:?}",
+            &edges[..edges.len().min(10)]
+        );
+    }
+
+    // Every decoded estimate pose is the estimate echo printed with its stamp.
+    let mut matched = 0;
+    for m in of("/estimate") {
+        assert_eq!(m["schema"], "foxglove.PoseInFrame");
+        assert_eq!(m["frame_id"], "uav1/pylonloc_origin");
+        let stamp = m["stamp_ns"].as_str().unwrap();
+        let Some(e) = echoed.get(stamp) else {
+            continue;
+        };
+        matched += 1;
+        for (axis, key) in [("x", "x"), ("y", "y"), ("z", "z")] {
+            let (a, b) = (
+                m["position"][axis].as_f64().unwrap_or(0.0),
+                e[key].as_f64().unwrap(),
+            );
+            assert!((a - b).abs() < 1e-9, "{axis} at {stamp}: {a} vs echo {b}");
+        }
+        let (yaw, heading) = (yaw_of(&m["orientation"]), e["heading"].as_f64().unwrap());
+        let d = (yaw - heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        assert!(
+            d.abs() < 1e-9,
+            "heading at {stamp}: {yaw} vs echo {heading}"
+        );
+    }
+    let decoded = of("/estimate").count();
+    assert!(
+        matched >= decoded / 2 && matched >= 20,
+        "{matched} of {decoded} decoded estimates found among {} echoed",
+        echoed.len()
+    );
+
+    // The page's own channel: the map's three towers and the fused pose.
+    let view = &of("/pylonloc/view").next_back().expect("a page update")["view"];
+    assert_eq!(view["towers"].as_array().map(Vec::len), Some(3));
+    assert!(view["fused"]["x"].is_f64());
+    assert!(
+        view["errors"]["fused_m"].as_f64().is_some_and(|e| e < 5.0),
+        "{view}"
+    );
+    p.stop();
+}
