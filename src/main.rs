@@ -16,6 +16,7 @@ mod scan_view;
 mod sched;
 mod shm;
 mod supervisor;
+mod view_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -224,6 +225,16 @@ enum Cmd {
         #[arg(long, value_delimiter = ',')]
         swap: Vec<u64>,
     },
+    /// The ground-station page: serves a self-contained page that shows a viz
+    /// stage live (top view, errors, rates, stage status) in any browser.
+    View {
+        /// The viz stage's Foxglove WebSocket.
+        #[arg(long, default_value = "ws://127.0.0.1:8765")]
+        connect: String,
+        /// Where the page is served.
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        listen: String,
+    },
     /// The receiving process of a bench hop (started by `pylonloc bench`).
     #[command(hide = true)]
     BenchPeer {
@@ -355,6 +366,9 @@ fn main() -> ExitCode {
             scenario,
         } => bench::run(bench::Settings::new(quick, launch, scenario), &out)
             .map(|()| ExitCode::SUCCESS),
+        Cmd::View { connect, listen } => {
+            view_cmd::run(&listen, &connect).map(|()| ExitCode::SUCCESS)
+        }
         Cmd::PcapReplay {
             file,
             to,

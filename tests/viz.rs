@@ -27,6 +27,33 @@ fn flight_with_viz(test: &str, port: u16) -> Pipeline {
     )
 }
 
+/// Every topic `docs/foxglove_layout.json` reads: the 3D panel's topics, the plots'
+/// message paths, the log and raw-message panels' topics.
+fn layout_topics() -> Vec<String> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/foxglove_layout.json");
+    let layout: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let topic_of = |path: &str| path.split('.').next().unwrap_or_default().to_owned();
+    let mut topics = Vec::new();
+    for panel in layout["configById"].as_object().unwrap().values() {
+        if let Some(t) = panel["topics"].as_object() {
+            topics.extend(t.keys().cloned());
+        }
+        for p in panel["paths"].as_array().into_iter().flatten() {
+            topics.push(topic_of(p["value"].as_str().unwrap()));
+        }
+        for key in ["topicToRender", "topicPath"] {
+            if let Some(p) = panel[key].as_str() {
+                topics.push(topic_of(p));
+            }
+        }
+    }
+    assert!(topics.len() >= 15, "{topics:?}");
+    topics.sort();
+    topics.dedup();
+    topics
+}
+
 fn yaw_of(q: &serde_json::Value) -> f64 {
     let f = |k: &str| q[k].as_f64().unwrap_or(0.0);
     let (x, y, z, w) = (f("x"), f("y"), f("z"), f("w"));
@@ -136,6 +163,18 @@ fn an_independent_foxglove_client_decodes_the_scan_the_frames_and_the_estimate_e
         echoed.len()
     );
 
+    // The repository's Foxglove layout shows only channels the stage has.
+    let advertised: Vec<String> = of("(advertise)")
+        .flat_map(|m| m["channels"].as_array().unwrap().clone())
+        .map(|c| c["topic"].as_str().unwrap().to_owned())
+        .collect();
+    for topic in layout_topics() {
+        assert!(
+            advertised.contains(&topic),
+            "docs/foxglove_layout.json shows {topic}, which the viz stage does not have: {advertised:?}"
+        );
+    }
+
     // The page's own channel: the map's three towers and the fused pose.
     let view = &of("/pylonloc/view").next_back().expect("a page update")["view"];
     assert_eq!(view["towers"].as_array().map(Vec::len), Some(3));
@@ -144,5 +183,97 @@ fn an_independent_foxglove_client_decodes_the_scan_the_frames_and_the_estimate_e
         view["errors"]["fused_m"].as_f64().is_some_and(|e| e < 5.0),
         "{view}"
     );
+    p.stop();
+}
+
+/// `pylonloc view` serving the page for the viz stage on `ws_port`: the child and
+/// the page's address, from the line it prints once it listens.
+fn view_page(ws_port: u16) -> (std::process::Child, String) {
+    use std::io::{BufRead, BufReader};
+    let listen = format!("127.0.0.1:{}", support::free_tcp_port());
+    let mut child = std::process::Command::new(support::PYLONLOC)
+        .args(["view", "--connect", &format!("ws://127.0.0.1:{ws_port}")])
+        .args(["--listen", &listen])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("start pylonloc view");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.contains(&format!("http://{listen}/")), "{line}");
+    (child, format!("http://{listen}/"))
+}
+
+#[test]
+fn the_built_in_page_draws_the_estimate_moving_and_lists_every_stage_in_headless_chromium() {
+    let Some(modules) = support::node_modules(&["playwright-core"]) else {
+        return;
+    };
+    let Some(chromium) = support::chromium() else {
+        return;
+    };
+    if !support::emi_data() {
+        return;
+    }
+    let port = support::free_tcp_port();
+    let mut p = flight_with_viz("viz-page", port);
+    let (mut server, url) = view_page(port);
+    let shot = p.path("view.png");
+    let browser = JsonClient::spawn_with(
+        "node",
+        &[("NODE_PATH", modules.as_os_str())],
+        "view_page.js",
+        &[
+            chromium.to_str().unwrap(),
+            &url,
+            shot.to_str().unwrap(),
+            p.path("chromium-profile").to_str().unwrap(),
+            "90",
+        ],
+    );
+    let got = browser.finish();
+    let _ = server.kill();
+    let _ = server.wait();
+    let r = &got[0];
+    assert_eq!(r["errors"], serde_json::json!([]), "script errors: {r}");
+    assert_eq!(r["connection"], "connected", "{r}");
+    // The estimate moves: the orbit flies at about 2 m/s.
+    let at = |k: &str| (r[k]["fused"]["x"].as_f64(), r[k]["fused"]["y"].as_f64());
+    let ((Some(x0), Some(y0)), (Some(x1), Some(y1))) = (at("first"), at("second")) else {
+        panic!("no fused position drawn: {r}");
+    };
+    let moved = (x1 - x0).hypot(y1 - y0);
+    assert!(
+        moved > 0.5,
+        "the fused position moved {moved:.2} m in 1.5 s: {r}"
+    );
+    assert!(
+        r["second"]["path"].as_u64() > r["first"]["path"].as_u64(),
+        "{r}"
+    );
+    // And is on the canvas, not only in the page's state.
+    assert!(r["green"].as_u64().unwrap_or(0) > 30, "{r}");
+    // Every stage of the launch file, running.
+    let rows: Vec<(String, String)> = r["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|row| {
+            (
+                row["stage"].as_str().unwrap().into(),
+                row["state"].as_str().unwrap().into(),
+            )
+        })
+        .collect();
+    let mut names: Vec<&str> = rows.iter().map(|(n, _)| n.as_str()).collect();
+    names.sort_unstable();
+    assert_eq!(
+        names,
+        ["eval", "filter", "fuse", "icp", "segment", "sim", "viz"]
+    );
+    assert!(rows.iter().all(|(_, s)| s == "running"), "{rows:?}");
+    let png = std::fs::metadata(&shot).expect("a screenshot").len();
+    assert!(png > 10_000, "{png} bytes");
     p.stop();
 }

@@ -43,7 +43,7 @@ pub struct Rates {
 /// One update of the page.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ViewMessage<'a> {
-    /// Flight clock, s.
+    /// Since the first message this stage saw, s of the flight's clock.
     pub t: f64,
     pub towers: &'a [Tower],
     pub fused: Option<Pose2>,
@@ -84,6 +84,7 @@ impl Rate {
 #[derive(Debug, Default)]
 pub struct View {
     towers: Vec<Tower>,
+    first_ns: Option<u64>,
     latest_ns: u64,
     fused: Option<(u64, Pose2, u32)>,
     gps_only: Option<Pose2>,
@@ -115,6 +116,7 @@ impl View {
     }
 
     fn seen(&mut self, stamp_ns: u64) {
+        self.first_ns = Some(self.first_ns.map_or(stamp_ns, |f| f.min(stamp_ns)));
         self.latest_ns = self.latest_ns.max(stamp_ns);
     }
 
@@ -195,7 +197,7 @@ impl View {
             heading_deg: wrap(f.yaw - t.yaw).abs().to_degrees(),
         });
         ViewMessage {
-            t: self.latest_ns as f64 * 1e-9,
+            t: self.latest_ns.saturating_sub(self.first_ns.unwrap_or(0)) as f64 * 1e-9,
             towers: &self.towers,
             fused,
             gps_only: self.gps_only,
@@ -258,6 +260,7 @@ mod tests {
         assert!((m.rates.fix_hz - 5.0).abs() < 1e-9, "{:?}", m.rates);
         assert_eq!(m.fix.unwrap().x, 20.0);
         assert_eq!(m.fix_age_s, Some(0.0));
+        assert!((m.t - 2.0).abs() < 1e-9, "{}", m.t);
         let json = serde_json::to_value(&m).unwrap();
         assert_eq!(json["fused"]["x"], 20.0);
     }

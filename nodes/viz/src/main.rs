@@ -97,6 +97,12 @@ impl Stage for Viz {
         Ok(())
     }
 
+    /// An observer's inputs may rightly be silent (no tower in sight, no fix, a
+    /// ground station without scans): never worth a warning.
+    fn warn_when_silent(&self, _port: usize) -> bool {
+        false
+    }
+
     fn stop(&mut self) {
         if let Some(v) = &self.viewer {
             let c = v.counts;
