@@ -9,6 +9,7 @@ use pylonloc_common::perception::model::FromScanParams;
 mod pcap_replay;
 mod perceive_cmd;
 mod preflight;
+mod progress;
 mod remote_cmd;
 mod report;
 mod scan_cmd;
@@ -498,13 +499,16 @@ fn launch(
 
     let duration =
         duration.or((launch.pipeline.duration_s > 0.0).then_some(launch.pipeline.duration_s));
+    let sources = progress::Sources::of(&launch);
     let supervisor = Supervisor::new(launch, domain.clone(), &budget, out_dir.clone())?;
     let socket =
         control::serve(domain.name(), supervisor.control_sender()).map_err(|e| e.to_string())?;
     let stop = supervisor.stop_sender();
     ctrlc::set_handler(stop).map_err(|e| format!("signal handler: {e}"))?;
 
+    let progress = progress::Progress::start(sources, domain.clone());
     let outcome = supervisor.run(duration.map(Duration::from_secs_f64));
+    progress.finish();
     let _ = std::fs::remove_file(&socket);
     pylonloc_common::runtime::remove_stale_resources(&domain);
 

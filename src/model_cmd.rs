@@ -90,9 +90,11 @@ pub fn from_scan(
 ) -> Result<String, String> {
     // Merge the scans in the frame their VIEWPOINTs share (the world), which for
     // georeferenced files is the first one's local origin.
+    let activity = crate::progress::Activity::start("pylonloc model from-scan");
     let mut merged = Vec::new();
     let mut origin = None;
     for scan in scans {
+        activity.step(&format!("reading {}", scan.display()));
         let (points, pose) = read_points(scan, class, &mut origin)?;
         merged.extend(transformed(&points, &pose));
     }
@@ -103,8 +105,13 @@ pub fn from_scan(
             (0..3).all(|i| v[i] >= lo[i] && v[i] <= hi[i])
         });
     }
+    activity.step(&format!(
+        "the tower in {} points: clusters, conductors, levelling, symmetry",
+        merged.len()
+    ));
     let model = model_from_cloud(&merged, params)?;
     write(out, &model.points)?;
+    drop(activity);
     // Where the map must put the tower: the base centre in the files' own frame.
     let at = origin.unwrap_or_default();
     let base = [0, 1, 2].map(|i| model.origin[i] as f64 + at[i]);

@@ -49,7 +49,12 @@ fn tower_arg(s: &str) -> Result<MapTower, String> {
 
 pub fn run(args: Args<'_>) -> Result<String, String> {
     let params = params(args.set)?;
-    let map = match (args.map, args.model) {
+    // A scan from `pylonloc scan` says which scenario it came from: its map.
+    let origin = (args.map.is_none() && args.model.is_none())
+        .then(|| crate::scan_cmd::origin_of(args.scan))
+        .flatten();
+    let map_file = args.map.or(origin.as_ref().map(|o| o.scenario.as_path()));
+    let map = match (map_file, args.model) {
         (Some(map), None) => TowerMap::load(map).map_err(|e| e.to_string())?,
         (None, Some(model)) => {
             let tower = tower_arg(args.tower.unwrap_or("0,0,0"))?;
@@ -59,7 +64,13 @@ pub fn run(args: Args<'_>) -> Result<String, String> {
                 towers: vec![tower],
             }
         }
-        _ => return Err("give either --map FILE or --model FILE [--tower X,Y,YAW_DEG]".into()),
+        _ => {
+            return Err(format!(
+                "give either --map FILE or --model FILE [--tower X,Y,YAW_DEG] ({} does not name its flight's map: {} is not there)",
+                args.scan.display(),
+                crate::scan_cmd::origin_file(args.scan).display()
+            ))
+        }
     };
     let file = cloud_file::read(args.scan).map_err(|e| e.to_string())?;
     let pose = file.viewpoint.map_or(Pose::default(), |vp| vp.pose());
@@ -68,6 +79,7 @@ pub fn run(args: Args<'_>) -> Result<String, String> {
     let report = perceive(&points, &pose, &mut localizer, &params);
     let json = serde_json::json!({
         "file": args.scan.display().to_string(),
+        "map": map_file.map(|m| m.display().to_string()),
         "prior": { "x": pose.x, "y": pose.y, "z": pose.z, "yaw": pose.yaw },
         "report": report,
     });

@@ -1,11 +1,34 @@
 //! `pylonloc scan`: the simulated scan at one moment of a flight, as a PCD file
-//! for CloudCompare or PCL (sensor frame, the true sensor pose as VIEWPOINT).
+//! for CloudCompare or PCL (sensor frame, the true sensor pose as VIEWPOINT),
+//! with `<file>.json` beside it saying which flight it came from, so `pylonloc
+//! perceive` finds the scenario's map by itself.
 
 use std::path::Path;
 
 use pylonloc_common::io::pcd::{write_xyzi, Viewpoint};
 use pylonloc_common::msg::PointXYZI;
 use pylonloc_common::sim::load_with_overrides;
+
+/// Where a scan written by `pylonloc scan` came from (`<file>.json`).
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct Origin {
+    pub scenario: std::path::PathBuf,
+    pub set: Vec<String>,
+    pub scan: u64,
+    pub t_s: f64,
+}
+
+/// `scan.pcd` -> `scan.pcd.json`.
+pub fn origin_file(scan: &Path) -> std::path::PathBuf {
+    let mut name = scan.as_os_str().to_owned();
+    name.push(".json");
+    name.into()
+}
+
+/// The flight a scan came from, if `pylonloc scan` wrote it.
+pub fn origin_of(scan: &Path) -> Option<Origin> {
+    serde_json::from_str(&std::fs::read_to_string(origin_file(scan)).ok()?).ok()
+}
 
 pub fn scan(
     scenario: &Path,
@@ -30,7 +53,16 @@ pub fn scan(
     let viewpoint = Viewpoint::from_isometry(&pose);
     match out.extension().and_then(|e| e.to_str()) {
         Some("pcd") => {
-            write_xyzi(out, &points, sim.lidar.width(), viewpoint).map_err(|e| e.to_string())?
+            write_xyzi(out, &points, sim.lidar.width(), viewpoint).map_err(|e| e.to_string())?;
+            let origin = Origin {
+                scenario: std::fs::canonicalize(scenario).map_err(|e| e.to_string())?,
+                set: overrides.to_vec(),
+                scan: k,
+                t_s: sim.scan_time(k),
+            };
+            let json = serde_json::to_string_pretty(&origin).map_err(|e| e.to_string())?;
+            let side = origin_file(out);
+            std::fs::write(&side, json).map_err(|e| format!("{}: {e}", side.display()))?;
         }
         Some("png") => crate::scan_view::write_png(out, &points, &pose, &sim.towers)?,
         _ => {

@@ -592,7 +592,7 @@ impl Supervisor {
             let name = name.clone();
             std::thread::spawn(move || {
                 for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                    eprintln!("[{name}] {line}");
+                    crate::progress::eprint_line(&format!("[{name}] {line}"));
                 }
             });
         }
@@ -930,5 +930,5 @@ fn describe(status: ExitStatus) -> String {
 }
 
 pub fn log(message: &str) {
-    eprintln!("[pylonloc] {message}");
+    crate::progress::eprint_line(&format!("[pylonloc] {message}"));
 }

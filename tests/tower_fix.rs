@@ -184,6 +184,26 @@ fn perceive_on_a_scan_file_reports_every_step_and_the_fix() {
     ]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("segment.max_tilt_deg"));
+
+    // The scan says which flight it came from: no --map needed, the same fix.
+    let found = stdout_json(&pylonloc(&["perceive", s]));
+    assert!(
+        found["map"]
+            .as_str()
+            .is_some_and(|m| m.ends_with("scenarios/emi.toml")),
+        "{}",
+        found["map"]
+    );
+    assert_eq!(found["report"]["fix"], r["fix"]);
+    // Without that note, perceive says what it needs and where it looked.
+    std::fs::remove_file(dir.path().join("scan.pcd.json")).unwrap();
+    let lost = pylonloc(&["perceive", s]);
+    assert!(!lost.status.success());
+    assert!(
+        String::from_utf8_lossy(&lost.stderr).contains("scan.pcd.json is not there"),
+        "{}",
+        String::from_utf8_lossy(&lost.stderr)
+    );
 }
 
 #[test]

@@ -111,6 +111,19 @@ pub struct Bench {
 
 pub fn run(settings: Settings, out: &Path) -> Result<(), String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let activity = crate::progress::Activity::start("pylonloc bench");
+    ACTIVITY.with(|a| *a.borrow_mut() = Some(activity));
+    let result = run_all(settings, out);
+    ACTIVITY.with(|a| a.borrow_mut().take());
+    result
+}
+
+thread_local! {
+    /// The bench's spinner, for `progress` deep in the measurements.
+    static ACTIVITY: std::cell::RefCell<Option<crate::progress::Activity>> = const { std::cell::RefCell::new(None) };
+}
+
+fn run_all(settings: Settings, out: &Path) -> Result<(), String> {
     let work = out.join("work");
     std::fs::create_dir_all(&work).map_err(|e| format!("{}: {e}", work.display()))?;
     let transport = transport::run(&settings, &work)?;
@@ -217,7 +230,10 @@ impl Quantiles {
 }
 
 fn progress(what: &str) {
-    eprintln!("pylonloc bench: {what}");
+    ACTIVITY.with(|a| match a.borrow().as_ref() {
+        Some(activity) => activity.step(what),
+        None => eprintln!("pylonloc bench: {what}"),
+    });
 }
 
 /// Runs `pylonloc launch` on `file` in `domain` for `seconds`.

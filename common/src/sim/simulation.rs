@@ -146,87 +146,8 @@ impl Simulation {
         }
         let scene = builder.build();
 
-        let tower_xyz = |id: u32| {
-            scenario
-                .towers
-                .iter()
-                .find(|t| t.id == id)
-                .map(|t| V3d::new(t.x, t.y, t.z))
-        };
-        let trajectory = match &scenario.trajectory {
-            TrajectorySpec::Orbit {
-                tower,
-                speed_mps,
-                legs,
-                transition_s,
-                yaw_swing_deg,
-                yaw_swing_period_s,
-                yaw_rate_max_dps,
-            } => {
-                let center = tower_xyz(*tower).ok_or_else(|| {
-                    semantic(format!("trajectory.tower: no tower with id {tower}"))
-                })?;
-                if legs.is_empty()
-                    || legs
-                        .iter()
-                        .any(|l| !(l.radius_m > 0.0 && l.duration_s > 0.0))
-                {
-                    return Err(semantic("trajectory.legs: need at least one leg with radius_m > 0 and duration_s > 0".into()));
-                }
-                Trajectory::orbit(
-                    center,
-                    *speed_mps,
-                    legs,
-                    *transition_s,
-                    *yaw_swing_deg,
-                    *yaw_swing_period_s,
-                    *yaw_rate_max_dps,
-                )
-            }
-            TrajectorySpec::Corridor {
-                offset_m,
-                height_m,
-                speed_mps,
-                overshoot_m,
-            } => {
-                let line: Vec<V3d> = scenario
-                    .towers
-                    .iter()
-                    .map(|t| V3d::new(t.x, t.y, t.z))
-                    .collect();
-                if line.len() < 2 || speed_mps.is_nan() || *speed_mps <= 0.0 {
-                    return Err(semantic(
-                        "trajectory: a corridor needs two towers and speed_mps > 0".into(),
-                    ));
-                }
-                Trajectory::corridor(&line, *offset_m, *height_m, *speed_mps, *overshoot_m)
-            }
-            TrajectorySpec::Recorded {
-                file: f,
-                x,
-                y,
-                z,
-                yaw_deg,
-                max_duration_s,
-            } => {
-                let path = match f.strip_prefix("${PYLONLOC_DATA}/") {
-                    Some(rest) => data_dir().join(rest),
-                    None => base.join(f),
-                };
-                Trajectory::recorded(
-                    &path,
-                    V3d::new(*x, *y, *z),
-                    yaw_deg.to_radians(),
-                    *max_duration_s,
-                )
-                .map_err(semantic)?
-            }
-        };
-        let duration_s = if scenario.duration_s > 0.0 {
-            scenario.duration_s.min(trajectory.duration_s())
-        } else {
-            trajectory.duration_s()
-        };
+        let trajectory = trajectory_of(&scenario, base, file)?;
+        let duration_s = flight_length(scenario.duration_s, &trajectory);
 
         let beams = BeamTable::os0_128(&data_dir()).map_err(|e| semantic(e.to_string()))?;
         let lidar = Lidar::new(scenario.lidar.clone(), beams);
@@ -384,4 +305,116 @@ pub fn body_pose(p: &V3d, roll: f64, pitch: f64, yaw: f64) -> Isometry3<f32> {
         Translation3::new(p.x as f32, p.y as f32, p.z as f32),
         UnitQuaternion::from_euler_angles(roll as f32, pitch as f32, yaw as f32),
     )
+}
+
+/// The flight path a scenario describes (`base`: the scenario file's folder).
+pub fn trajectory_of(
+    scenario: &Scenario,
+    base: &Path,
+    file: &str,
+) -> Result<Trajectory, ScenarioError> {
+    let semantic = |message: String| ScenarioError::Semantic {
+        file: file.to_owned(),
+        message,
+    };
+    let tower_xyz = |id: u32| {
+        scenario
+            .towers
+            .iter()
+            .find(|t| t.id == id)
+            .map(|t| V3d::new(t.x, t.y, t.z))
+    };
+    let trajectory = match &scenario.trajectory {
+        TrajectorySpec::Orbit {
+            tower,
+            speed_mps,
+            legs,
+            transition_s,
+            yaw_swing_deg,
+            yaw_swing_period_s,
+            yaw_rate_max_dps,
+        } => {
+            let center = tower_xyz(*tower)
+                .ok_or_else(|| semantic(format!("trajectory.tower: no tower with id {tower}")))?;
+            if legs.is_empty()
+                || legs
+                    .iter()
+                    .any(|l| !(l.radius_m > 0.0 && l.duration_s > 0.0))
+            {
+                return Err(semantic(
+                    "trajectory.legs: need at least one leg with radius_m > 0 and duration_s > 0"
+                        .into(),
+                ));
+            }
+            Trajectory::orbit(
+                center,
+                *speed_mps,
+                legs,
+                *transition_s,
+                *yaw_swing_deg,
+                *yaw_swing_period_s,
+                *yaw_rate_max_dps,
+            )
+        }
+        TrajectorySpec::Corridor {
+            offset_m,
+            height_m,
+            speed_mps,
+            overshoot_m,
+        } => {
+            let line: Vec<V3d> = scenario
+                .towers
+                .iter()
+                .map(|t| V3d::new(t.x, t.y, t.z))
+                .collect();
+            if line.len() < 2 || speed_mps.is_nan() || *speed_mps <= 0.0 {
+                return Err(semantic(
+                    "trajectory: a corridor needs two towers and speed_mps > 0".into(),
+                ));
+            }
+            Trajectory::corridor(&line, *offset_m, *height_m, *speed_mps, *overshoot_m)
+        }
+        TrajectorySpec::Recorded {
+            file: f,
+            x,
+            y,
+            z,
+            yaw_deg,
+            max_duration_s,
+        } => {
+            let path = match f.strip_prefix("${PYLONLOC_DATA}/") {
+                Some(rest) => data_dir().join(rest),
+                None => base.join(f),
+            };
+            Trajectory::recorded(
+                &path,
+                V3d::new(*x, *y, *z),
+                yaw_deg.to_radians(),
+                *max_duration_s,
+            )
+            .map_err(semantic)?
+        }
+    };
+    Ok(trajectory)
+}
+
+/// How long a scenario's flight lasts, s: its `duration_s`, or its path's length.
+pub fn flight_duration_s(
+    scenario: &Scenario,
+    base: &Path,
+    file: &str,
+) -> Result<f64, ScenarioError> {
+    Ok(flight_length(
+        scenario.duration_s,
+        &trajectory_of(scenario, base, file)?,
+    ))
+}
+
+/// `duration_s` (0: the whole path) within the path's own length.
+fn flight_length(duration_s: f64, trajectory: &Trajectory) -> f64 {
+    if duration_s > 0.0 {
+        duration_s.min(trajectory.duration_s())
+    } else {
+        trajectory.duration_s()
+    }
 }
