@@ -277,3 +277,66 @@ fn the_built_in_page_draws_the_estimate_moving_and_lists_every_stage_in_headless
     assert!(png > 10_000, "{png} bytes");
     p.stop();
 }
+
+#[test]
+fn a_viewer_that_stops_reading_never_holds_the_flight() {
+    let Some(modules) = support::node_modules(&["@foxglove/ws-protocol", "ws"]) else {
+        return;
+    };
+    if !support::emi_data() {
+        return;
+    }
+    let port = support::free_tcp_port();
+    // Lockstep, as fast as the pipeline goes: a stage waiting for the viewer
+    // would show as the flight not ending, or as gaps.
+    let toml = support::main_launch_file(&[
+        ("enabled = false", "enabled = true"),
+        ("port = 8765", &format!("port = {port}")),
+    ]);
+    let mut p = Pipeline::start(
+        "viz-stalled",
+        &toml,
+        &["--set", r#"sim.set=["duration_s=30"]"#],
+    );
+    let client = JsonClient::spawn_with(
+        "node",
+        &[("NODE_PATH", modules.as_os_str())],
+        "stalled_client.js",
+        &[&format!("ws://127.0.0.1:{port}"), "300"],
+    );
+    let status = p.wait_exit(Duration::from_secs(300));
+    assert!(status.success(), "the flight did not end well");
+    // A viewer that does not read does not see the server go either.
+    let subscribed = client.kill();
+    assert!(
+        subscribed[0]["subscribed"].as_u64() >= Some(10),
+        "{subscribed:?}"
+    );
+    let report = p.final_report();
+    let stages = report["status"]["stages"].as_array().unwrap();
+    for s in stages {
+        let t = &s["totals"];
+        assert_eq!(t["gaps"].as_u64(), Some(0), "{}: {t}", s["name"]);
+        assert_eq!(t["errors"].as_u64(), Some(0), "{}: {t}", s["name"]);
+    }
+    // The viz stage took every message the flight published to it, and the
+    // Foxglove server dropped the stalled viewer's oldest instead (it says so).
+    let viz = Pipeline::stage(&report["status"], "viz");
+    let fuse = Pipeline::stage(&report["status"], "fuse");
+    let estimates = fuse["totals"]["published"].as_u64().unwrap();
+    assert!(
+        viz["totals"]["received"].as_u64().unwrap() > estimates / 2,
+        "{viz}"
+    );
+    let stopped = p.stop_exited();
+    assert!(
+        stopped.stderr.contains("outbox for client") && stopped.stderr.contains("full"),
+        "the viewer never fell behind, so this proved nothing:\n{}",
+        stopped
+            .stderr
+            .lines()
+            .filter(|l| l.starts_with("[viz]"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+}

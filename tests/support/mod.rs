@@ -625,6 +625,13 @@ impl JsonClient {
         Self { child, lines }
     }
 
+    /// Ends a client that would not end by itself; what it printed after `ready`.
+    pub fn kill(mut self) -> Vec<serde_json::Value> {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        self.lines.join().unwrap()
+    }
+
     /// Everything it printed after `ready`, once it has exited successfully.
     pub fn finish(self) -> Vec<serde_json::Value> {
         let received = self.lines.join().unwrap();

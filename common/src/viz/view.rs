@@ -58,6 +58,8 @@ pub struct ViewMessage<'a> {
 }
 
 const RATE_WINDOW_S: f64 = 2.0;
+/// How long poses and truth are kept for pairing, ns.
+const KEEP_NS: u64 = 3_000_000_000;
 
 /// Stamps of one stream over the last seconds, for its rate.
 #[derive(Debug, Default)]
@@ -87,6 +89,9 @@ pub struct View {
     first_ns: Option<u64>,
     latest_ns: u64,
     fused: Option<(u64, Pose2, u32)>,
+    /// The fused and GPS-only poses of the last seconds, by stamp: the truth of a
+    /// stamp may come after its estimate.
+    history: VecDeque<(u64, Pose2, Option<Pose2>)>,
     gps_only: Option<Pose2>,
     /// Truth by stamp, the last seconds: the estimate is compared with the truth
     /// of its own time.
@@ -134,6 +139,14 @@ impl View {
             yaw: e.heading,
         };
         self.fused = Some((stamp_ns, pose, e.fixes_used));
+        self.history.push_back((stamp_ns, pose, self.gps_only));
+        while self
+            .history
+            .front()
+            .is_some_and(|&(s, _, _)| s + KEEP_NS < stamp_ns)
+        {
+            self.history.pop_front();
+        }
     }
 
     pub fn gps_only(&mut self, e: &Estimate) {
@@ -154,11 +167,10 @@ impl View {
                 yaw: t.yaw,
             },
         ));
-        let keep = 3_000_000_000;
         while self
             .truth
             .front()
-            .is_some_and(|&(s, _)| s + keep < stamp_ns)
+            .is_some_and(|&(s, _)| s + KEEP_NS < stamp_ns)
         {
             self.truth.pop_front();
         }
@@ -190,11 +202,14 @@ impl View {
 
     pub fn message(&self) -> ViewMessage<'_> {
         let fused = self.fused.map(|(_, p, _)| p);
-        let truth_now = self.fused.and_then(|(s, _, _)| self.truth_at(s));
-        let errors = fused.zip(truth_now).map(|(f, t)| Errors {
-            fused_m: (f.x - t.x).hypot(f.y - t.y),
-            gps_only_m: self.gps_only.map(|g| (g.x - t.x).hypot(g.y - t.y)),
-            heading_deg: wrap(f.yaw - t.yaw).abs().to_degrees(),
+        // The newest estimate whose truth has come.
+        let errors = self.history.iter().rev().find_map(|&(s, f, g)| {
+            let t = self.truth_at(s)?;
+            Some(Errors {
+                fused_m: (f.x - t.x).hypot(f.y - t.y),
+                gps_only_m: g.map(|g| (g.x - t.x).hypot(g.y - t.y)),
+                heading_deg: wrap(f.yaw - t.yaw).abs().to_degrees(),
+            })
         });
         ViewMessage {
             t: self.latest_ns.saturating_sub(self.first_ns.unwrap_or(0)) as f64 * 1e-9,
@@ -263,5 +278,11 @@ mod tests {
         assert!((m.t - 2.0).abs() < 1e-9, "{}", m.t);
         let json = serde_json::to_value(&m).unwrap();
         assert_eq!(json["fused"]["x"], 20.0);
+        // Estimates ahead of their truth (a busy stage takes them first): the
+        // error is the newest one that can be paired, not none.
+        for k in 21..=25u64 {
+            v.estimate(k * 100_000_000, &Estimate::default());
+        }
+        assert!((v.message().errors.unwrap().fused_m - 3.0).abs() < 1e-12);
     }
 }
