@@ -289,20 +289,22 @@ impl Viewer {
     }
 
     pub fn estimate(&mut self, h: &Header, e: &Estimate) {
-        let world = self.params.world_frame.clone();
+        let world = &self.params.world_frame;
         self.view.estimate(h.stamp_ns, e);
-        self.body_frame = Some(e.child_frame_id.as_str().to_owned());
+        if self.body_frame.as_deref() != Some(e.child_frame_id.as_str()) {
+            self.body_frame = Some(e.child_frame_id.as_str().to_owned());
+        }
         let body = scene::body_isometry(e);
         self.ch
             .estimate
-            .log(&scene::pose_in_frame(&body, h.stamp_ns, &world));
+            .log(&scene::pose_in_frame(&body, h.stamp_ns, world));
         self.ch.tf.log(&FrameTransforms {
-            transforms: vec![scene::body_transform(&world, e, h.stamp_ns)],
+            transforms: vec![scene::body_transform(world, e, h.stamp_ns)],
         });
         if let Some(origin) = &self.origin {
             self.ch
                 .location
-                .log(&scene::location_fix(origin, e, h.stamp_ns, &world));
+                .log(&scene::location_fix(origin, e, h.stamp_ns, world));
         }
         self.paths[0].push(body);
         self.update(h.stamp_ns);
