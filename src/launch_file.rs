@@ -487,9 +487,7 @@ impl LaunchFile {
                 set_placement(&mut spec.placement, key, value).map_err(err)
             }
             "enabled" => {
-                spec.enabled = value
-                    .parse()
-                    .map_err(|_| err(format!("`{value}` is not true or false")))?;
+                spec.enabled = parse_bool(value).map_err(err)?;
                 Ok(())
             }
             _ => set_param(&mut spec.params, key, value).map_err(err),
@@ -561,13 +559,15 @@ fn set_placement(p: &mut Placement, key: &str, value: &str) -> Result<(), String
                 Some(Priority { policy, level })
             }
         }
-        _ => {
-            p.required = value
-                .parse()
-                .map_err(|_| format!("`{value}` is not true or false"))?
-        }
+        _ => p.required = parse_bool(value)?,
     }
     p.validate()
+}
+
+fn parse_bool(value: &str) -> Result<bool, String> {
+    value
+        .parse()
+        .map_err(|_| format!("`{value}` is not true or false"))
 }
 
 /// Sets `key` (which must exist in `params`; `a.b` reaches into the table `a`) to

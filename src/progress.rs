@@ -110,27 +110,25 @@ impl Sources {
 }
 
 /// The flight length of the simulator's scenario with its `set` overrides, if the
-/// launch file has a simulator (its data-less stand-in flies as long).
+/// launch file has a simulator (its data-less stand-in, as the sim stage flies it).
 fn simulated_duration(launch: &LaunchFile) -> Option<f64> {
-    use pylonloc_common::sim::{scenario::Scenario, simulation::flight_duration_s};
+    use pylonloc_common::sim::{scenario_with_overrides, simulation::flight_duration_s};
     let sim = launch
         .stages
         .iter()
         .find(|s| s.executable.file_name().is_some_and(|n| n == "sim"))?;
     let path = std::path::Path::new(sim.params.get("scenario")?.as_str()?);
-    let mut table: toml::Table = std::fs::read_to_string(path).ok()?.parse().ok()?;
-    for s in sim
-        .params
-        .get("set")
-        .and_then(|s| s.as_array())
-        .into_iter()
-        .flatten()
-    {
-        pylonloc_common::sim::apply_override(&mut table, s.as_str()?).ok()?;
-    }
-    let file = path.display().to_string();
-    let scenario = Scenario::parse(&toml::to_string(&table).ok()?, &file).ok()?;
-    flight_duration_s(&scenario, path.parent()?, &file).ok()
+    let set: Vec<String> = match sim.params.get("set") {
+        Some(v) => v
+            .as_array()?
+            .iter()
+            .map(|s| s.as_str().map(str::to_owned))
+            .collect::<Option<_>>()?,
+        None => Vec::new(),
+    };
+    let (scenario, flown, _) = scenario_with_overrides(path, &set).ok()?;
+    let file = flown.display().to_string();
+    flight_duration_s(&scenario, flown.parent()?, &file).ok()
 }
 
 #[derive(Debug, Default)]
@@ -198,10 +196,9 @@ fn watch(sources: &Sources, domain: &Domain, stop: &AtomicBool) -> Result<(), St
     while !stop.load(Ordering::Relaxed) {
         let mut got = false;
         // Truth first, so each estimate finds the truth of its time.
-        for (reader, is_truth) in [(&truth, true), (&estimate, false), (&fix, false)] {
-            let Some(r) = reader else { continue };
+        for r in [&truth, &estimate, &fix].into_iter().flatten() {
             while let Ok(Some(())) = r.receive(|h, p| match p {
-                Payload::GroundTruth(t) if is_truth => view.truth(h.stamp_ns, t),
+                Payload::GroundTruth(t) => view.truth(h.stamp_ns, t),
                 Payload::Estimate(e) => view.estimate(h.stamp_ns, e),
                 Payload::TowerFix(f) => {
                     figures.scans += 1;
@@ -214,7 +211,7 @@ fn watch(sources: &Sources, domain: &Domain, stop: &AtomicBool) -> Result<(), St
             }
         }
         if got {
-            if let Some(e) = view.message().errors {
+            if let Some(e) = view.errors() {
                 figures.fused_error_sum += e.fused_m;
                 figures.fused_error_n += 1;
             }
@@ -227,11 +224,11 @@ fn watch(sources: &Sources, domain: &Domain, stop: &AtomicBool) -> Result<(), St
             }
             let line = describe(&view, &figures, sources.total_s);
             match BAR.lock().ok().as_deref().and_then(Option::as_ref) {
-                Some(bar) => bar.set_message(line),
+                Some(bar) => {
+                    bar.set_message(line);
+                    bar.tick();
+                }
                 None => eprintln!("[pylonloc] {line}"),
-            }
-            if let Some(bar) = BAR.lock().ok().as_deref().and_then(Option::as_ref) {
-                bar.tick();
             }
         }
         match &estimate {

@@ -49,7 +49,6 @@ impl ThinParams {
 pub struct Thinner {
     params: ThinParams,
     last_ns: Option<u64>,
-    finite: Vec<PointXYZI>,
     voxel: VoxelScratch,
     /// The last thinned cloud.
     pub points: Vec<PointXYZI>,
@@ -75,14 +74,12 @@ impl Thinner {
             return false;
         }
         self.last_ns = Some(stamp_ns);
-        self.finite.clear();
-        self.finite
-            .extend(points.iter().copied().filter(PointXYZI::is_finite));
+        // The voxel grid leaves NaN points out itself.
         let voxel = VoxelParams {
             leaf_m: self.params.leaf_m,
             min_points: 1,
         };
-        voxel_downsample_into(&self.finite, &voxel, &mut self.voxel, &mut self.points);
+        voxel_downsample_into(points, &voxel, &mut self.voxel, &mut self.points);
         let (n, max) = (self.points.len(), self.params.max_points);
         if n > max {
             // Evenly over the cloud, in place: index i * n / max >= i.

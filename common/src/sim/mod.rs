@@ -20,17 +20,17 @@ pub mod trajectory;
 
 use std::path::Path;
 
-/// Loads a scenario file with `key.path=value` overrides applied (typed like the
-/// value in the file) and builds the flight.
-pub fn load_with_overrides(
+/// A scenario file with `key.path=value` overrides applied (typed like the value in
+/// the file): the scenario, the file flown (the repository's stand-in when a data
+/// file is missing) and why it was swapped, if it was.
+pub fn scenario_with_overrides(
     path: &Path,
     overrides: &[String],
-) -> Result<simulation::Simulation, String> {
+) -> Result<(scenario::Scenario, std::path::PathBuf, Option<String>), String> {
     let (path, why) = scenario::without_data(path);
-    let path = path.as_path();
     let file = path.display().to_string();
     let mut text =
-        std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
+        std::fs::read_to_string(&path).map_err(|e| format!("{file}: cannot read: {e}"))?;
     if !overrides.is_empty() {
         let mut table: toml::Table = toml::from_str(&text).map_err(|e| format!("{file}: {e}"))?;
         for o in overrides {
@@ -39,6 +39,17 @@ pub fn load_with_overrides(
         text = toml::to_string(&table).map_err(|e| e.to_string())?;
     }
     let scenario = scenario::Scenario::parse(&text, &file).map_err(|e| e.to_string())?;
+    Ok((scenario, path, why))
+}
+
+/// Loads a scenario file with overrides (`scenario_with_overrides`) and builds the
+/// flight.
+pub fn load_with_overrides(
+    path: &Path,
+    overrides: &[String],
+) -> Result<simulation::Simulation, String> {
+    let (scenario, path, why) = scenario_with_overrides(path, overrides)?;
+    let file = path.display().to_string();
     let mut sim =
         simulation::Simulation::new(scenario, path.parent().unwrap_or(Path::new(".")), &file)
             .map_err(|e| e.to_string())?;

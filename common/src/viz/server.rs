@@ -169,6 +169,8 @@ pub struct Viewer {
     params: VizParams,
     ch: Channels,
     map: Option<TowerMap>,
+    /// The map's towers as sent, built once (the map does not change in flight).
+    map_towers: Option<(PointCloud, SceneUpdate)>,
     origin: Option<LocalFrame>,
     thinner: Thinner,
     view: View,
@@ -180,6 +182,8 @@ pub struct Viewer {
     /// The frame of the clusters (the untilted sensor frame), where a fix's model
     /// is drawn.
     untilted_frame: String,
+    /// The scan's frame and its untilted name, made once rather than per scan.
+    scan_frames: (String, String),
     pub counts: VizCounts,
     // The server runs as long as this lives.
     server: WebSocketServerHandle,
@@ -205,6 +209,9 @@ impl Viewer {
                 .map(|[lat, lon, h]| LocalFrame::new(lat, lon, h)),
             thinner: Thinner::new(params.cloud),
             view: View::new(map.as_ref()),
+            map_towers: map
+                .as_ref()
+                .map(|m| scene::map_towers(m, &params.world_frame)),
             map,
             ch,
             paths,
@@ -212,6 +219,7 @@ impl Viewer {
             last_map_ns: None,
             body_frame: None,
             untilted_frame: String::new(),
+            scan_frames: (String::new(), String::new()),
             counts: VizCounts::default(),
             server,
             _ctx: ctx,
@@ -227,12 +235,14 @@ impl Viewer {
     pub fn scan(&mut self, h: &Header, points: &[PointXYZI]) {
         self.view.scan(h.stamp_ns);
         let frame = h.frame_id.as_str();
-        let untilted = format!("{frame}_untilted");
+        if self.scan_frames.0 != frame {
+            self.scan_frames = (frame.to_owned(), format!("{frame}_untilted"));
+        }
         if let Some(body) = &self.body_frame {
             self.ch.tf.log(&scene::sensor_transforms(
                 body,
                 frame,
-                &untilted,
+                &self.scan_frames.1,
                 &h.pose,
                 self.params.sensor_offset_m,
                 h.stamp_ns,
@@ -357,10 +367,9 @@ impl Viewer {
             return;
         }
         self.last_map_ns = Some(stamp_ns);
-        if let Some(map) = &self.map {
-            let (points, labels) = scene::map_towers(map, world);
-            self.ch.towers.log(&points);
-            self.ch.tower_labels.log(&labels);
+        if let Some((points, labels)) = &self.map_towers {
+            self.ch.towers.log(points);
+            self.ch.tower_labels.log(labels);
         }
     }
 

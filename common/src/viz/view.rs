@@ -200,17 +200,21 @@ impl View {
             .map(|&(_, p)| p)
     }
 
-    pub fn message(&self) -> ViewMessage<'_> {
-        let fused = self.fused.map(|(_, p, _)| p);
-        // The newest estimate whose truth has come.
-        let errors = self.history.iter().rev().find_map(|&(s, f, g)| {
+    /// The newest estimate whose truth has come, against that truth.
+    pub fn errors(&self) -> Option<Errors> {
+        self.history.iter().rev().find_map(|&(s, f, g)| {
             let t = self.truth_at(s)?;
             Some(Errors {
                 fused_m: (f.x - t.x).hypot(f.y - t.y),
                 gps_only_m: g.map(|g| (g.x - t.x).hypot(g.y - t.y)),
                 heading_deg: wrap(f.yaw - t.yaw).abs().to_degrees(),
             })
-        });
+        })
+    }
+
+    pub fn message(&self) -> ViewMessage<'_> {
+        let fused = self.fused.map(|(_, p, _)| p);
+        let errors = self.errors();
         ViewMessage {
             t: self.latest_ns.saturating_sub(self.first_ns.unwrap_or(0)) as f64 * 1e-9,
             towers: &self.towers,
