@@ -10,8 +10,8 @@ use pylonloc_common::msg::PointXYZI;
 use pylonloc_common::perception::bounds;
 use pylonloc_common::perception::icp::IcpTarget;
 use pylonloc_common::perception::model::{
-    dedup_exact, downsample_to, estimate_symmetry, model_from_cloud, sample_mesh, to_points,
-    transformed, FromScanParams,
+    dedup_exact, estimate_symmetry, model_from_cloud, sample_mesh, to_points, transformed,
+    FromScanParams,
 };
 
 const IDENTITY: Viewpoint = Viewpoint {
@@ -137,10 +137,8 @@ pub fn info(model: &Path, class: Option<u32>) -> Result<String, String> {
     let (points, _) = read_points(model, class, &mut None)?;
     let (lo, hi) = bounds(points.iter().map(PointXYZI::xyz))
         .ok_or_else(|| format!("{}: no finite points", model.display()))?;
-    let thinned = downsample_to(
-        &points,
-        pylonloc_common::perception::tower_map::MODEL_POINTS,
-    );
+    // As the loader samples it, so that the symmetry is the one a flight uses.
+    let thinned = pylonloc_common::perception::tower_map::model_points(&points);
     let (symmetry, matches) = IcpTarget::new(&thinned, 10).map_or((1, Vec::new()), |target| {
         estimate_symmetry(&thinned, &target)
     });

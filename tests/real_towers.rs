@@ -109,15 +109,21 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
         let tower = load_real_tower(&towers, name).unwrap();
         let scene: Vec<[f32; 3]> = tower.tower.iter().chain(&tower.lines).copied().collect();
         let (from_scan, at) = from_scan_model(&towers, name, dir.path());
+        // The issue asks 0.15 m of every fix. A model from the tower's own scan
+        // holds it (docs/real_towers.md: worst 0.09 m); one of every other survey
+        // point, which lacks the conductors that leave the arms, does in 90 % of
+        // the views (worst 0.27 m), so it is held to 0.3 m: what is reached
+        // cannot silently get worse.
         let models = [
-            ("from-scan", from_scan, tower.in_tower_frame(at)),
+            ("from-scan", from_scan, tower.in_tower_frame(at), 0.15),
             (
                 "every other point",
                 TowerModel::new(name, &to_points(&every_other(&tower.tower)), None).unwrap(),
                 [0.0; 3],
+                0.3,
             ),
         ];
-        for (label, model, model_at) in models {
+        for (label, model, model_at, within_m) in models {
             let mut map = single_tower_map(model);
             for view in standard_views(tower.height_m() as f64) {
                 let o = run_view(&scene, &view, &mut map, model_at, &params);
@@ -127,10 +133,10 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
                     panic!("{what}: no fix: {:?}", o.report.candidates);
                 };
                 worst = (worst.0.max(e), worst.1.max(h));
-                // Within 1 deg, as the issue asks; within 0.35 m, where it asks 0.15
-                // (docs/real_towers.md: 90 % of the fixes are within 0.16 m, the
-                // worst 0.33 m), so that what is reached cannot silently get worse.
-                assert!(e < 0.35 && h < 1.0, "{what}: off by {e:.3} m, {h:.2} deg");
+                assert!(
+                    e < within_m && h < 1.0,
+                    "{what}: off by {e:.3} m, {h:.2} deg"
+                );
             }
         }
     }

@@ -33,6 +33,12 @@ pub struct LocalizeParams {
     /// (`profile.rs`): vegetation at the base, a tree beside the tower and
     /// conductors beyond the arms are not the model's to explain, m.
     pub profile_margin_m: f32,
+    /// The gated fit is refined with correspondences only this near, m (0: not
+    /// refined). Its gates keep the final radius, but the pose is the refined
+    /// one: a conductor that leaves a tower's arm lies within a metre of the arm
+    /// in the model, and pulls the fit a few tenths of a degree towards it,
+    /// decimetres at the sensor (real towers, model without the conductors).
+    pub refine_correspondence_m: f32,
     /// Fewer cluster points give no fix: a few rings of a distant tower fit anywhere.
     pub min_points: usize,
     /// Rejected above this mean squared inlier distance, m², or above
@@ -74,6 +80,7 @@ impl Default for LocalizeParams {
             coarse_points: 200,
             max_points: 3000,
             profile_margin_m: 1.0,
+            refine_correspondence_m: 0.35,
             min_points: 80,
             max_fitness_m2: 0.08,
             fitness_per_spacing2: 0.65,
@@ -96,6 +103,12 @@ impl LocalizeParams {
         }
         if self.coarse_correspondence_m.is_nan() || self.coarse_correspondence_m <= 0.0 {
             return Err("coarse_correspondence_m must be > 0".into());
+        }
+        if self.refine_correspondence_m.is_nan() || self.refine_correspondence_m < 0.0 {
+            return Err(format!(
+                "refine_correspondence_m = {} must be >= 0",
+                self.refine_correspondence_m
+            ));
         }
         if self.profile_margin_m.is_nan() || self.profile_margin_m < 0.0 {
             return Err(format!(
@@ -283,7 +296,15 @@ pub fn localize(
         };
     }
     alignments += 1;
-    let r = align_with(inside, &model.target, &best, &params.icp, icp);
+    let mut r = align_with(inside, &model.target, &best, &params.icp, icp);
+    if params.refine_correspondence_m > 0.0 {
+        alignments += 1;
+        let near = IcpParams {
+            max_correspondence_m: params.refine_correspondence_m,
+            ..params.icp
+        };
+        r.transform = align_with(inside, &model.target, &r.transform, &near, icp).transform;
+    }
     let result = judge(&r, prior, tower, model, params);
     Outcome {
         icp: Some(r),

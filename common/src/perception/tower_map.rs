@@ -11,6 +11,7 @@ use super::model::{
     downsample_to, estimate_symmetry, mean_spacing, read_model_source, to_points, Half, ModelSource,
 };
 use super::profile::Profile;
+use super::voxel::{voxel_downsample, VoxelParams, DEFAULT_LEAF_M};
 use crate::map_file::{resolve_path, TowerSpec};
 use crate::msg::PointXYZI;
 
@@ -128,36 +129,40 @@ impl TowerEnvelope {
     }
 }
 
-/// Points kept per model (the original method used 1,000) ...
-pub const MODEL_POINTS: usize = 1000;
-/// ... unless they would lie farther apart than this, m (a little under the
-/// scan's voxel leaf: ICP against a sparser model settles a few tenths of a
-/// degree off, which the lever arm to the sensor turns into centimetres; on the
-/// real towers, fix errors of 0.056 m median and 0.159 m p90 with 0.4 m, 0.049
-/// and 0.143 m with 0.2 m) ...
-pub const MAX_MODEL_SPACING_M: f64 = 0.2;
-/// ... up to this many: the nearest-neighbour grid answers in the same time
-/// whatever the model's size.
+/// Points kept per model at most: the nearest-neighbour grid answers in the same
+/// time whatever the model's size, but estimating its symmetry does not.
 pub const MAX_MODEL_POINTS: usize = 8000;
+
+/// A model cloud sampled as the filter samples a scan: the centroids of voxels
+/// of the filter's default leaf, coarser only beyond [`MAX_MODEL_POINTS`]. ICP
+/// pairs each scan centroid, which lies inside a member, with the nearest model
+/// point; raw survey points lie on the members' skin and a sparse model's far
+/// apart along them, and either way the minimum settles a few tenths of a degree
+/// off, which the lever arm to the sensor turns into decimetres (ICP started at
+/// the truth on real tower 010, every survey point as the model, no conductors:
+/// it drifts 0.045 m on average and 0.147 m at most from raw points, 0.030 and
+/// 0.076 m from centroids).
+pub fn model_points(points: &[PointXYZI]) -> Vec<PointXYZI> {
+    let finite: Vec<PointXYZI> = points.iter().copied().filter(|p| p.is_finite()).collect();
+    let sampled = voxel_downsample(
+        &finite,
+        &VoxelParams {
+            leaf_m: DEFAULT_LEAF_M,
+            min_points: 1,
+        },
+    );
+    if sampled.len() > MAX_MODEL_POINTS {
+        downsample_to(&sampled, MAX_MODEL_POINTS)
+    } else {
+        sampled
+    }
+}
 
 impl TowerModel {
     /// Prepares a model cloud given in the tower frame.
     pub fn new(name: &str, points: &[PointXYZI], symmetry: Option<u32>) -> Result<Self, String> {
-        // A thousand points (the original method's) space a 20 m tower's members
-        // by a third of a metre; a 50 m tower needs more for the same spacing.
-        let available = points.iter().filter(|p| p.is_finite()).count();
-        let mut n = MODEL_POINTS;
-        let mut thinned = downsample_to(points, n);
-        let mut spacing = mean_spacing(&thinned);
-        // `downsample_to` gives a little under `n`: whether more points would help
-        // is whether the cloud has them.
-        while spacing > MAX_MODEL_SPACING_M && n < MAX_MODEL_POINTS && available > n {
-            n = ((n as f64 * (spacing / MAX_MODEL_SPACING_M).powf(1.5)).ceil() as usize)
-                .clamp(n + 1, MAX_MODEL_POINTS);
-            thinned = downsample_to(points, n);
-            spacing = mean_spacing(&thinned);
-        }
-        let points = thinned;
+        let points = model_points(points);
+        let spacing = mean_spacing(&points);
         if points.len() < 10 {
             return Err(format!(
                 "{} finite points; a tower model needs at least 10",
@@ -429,17 +434,27 @@ mod tests {
     }
 
     #[test]
-    fn a_large_tower_keeps_enough_points_for_the_spacing_not_just_a_thousand() {
+    fn a_model_is_sampled_as_a_scan_is_whatever_its_size() {
         let pts = tall_column();
         let model = TowerModel::new("column", &pts, Some(4)).unwrap();
-        // A thousand points would lie a metre apart on it.
-        assert!(model.points.len() > MODEL_POINTS, "{}", model.points.len());
+        // A thousand points, the original method's, would lie a metre apart on
+        // it; the filter's voxels, a quarter of one.
+        assert!(model.points.len() > 3000, "{}", model.points.len());
         assert!(model.points.len() <= MAX_MODEL_POINTS);
         assert!(
-            model.spacing_m <= MAX_MODEL_SPACING_M * 1.1,
+            (model.spacing_m - DEFAULT_LEAF_M as f64).abs() < 0.05,
             "spacing {} m with {} points",
             model.spacing_m,
             model.points.len()
+        );
+        // Denser than the cap, it is thinned to the cap.
+        let dense: Vec<PointXYZI> = (0..40_000)
+            .map(|k| PointXYZI::new((k % 200) as f32 * 0.3, (k / 200) as f32 * 0.3, 0.0, 0.0))
+            .collect();
+        let n = model_points(&dense).len();
+        assert!(
+            n <= MAX_MODEL_POINTS && n > MAX_MODEL_POINTS * 9 / 10,
+            "{n}"
         );
     }
 }

@@ -17,10 +17,14 @@ pub struct VoxelParams {
     pub min_points: u32,
 }
 
+/// The filter's leaf: about the spacing of an OS0-128's beams on a tower 15 m
+/// away. Tower models are sampled at it too (`tower_map::model_points`).
+pub const DEFAULT_LEAF_M: f32 = 0.25;
+
 impl Default for VoxelParams {
     fn default() -> Self {
         Self {
-            leaf_m: 0.25,
+            leaf_m: DEFAULT_LEAF_M,
             min_points: 1,
         }
     }
