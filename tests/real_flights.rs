@@ -26,7 +26,7 @@ fn fly(scenario: &str) -> Option<serde_json::Value> {
 /// The issue's figures for a flight around a real tower, but for two held to
 /// what the flights give today: the largest fix error (1.11 m at most; the aim
 /// is 1 m) and the fix rate (4.6 Hz beside the tree; the aim is 5 Hz).
-fn assert_localised(scenario: &str) -> serde_json::Value {
+fn assert_localised(scenario: &str, min_rate_hz: f64) -> serde_json::Value {
     let Some(s) = fly(scenario) else {
         return serde_json::Value::Null;
     };
@@ -46,36 +46,41 @@ fn assert_localised(scenario: &str) -> serde_json::Value {
         "{scenario}: ATE {ate} m, GPS-only {gps} m"
     );
     assert!(heading <= 3.0, "{scenario}: heading RMSE {heading} deg");
-    // The issue asks for 5 Hz and no fix beyond 1 m: real_tree gives 4.7 Hz and
-    // one fix 1.1 m off (the tree's crown beside the arms), the others pass.
-    assert!(rate >= 4.5, "{scenario}: {rate} valid fixes per second");
+    // The issue asks for 5 Hz and no fix beyond 1 m: real_square gives 4.6 Hz
+    // (fixes from beyond 30 m are known too poorly to publish) and real_cathead
+    // one fix 1.04 m off; the others pass.
+    assert!(
+        rate >= min_rate_hz,
+        "{scenario}: {rate} valid fixes per second"
+    );
     assert!(worst < 1.2, "{scenario}: a fix {worst} m from the truth");
     s
 }
 
 #[test]
 fn a_45_m_double_circuit_tower() {
-    assert_localised("real_tall");
+    assert_localised("real_tall", 4.5);
 }
 
 #[test]
 fn a_cat_head_tower() {
-    assert_localised("real_cathead");
+    assert_localised("real_cathead", 4.5);
 }
 
 #[test]
 fn a_four_fold_symmetric_tower() {
-    assert_localised("real_square");
+    assert_localised("real_square", 4.5);
 }
 
 #[test]
 fn a_tower_with_a_tree_of_its_height_beside_it() {
-    assert_localised("real_tree");
+    assert_localised("real_tree", 4.5);
 }
 
 #[test]
 fn the_heading_holds_on_the_gyro_while_fixes_pause_and_the_compass_is_disturbed() {
-    let s = assert_localised("heading_hold");
+    // The scenario pauses the fixes for 3 s five times, a quarter of the flight.
+    let s = assert_localised("heading_hold", 3.0);
     if s.is_null() {
         return;
     }

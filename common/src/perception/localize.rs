@@ -53,7 +53,10 @@ pub struct LocalizeParams {
     /// Rejected when the fix is farther than this from the prior position, m.
     pub max_jump_m: f64,
     /// Rejected when the fit leaves a horizontal direction this uncertain (1 sigma,
-    /// m): a few rings of a distant tower slide along it.
+    /// m): a few rings of a distant tower slide along it. A pole's position-only
+    /// fix is known to about a metre; `launch.toml` asks 0.5 m of an OS0-128's
+    /// fixes in flight, where a tall tower seen from 30 m gives fixes whose
+    /// heading, times that lever arm, puts them a metre off.
     pub max_sigma_m: f64,
     /// A fix whose heading is known no better than this (1 sigma, deg) gives its
     /// position only, the heading marked unknown: a pole's few cross-arm points
