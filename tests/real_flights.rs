@@ -24,8 +24,9 @@ fn fly(scenario: &str) -> Option<serde_json::Value> {
 }
 
 /// The figures for a flight around a real tower, but for two held to
-/// what the flights give today: the largest fix error (1.11 m at most; the aim
-/// is 1 m) and the fix rate (4.6 Hz beside the tree; the aim is 5 Hz).
+/// what the flights give today: the largest fix error (1.04 m at most; the aim
+/// is 1 m) and the fix rate (`min_rate_hz`: 4.6 Hz around the square tower; the
+/// aim is 5 Hz).
 fn assert_localised(scenario: &str, min_rate_hz: f64) -> serde_json::Value {
     let Some(s) = fly(scenario) else {
         return serde_json::Value::Null;

@@ -300,15 +300,18 @@ pub fn localize(
     }
     alignments += 1;
     let mut r = align_with(inside, &model.target, &best, &params.icp, icp);
-    if params.refine_correspondence_m > 0.0 {
-        alignments += 1;
-        let near = IcpParams {
-            max_correspondence_m: params.refine_correspondence_m,
-            ..params.icp
-        };
-        r.transform = align_with(inside, &model.target, &r.transform, &near, icp).transform;
-    }
-    let result = judge(&r, prior, tower, model, params);
+    // Only a fit that passes refines: a tree or a bad view costs no alignment more.
+    let result = fit_gates(&r, model, params).and_then(|()| {
+        if params.refine_correspondence_m > 0.0 {
+            alignments += 1;
+            let near = IcpParams {
+                max_correspondence_m: params.refine_correspondence_m,
+                ..params.icp
+            };
+            r.transform = align_with(inside, &model.target, &r.transform, &near, icp).transform;
+        }
+        judge(&r, prior, tower, model, params)
+    });
     Outcome {
         icp: Some(r),
         result,
@@ -316,13 +319,8 @@ pub fn localize(
     }
 }
 
-fn judge(
-    r: &IcpResult,
-    prior: &Pose,
-    tower: &MapTower,
-    model: &TowerModel,
-    params: &LocalizeParams,
-) -> Result<Fix, Rejection> {
+/// The gates on how well the fit explains the model, at the final radius.
+fn fit_gates(r: &IcpResult, model: &TowerModel, params: &LocalizeParams) -> Result<(), Rejection> {
     let max_fitness = params
         .max_fitness_m2
         .max(params.fitness_per_spacing2 * model.spacing_m.powi(2));
@@ -332,6 +330,17 @@ fn judge(
     if r.inlier_fraction < params.min_inlier_fraction {
         return Err(Rejection::Inliers);
     }
+    Ok(())
+}
+
+/// The fix a fit that passed [`fit_gates`] gives, or why the pose itself fails.
+fn judge(
+    r: &IcpResult,
+    prior: &Pose,
+    tower: &MapTower,
+    model: &TowerModel,
+    params: &LocalizeParams,
+) -> Result<Fix, Rejection> {
     let psi = tower.yaw;
     let theta = yaw_of(&r.transform);
     let t = r.transform.translation.vector;

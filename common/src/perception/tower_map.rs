@@ -143,9 +143,9 @@ pub const MAX_MODEL_POINTS: usize = 8000;
 /// it drifts 0.045 m on average and 0.147 m at most from raw points, 0.030 and
 /// 0.076 m from centroids).
 pub fn model_points(points: &[PointXYZI]) -> Vec<PointXYZI> {
-    let finite: Vec<PointXYZI> = points.iter().copied().filter(|p| p.is_finite()).collect();
+    // The voxel grid leaves non-finite points out itself.
     let sampled = voxel_downsample(
-        &finite,
+        points,
         &VoxelParams {
             leaf_m: DEFAULT_LEAF_M,
             min_points: 1,
@@ -162,13 +162,13 @@ impl TowerModel {
     /// Prepares a model cloud given in the tower frame.
     pub fn new(name: &str, points: &[PointXYZI], symmetry: Option<u32>) -> Result<Self, String> {
         let points = model_points(points);
-        let spacing = mean_spacing(&points);
         if points.len() < 10 {
             return Err(format!(
                 "{} finite points; a tower model needs at least 10",
                 points.len()
             ));
         }
+        let spacing = mean_spacing(&points);
         let target = IcpTarget::new(&points, 10).ok_or("cannot index the model points")?;
         let symmetry = match symmetry {
             Some(0) => return Err("symmetry must be >= 1".into()),
