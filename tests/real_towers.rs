@@ -188,9 +188,12 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
     assert!(fixes >= 1, "no TS40K view gave a fix");
     // Samples 578, 581, 584 and 585 from both views: a candidate stands on the
     // support (its height-balanced centre, which the bushes at its foot do not
-    // pull off). In 575, 577, 588 and 591 a stand of trees 1.5-2 m from the pole,
-    // up to 30 m tall and ten times its points, joins it into one cluster whose
-    // axis is the trees'.
+    // pull off). In 575, 577, 588 and 591 the ground and bushes join the pole to a
+    // stand of trees (TS40K class 12, from 1.5 m off the pole outwards, 10-25 m
+    // tall, ten times its points) into one cluster; the column that covers the
+    // most heights is the trees', and the core judged stands 8-14 m from the
+    // pole, which lies outside it. Judging every tall column of such a cluster
+    // (tried) finds the pole in 577 only and passes a dozen tree columns to ICP.
     assert!(
         found >= 8,
         "a candidate on the support in {found} of 16 views"
