@@ -26,8 +26,9 @@ fn fly(scenario: &str) -> Option<serde_json::Value> {
 /// The figures for a flight around a real tower, but for two held to
 /// what the flights give today: the largest fix error (1.04 m at most; the aim
 /// is 1 m) and the fix rate (`min_rate_hz`: 4.6 Hz around the square tower; the
-/// aim is 5 Hz).
-fn assert_localised(scenario: &str, min_rate_hz: f64) -> serde_json::Value {
+/// aim is 5 Hz); `lidar_silent_s`, the seconds the scenario silences the LiDAR,
+/// so that one fix status per scan can be counted.
+fn assert_localised(scenario: &str, min_rate_hz: f64, lidar_silent_s: f64) -> serde_json::Value {
     let Some(s) = fly(scenario) else {
         return serde_json::Value::Null;
     };
@@ -55,33 +56,53 @@ fn assert_localised(scenario: &str, min_rate_hz: f64) -> serde_json::Value {
         "{scenario}: {rate} valid fixes per second"
     );
     assert!(worst < 1.2, "{scenario}: a fix {worst} m from the truth");
+    // One fix message per scan (10 Hz while the LiDAR is not silenced), each with
+    // its status: what holds the fix rate down is in the summary, gate by gate.
+    let status = &s["fix_status"];
+    let n = |k: &str| status[k].as_u64().unwrap_or(0);
+    eprintln!("{scenario}: fix status {status}");
+    assert_eq!(
+        n("valid") + n("no_tower") + n("rejected"),
+        ((f("duration_s") - lidar_silent_s) * 10.0).round() as u64,
+        "{scenario}: {status}"
+    );
     s
 }
 
 #[test]
 fn a_45_m_double_circuit_tower() {
-    assert_localised("real_tall", 4.5);
+    assert_localised("real_tall", 4.5, 0.0);
 }
 
 #[test]
 fn a_cat_head_tower() {
-    assert_localised("real_cathead", 4.5);
+    assert_localised("real_cathead", 4.5, 0.0);
 }
 
 #[test]
 fn a_four_fold_symmetric_tower() {
-    assert_localised("real_square", 4.5);
+    assert_localised("real_square", 4.5, 0.0);
 }
 
 #[test]
 fn a_tower_with_a_tree_of_its_height_beside_it() {
-    assert_localised("real_tree", 4.5);
+    let s = assert_localised("real_tree", 4.5, 0.0);
+    if s.is_null() {
+        return;
+    }
+    // The tree beside the tower is aligned as a candidate of it and fails on
+    // fitness; the summary names that gate.
+    assert!(
+        s["fix_status"]["fitness"].as_u64().unwrap_or(0) > 0,
+        "{}",
+        s["fix_status"]
+    );
 }
 
 #[test]
 fn the_heading_holds_on_the_gyro_while_fixes_pause_and_the_compass_is_disturbed() {
     // The scenario pauses the fixes for 3 s five times, a quarter of the flight.
-    let s = assert_localised("heading_hold", 3.0);
+    let s = assert_localised("heading_hold", 3.0, 15.0);
     if s.is_null() {
         return;
     }

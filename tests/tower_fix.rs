@@ -11,6 +11,7 @@ use std::process::Command;
 use pylonloc_common::angle::wrap;
 use pylonloc_common::msg::{PointXYZI, Pose};
 use pylonloc_common::perception::perceive::{perceive, PerceiveParams};
+use pylonloc_common::perception::tower_localizer::NoFix;
 use pylonloc_common::perception::tower_localizer::TowerLocalizer;
 use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::sim::simulation::Simulation;
@@ -113,7 +114,7 @@ fn once_a_scan_has_a_fix_another_tower_is_searched_only_when_asked() {
         };
         let skipped: Vec<_> = outcomes(&quick)
             .into_iter()
-            .filter(|o| o.rejected == Some(not_searched))
+            .filter(|o| o.rejected.map(NoFix::as_str) == Some(not_searched))
             .collect();
         if skipped.is_empty() {
             continue;
@@ -129,7 +130,7 @@ fn once_a_scan_has_a_fix_another_tower_is_searched_only_when_asked() {
                 .find(|f| f.index == o.index)
                 .unwrap();
             assert!(searched.alignments >= 5, "scan {k}: {searched:?}");
-            assert_ne!(searched.rejected, Some(not_searched));
+            assert_ne!(searched.rejected.map(NoFix::as_str), Some(not_searched));
         }
         // The first tower's fix is the same either way.
         let first = |r: &pylonloc_common::perception::perceive::PerceiveReport| {

@@ -1,6 +1,9 @@
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Whether a tower fix message carries a fix.
+/// Whether a tower fix message carries a fix, and if not, why: nothing of the
+/// map was seen, or the largest candidate of a map tower failed a gate
+/// (`perception::localize::Rejection`), so that a run's summary can say which
+/// gate holds the fix rate down.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
 )]
@@ -13,8 +16,36 @@ pub enum FixStatus {
     /// No candidate of this scan was a map tower.
     #[default]
     NoTower,
-    /// Candidates were aligned, and every fit was rejected.
-    Rejected,
+    /// The candidate had too few points to align.
+    TooFewPoints,
+    /// Its fit left the model's points too far (mean squared distance).
+    Fitness,
+    /// Too few of its points lay near the model.
+    Inliers,
+    /// The fix lay too far from the prior.
+    Jump,
+    /// The fit left its position too uncertain.
+    Unconstrained,
+}
+
+impl FixStatus {
+    /// The name a summary counts it by (its serde name).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FixStatus::Valid => "valid",
+            FixStatus::NoTower => "no_tower",
+            FixStatus::TooFewPoints => "too_few_points",
+            FixStatus::Fitness => "fitness",
+            FixStatus::Inliers => "inliers",
+            FixStatus::Jump => "jump",
+            FixStatus::Unconstrained => "unconstrained",
+        }
+    }
+
+    /// Whether a map tower's candidate was there and a gate rejected it.
+    pub fn rejected(self) -> bool {
+        !matches!(self, FixStatus::Valid | FixStatus::NoTower)
+    }
 }
 
 /// An absolute UAV position and heading from aligning a tower model to a scan.

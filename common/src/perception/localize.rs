@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use super::icp::{align_with, xy_yaw, yaw_of, IcpParams, IcpResult, IcpScratch};
 use super::tower_map::{MapTower, TowerModel};
 use crate::angle::wrap;
-use crate::msg::{PointXYZI, Pose};
+use crate::msg::{FixStatus, PointXYZI, Pose};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
@@ -140,6 +140,18 @@ pub enum Rejection {
     Inliers,
     Jump,
     Unconstrained,
+}
+
+impl From<Rejection> for FixStatus {
+    fn from(why: Rejection) -> Self {
+        match why {
+            Rejection::TooFewPoints => FixStatus::TooFewPoints,
+            Rejection::Fitness => FixStatus::Fitness,
+            Rejection::Inliers => FixStatus::Inliers,
+            Rejection::Jump => FixStatus::Jump,
+            Rejection::Unconstrained => FixStatus::Unconstrained,
+        }
+    }
 }
 
 impl Rejection {

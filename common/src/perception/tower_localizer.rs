@@ -80,7 +80,43 @@ pub struct CandidateOutcome {
     pub converged: Option<bool>,
     pub alignments: u32,
     pub fix: Option<Fix>,
-    pub rejected: Option<&'static str>,
+    /// Why it gave no fix.
+    pub rejected: Option<NoFix>,
+}
+
+/// Why a candidate gave no fix: it was no map tower's to align, or a gate of
+/// the alignment (`Rejection`) turned it down. Reports show it as its sentence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoFix {
+    NoTowerNear,
+    LargerTookTower,
+    NotSearched,
+    Gate(Rejection),
+}
+
+impl NoFix {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            NoFix::NoTowerNear => "no map tower within the association gate",
+            NoFix::LargerTookTower => "a larger candidate took this tower",
+            NoFix::NotSearched => "not searched: a larger candidate gave the fix",
+            NoFix::Gate(why) => why.as_str(),
+        }
+    }
+
+    /// The gate, when one turned the fit down.
+    pub fn gate(self) -> Option<Rejection> {
+        match self {
+            NoFix::Gate(why) => Some(why),
+            _ => None,
+        }
+    }
+}
+
+impl serde::Serialize for NoFix {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
 }
 
 /// The fix a scan publishes when several candidates gave one: the most certain in
@@ -170,7 +206,7 @@ impl TowerLocalizer {
                 rejected: None,
             };
             let Some((tower, _)) = self.map.nearest(world, self.params.association_gate_m) else {
-                outcome.rejected = Some("no map tower within the association gate");
+                outcome.rejected = Some(NoFix::NoTowerNear);
                 outcomes.push(outcome);
                 continue;
             };
@@ -178,13 +214,13 @@ impl TowerLocalizer {
             outcome.tower_id = Some(tower.id);
             // Candidates are largest first: a smaller one on the same tower is a fragment.
             if taken.contains(&tower.id) {
-                outcome.rejected = Some("a larger candidate took this tower");
+                outcome.rejected = Some(NoFix::LargerTookTower);
                 outcomes.push(outcome);
                 continue;
             }
             taken.push(tower.id);
             if points.len() < self.params.fit.min_points {
-                outcome.rejected = Some(Rejection::TooFewPoints.as_str());
+                outcome.rejected = Some(NoFix::Gate(Rejection::TooFewPoints));
                 outcomes.push(outcome);
                 continue;
             }
@@ -196,7 +232,7 @@ impl TowerLocalizer {
             let fixed = outcomes.iter().any(|o| o.fix.is_some());
             let may_search = !fixed || self.params.search_after_fix;
             if track.is_none() && !may_search {
-                outcome.rejected = Some("not searched: a larger candidate gave the fix");
+                outcome.rejected = Some(NoFix::NotSearched);
                 outcomes.push(outcome);
                 continue;
             }
@@ -266,7 +302,7 @@ impl TowerLocalizer {
                     if why != Rejection::TooFewPoints {
                         self.tracks.remove(&tower.id);
                     }
-                    outcome.rejected = Some(why.as_str());
+                    outcome.rejected = Some(NoFix::Gate(why));
                 }
             }
             outcomes.push(outcome);
@@ -309,7 +345,7 @@ mod tests {
         let no_tower = outcome(2, None, 0.001, 0.0001);
         let rejected = CandidateOutcome {
             fix: None,
-            rejected: Some("fitness above threshold"),
+            rejected: Some(NoFix::Gate(Rejection::Fitness)),
             ..outcome(3, Some(3), 0.5, 0.0)
         };
         let all = [

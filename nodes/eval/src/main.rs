@@ -113,6 +113,7 @@ struct Eval {
     /// The latest truth samples, for estimates still to come.
     recent_truth: BTreeMap<u64, Stamped>,
     truth_span: Option<(f64, f64)>,
+    /// Scans by the status of their fix message, and "rejected": all the gates'.
     fix_status: BTreeMap<&'static str, u32>,
     fixes_used: u32,
     fixes_rejected: u32,
@@ -281,12 +282,10 @@ impl Stage for Eval {
                 }
             }
             (4, Payload::TowerFix(f)) => {
-                let status = match f.status {
-                    FixStatus::Valid => "valid",
-                    FixStatus::NoTower => "no_tower",
-                    FixStatus::Rejected => "rejected",
-                };
-                *self.fix_status.entry(status).or_default() += 1;
+                *self.fix_status.entry(f.status.as_str()).or_default() += 1;
+                if f.status.rejected() {
+                    *self.fix_status.entry("rejected").or_default() += 1;
+                }
                 if f.status == FixStatus::Valid {
                     let pose = stamped_row(&at(h, [f.x, f.y, f.z], [0.0, 0.0, f.yaw]));
                     let [tx, ty, tz] = f.tower_position;

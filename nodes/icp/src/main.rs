@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use pylonloc_common::msg::{Candidates, FixStatus, MsgKind, PointXYZI, TowerFix};
-use pylonloc_common::perception::tower_localizer::{best_fix, LocalizerParams, TowerLocalizer};
+use pylonloc_common::perception::tower_localizer::{
+    best_fix, LocalizerParams, NoFix, TowerLocalizer,
+};
 use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
@@ -87,12 +89,15 @@ impl Stage for Icp {
             .localizer
             .update(seq, &prior, candidates.as_slice(), &self.points);
         for o in outcomes.iter().filter(|o| o.rejected.is_some()) {
-            tracing::debug!("seq {seq}: tower {:?}: {:?}", o.tower_id, o.rejected);
+            tracing::debug!(
+                "seq {seq}: tower {:?}: {:?}",
+                o.tower_id,
+                o.rejected.map(NoFix::as_str)
+            );
         }
         // One message per scan (downstream stages de-duplicate by seq): the best
         // fix if any tower gave one, else why there is none.
         let best = best_fix(outcomes).map(|(o, fix, id)| (*o, fix, id));
-        let fitted = outcomes.iter().any(|o| o.fitness_m2.is_some());
         let message = match best {
             Some((o, fix, tower_id)) => {
                 // The fix is where the sensor was when its sweep passed the tower, not
@@ -125,12 +130,12 @@ impl Stage for Icp {
                     heading_ambiguity: fix.heading_ambiguity,
                 }
             }
+            // Candidates are largest first: the first a gate rejected says why.
             None => TowerFix {
-                status: if fitted {
-                    FixStatus::Rejected
-                } else {
-                    FixStatus::NoTower
-                },
+                status: outcomes
+                    .iter()
+                    .find_map(|o| o.rejected.and_then(NoFix::gate))
+                    .map_or(FixStatus::NoTower, FixStatus::from),
                 ..Default::default()
             },
         };
