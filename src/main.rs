@@ -1,11 +1,12 @@
 //! `pylonloc`: launches the pipeline and inspects it while it runs.
 
 mod bench;
+mod echo_cmd;
 mod eval_cmd;
 mod gen_tower_cmd;
+mod launch_cmd;
 mod launch_file;
 mod model_cmd;
-use pylonloc_common::perception::model::FromScanParams;
 mod pcap_replay;
 mod perceive_cmd;
 mod preflight;
@@ -16,20 +17,19 @@ mod scan_cmd;
 mod scan_view;
 mod sched;
 mod shm;
+mod status_cmd;
 mod supervisor;
+mod swap_cmd;
 mod view_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use pylonloc_common::domain::{Domain, DEFAULT_DOMAIN};
-use pylonloc_common::runtime::{stats_topic_name, tool_node, Payload, TopicReader};
+use pylonloc_common::perception::model::FromScanParams;
 
 use launch_file::LaunchFile;
-use pylonloc_common::control::{self, Request, Response};
-use supervisor::{log, Supervisor};
 
 // `pylonloc bench` reports the heap allocations per scan of each stage.
 #[global_allocator]
@@ -264,15 +264,16 @@ enum Cmd {
     },
 }
 
+/// The `--domain` of the commands that talk to a running pipeline.
 #[derive(clap::Args)]
-struct DomainArg {
+pub(crate) struct DomainArg {
     /// iceoryx2 domain of the pipeline (default: $PYLONLOC_DOMAIN, else the one in ./launch.toml).
     #[arg(long)]
     domain: Option<String>,
 }
 
 impl DomainArg {
-    fn resolve(&self) -> Result<Domain, String> {
+    pub(crate) fn resolve(&self) -> Result<Domain, String> {
         if let Some(d) = &self.domain {
             return Domain::new(d).map_err(|e| e.to_string());
         }
@@ -291,7 +292,7 @@ fn main() -> ExitCode {
             set,
             out,
             duration,
-        } => launch(&file, &set, out, duration),
+        } => launch_cmd::run(&file, &set, out, duration),
         Cmd::Scan {
             scenario,
             set,
@@ -406,12 +407,12 @@ fn main() -> ExitCode {
             exec,
             set,
             domain,
-        } => swap(&domain, stage, exec, set),
+        } => swap_cmd::run(&domain, stage, exec, set),
         Cmd::Status {
             json,
             domain,
             remote,
-        } => status(&domain, &remote, json),
+        } => status_cmd::run(&domain, &remote, json),
         Cmd::Echo {
             topic,
             count,
@@ -422,7 +423,7 @@ fn main() -> ExitCode {
         } => match &remote.remote {
             Some(endpoint) => remote_cmd::echo(&remote, endpoint, &topic, count, timeout, json)
                 .map(|()| ExitCode::SUCCESS),
-            None => echo(&domain, &topic, count, timeout, json),
+            None => echo_cmd::run(&domain, &topic, count, timeout, json),
         },
     };
     match result {
@@ -432,285 +433,4 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
-}
-
-fn launch(
-    file: &std::path::Path,
-    set: &[String],
-    out: Option<PathBuf>,
-    duration: Option<f64>,
-) -> Result<ExitCode, String> {
-    let mut launch = LaunchFile::load(file).map_err(|e| e.to_string())?;
-    for arg in set {
-        launch.apply_override(arg).map_err(|e| e.to_string())?;
-    }
-    launch.drop_disabled();
-    let domain = Domain::from_env_or(&launch.pipeline.domain).map_err(|e| e.to_string())?;
-    preflight::check_stages(&launch)?;
-    for warning in launch.check_placements().map_err(|e| e.to_string())? {
-        log(&format!("warning: {warning}"));
-    }
-    for s in launch.stages.iter().filter(|s| !s.placement.is_empty()) {
-        log(&format!("stage `{}` placed: {}", s.name, s.placement));
-    }
-    let stats: Vec<String> = launch
-        .stages
-        .iter()
-        .map(|s| stats_topic_name(&launch.pipeline.namespace, &s.name))
-        .collect();
-    let budget = shm::budget(&launch, &stats);
-    let needed: u64 = budget.iter().map(|b| b.bytes).sum();
-    for b in budget
-        .iter()
-        .filter(|b| b.kind != pylonloc_common::msg::MsgKind::StageStats)
-    {
-        log(&format!(
-            "topic {} ({}): up to {:.1} MiB of shared memory",
-            b.service,
-            b.kind,
-            shm::mib(b.bytes)
-        ));
-    }
-    match shm::shm_free_bytes() {
-        Some(free) if free < needed => {
-            return Err(format!(
-                "/dev/shm has {:.1} MiB free but the pipeline needs up to {:.1} MiB; enlarge it (e.g. `mount -o remount,size=...` or docker --shm-size)",
-                shm::mib(free),
-                shm::mib(needed)
-            ))
-        }
-        Some(free) => log(&format!("shared memory: {:.1} MiB worst case, {:.1} MiB free in /dev/shm", shm::mib(needed), shm::mib(free))),
-        None => log(&format!("shared memory: {:.1} MiB worst case (/dev/shm not readable)", shm::mib(needed))),
-    }
-    let out_dir = out.unwrap_or_else(report::default_out_dir);
-    std::fs::create_dir_all(&out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
-    log(&format!(
-        "domain `{}`, results in {}",
-        domain.name(),
-        out_dir.display()
-    ));
-    // The run's results carry the launch file they came from, overrides listed.
-    let mut used = launch.text.clone();
-    for arg in set {
-        used.push_str(&format!("# --set {arg}\n"));
-    }
-    std::fs::write(out_dir.join("launch.toml"), used)
-        .map_err(|e| format!("{}: {e}", out_dir.display()))?;
-
-    let duration =
-        duration.or((launch.pipeline.duration_s > 0.0).then_some(launch.pipeline.duration_s));
-    let sources = progress::Sources::of(&launch);
-    let supervisor = Supervisor::new(launch, domain.clone(), &budget, out_dir.clone())?;
-    let socket =
-        control::serve(domain.name(), supervisor.control_sender()).map_err(|e| e.to_string())?;
-    let stop = supervisor.stop_sender();
-    ctrlc::set_handler(stop).map_err(|e| format!("signal handler: {e}"))?;
-
-    let progress = progress::Progress::start(sources, domain.clone());
-    let outcome = supervisor.run(duration.map(Duration::from_secs_f64));
-    progress.finish();
-    let _ = std::fs::remove_file(&socket);
-    pylonloc_common::runtime::remove_stale_resources(&domain);
-
-    report::write(&out_dir, &outcome.status, &budget)
-        .map_err(|e| format!("{}: {e}", out_dir.display()))?;
-    println!("{}", report::markdown(&outcome.status));
-    if let Some(table) = report::accuracy(&out_dir) {
-        println!("{table}");
-        let _ = std::fs::OpenOptions::new()
-            .append(true)
-            .open(out_dir.join("report.md"))
-            .and_then(|mut f| std::io::Write::write_all(&mut f, table.as_bytes()));
-    }
-    log(&format!("results in {}", out_dir.display()));
-    if outcome.failed.is_empty() {
-        Ok(ExitCode::SUCCESS)
-    } else {
-        log(&format!("failed for good: {}", outcome.failed.join(", ")));
-        Ok(ExitCode::FAILURE)
-    }
-}
-
-fn swap(
-    domain: &DomainArg,
-    stage: String,
-    exec: Option<PathBuf>,
-    set: Vec<String>,
-) -> Result<ExitCode, String> {
-    let domain = domain.resolve()?;
-    let exec = exec
-        .map(|p| std::fs::canonicalize(&p).map_err(|e| format!("--exec {}: {e}", p.display())))
-        .transpose()?
-        .map(|p| p.display().to_string());
-    match control::request(domain.name(), &Request::Swap { stage, exec, set })? {
-        Response::Swapped(r) => {
-            println!(
-                "swapped `{}`: pid {} -> {} ({:.0} ms side by side)",
-                r.stage, r.old_pid, r.new_pid, r.overlap_ms
-            );
-            Ok(ExitCode::SUCCESS)
-        }
-        Response::Error(e) => Err(e),
-        Response::Status(_) => Err("unexpected reply".into()),
-    }
-}
-
-fn status(
-    domain: &DomainArg,
-    remote: &remote_cmd::RemoteArg,
-    json: bool,
-) -> Result<ExitCode, String> {
-    let report = match &remote.remote {
-        Some(endpoint) => remote_cmd::status(remote, endpoint)?,
-        None => match control::request(domain.resolve()?.name(), &Request::Status)? {
-            Response::Status(report) => report,
-            Response::Error(e) => return Err(e),
-            Response::Swapped(_) => return Err("unexpected reply".into()),
-        },
-    };
-    if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
-        );
-        return Ok(ExitCode::SUCCESS);
-    }
-    println!(
-        "{:<14} {:>8} {:<10} {:>8} {:>8} {:>8} {:>10} {:>8} {:>8} {:>12} {:>12}  placement",
-        "stage",
-        "pid",
-        "state",
-        "restarts",
-        "in Hz",
-        "out Hz",
-        "received",
-        "gaps",
-        "dups",
-        "lat p50 ms",
-        "lat p99 ms"
-    );
-    for s in &report.stages {
-        let st = s.stats.unwrap_or_default();
-        println!(
-            "{:<14} {:>8} {:<10} {:>8} {:>8.1} {:>8.1} {:>10} {:>8} {:>8} {:>12.3} {:>12.3}  {}",
-            s.name,
-            s.pid.map_or("-".into(), |p| p.to_string()),
-            s.state,
-            s.restarts,
-            st.input_hz,
-            st.output_hz,
-            s.totals.received,
-            s.totals.gaps,
-            s.totals.duplicates,
-            st.latency_p50_us / 1e3,
-            st.latency_p99_us / 1e3,
-            if s.placement.is_empty() {
-                "-"
-            } else {
-                &s.placement
-            }
-        );
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-fn echo_json(service: &str, h: &pylonloc_common::msg::Header, payload: &Payload<'_>) -> String {
-    let value = match payload {
-        Payload::Cloud(points) => serde_json::json!({ "points": points.len() }),
-        Payload::Returns(returns) => serde_json::json!({
-            "returns": returns.len(),
-            "with_range": returns.iter().filter(|r| r.range_mm > 0).count(),
-        }),
-        Payload::Odometry(m) => serde_json::json!(m),
-        Payload::Candidates(m) => serde_json::json!({
-            "clusters_found": m.clusters_found,
-            "candidates": m.as_slice(),
-        }),
-        Payload::TowerFix(m) => serde_json::json!(m),
-        Payload::Estimate(m) => serde_json::json!(m),
-        Payload::GroundTruth(m) => serde_json::json!(m),
-        Payload::StageStats(m) => serde_json::json!(m),
-    };
-    serde_json::json!({
-        "topic": service,
-        "seq": h.seq,
-        "stamp_ns": h.stamp_ns,
-        "frame_id": h.frame_id,
-        "payload": value,
-    })
-    .to_string()
-}
-
-fn echo(
-    domain: &DomainArg,
-    topic: &str,
-    count: Option<u64>,
-    timeout: f64,
-    json: bool,
-) -> Result<ExitCode, String> {
-    let domain = domain.resolve()?;
-    // Resolve the launch file's topic name through the running launcher, if any.
-    let service = match control::request(domain.name(), &Request::Status) {
-        Ok(Response::Status(report)) => report
-            .topics
-            .iter()
-            .find(|t| t.name == topic)
-            .map_or(topic.to_owned(), |t| t.service.clone()),
-        _ => topic.to_owned(),
-    };
-    let node = tool_node(&domain, "pylonloc-echo").map_err(|e| e.to_string())?;
-    let reader =
-        TopicReader::open_any(&node, &service).map_err(|e| format!("topic `{service}`: {e}"))?;
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed))
-        .map_err(|e| e.to_string())?;
-    let mut seen = 0u64;
-    let mut last = std::time::Instant::now();
-    while !stop.load(std::sync::atomic::Ordering::Relaxed) && count.is_none_or(|c| seen < c) {
-        let got = reader
-            .receive(|h, payload| {
-                if json {
-                    println!("{}", echo_json(&service, h, &payload));
-                    return;
-                }
-                let size = match payload {
-                    Payload::Cloud(points) => format!("{} points", points.len()),
-                    Payload::Returns(returns) => format!("{} returns", returns.len()),
-                    other => other.kind().to_string(),
-                };
-                let trace: Vec<String> = h
-                    .trace
-                    .entries()
-                    .iter()
-                    .map(|e| {
-                        format!(
-                            "{}:{:.3}ms",
-                            e.stage_id,
-                            (e.done_ns.saturating_sub(e.received_ns)) as f64 / 1e6
-                        )
-                    })
-                    .collect();
-                println!(
-                    "{service} seq={} stamp_ns={} frame={} {size} trace=[{}]",
-                    h.seq,
-                    h.stamp_ns,
-                    h.frame_id,
-                    trace.join(" ")
-                );
-            })
-            .map_err(|e| e.to_string())?;
-        if got.is_some() {
-            seen += 1;
-            last = std::time::Instant::now();
-        } else {
-            if last.elapsed().as_secs_f64() > timeout {
-                return Err(format!("no message on `{service}` for {timeout} s"));
-            }
-            reader
-                .wait(Duration::from_millis(200))
-                .map_err(|e| e.to_string())?;
-        }
-    }
-    Ok(ExitCode::SUCCESS)
 }

@@ -2,11 +2,16 @@
 //! stage's own command-line arguments stay free for the user.
 
 use std::collections::BTreeMap;
+use std::os::fd::RawFd;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::time::Duration;
 
+use super::gate::ENV_START_GATE;
 use super::stage::{PortSpec, Stage};
+use super::watermark::ENV_WATERMARKS_FD;
 use super::RuntimeError;
-use crate::domain::{Domain, DEFAULT_DOMAIN};
+use crate::domain::{Domain, DEFAULT_DOMAIN, DOMAIN_ENV};
 use crate::msg::CLOUD_CAPACITY;
 
 pub const ENV_STAGE: &str = "PYLONLOC_STAGE";
@@ -41,72 +46,185 @@ pub const ENV_STAGE_NAMES: &str = "PYLONLOC_STAGE_NAMES";
 /// Exit code of a stage whose configuration is wrong (sysexits EX_CONFIG): restarting will not help.
 pub const EXIT_CONFIG: u8 = 78;
 
-/// Everything a stage process learns from its environment.
+/// Everything the launcher tells a stage process, written into its environment by
+/// [`StageEnv::apply_to`] and read back by [`StageEnv::from_env`]: one type for both
+/// ends, so a variable cannot be written under one name and read under another.
 #[derive(Debug, Clone)]
 pub struct StageEnv {
     pub name: String,
     pub id: u32,
     pub domain: Domain,
+    /// The stage's parameter table, as TOML.
     pub params: String,
-    pub inputs: Vec<String>,
-    /// `None`: an optional output the launch file leaves unconnected (not opened).
-    pub outputs: Vec<Option<String>>,
-    /// Largest cloud each output port may publish (points).
-    pub capacities: Vec<usize>,
+    /// `(port, service)` of each input the launch file connects.
+    pub inputs: Vec<(String, String)>,
+    /// `(port, service)` of each output the launch file connects.
+    pub outputs: Vec<(String, String)>,
+    /// `(port, points)`: the cloud capacity of outputs whose topic does not use the default.
+    pub capacities: Vec<(String, String)>,
     /// Busy-poll the inputs this long after each message before blocking (zero: block at once).
     pub spin: Duration,
     pub epoch_ns: u64,
     pub deadline: Duration,
+    /// How often the launcher restarted this stage before this process.
+    pub restarts: u32,
     pub stats_topic: String,
+    /// The run's results folder.
+    pub results: Option<PathBuf>,
+    /// Every stage's name, in the order of their ids.
+    pub stage_names: Vec<String>,
+    /// The stage's watermark page, inherited across exec (see `watermark`).
+    pub watermarks_fd: Option<RawFd>,
+    /// Whether the stage waits for the launcher's start gate (only the first start does).
+    pub start_gate: bool,
+}
+
+/// A stage's ports resolved against its declaration: the service of every input,
+/// of every output (`None`: an optional output the launch file leaves unconnected,
+/// not opened) and the largest cloud each output may publish, in declaration order.
+#[derive(Debug, Clone)]
+pub struct StagePorts {
+    pub inputs: Vec<String>,
+    pub outputs: Vec<Option<String>>,
+    pub capacities: Vec<usize>,
 }
 
 impl StageEnv {
-    /// Reads the environment. A stage started by hand (no launcher) gets its binary's
-    /// name, the default domain, its port names as topic names and default parameters.
-    pub fn from_env<S: Stage>(default_name: &str) -> Result<Self, RuntimeError> {
-        let var = |key: &str| std::env::var(key).ok().filter(|v| !v.is_empty());
-        let name = var(ENV_STAGE).unwrap_or_else(|| default_name.to_owned());
-        let id = parse(ENV_STAGE_ID, var(ENV_STAGE_ID), 0u32)?;
-        let epoch_ns = parse(ENV_EPOCH_NS, var(ENV_EPOCH_NS), 0u64)?;
-        let deadline_ms = parse(ENV_DEADLINE_MS, var(ENV_DEADLINE_MS), 1000u64)?;
-        let inputs = resolve_ports(ENV_INPUTS, var(ENV_INPUTS), S::INPUTS)?;
-        let mapped = port_values(ENV_OUTPUTS, var(ENV_OUTPUTS), S::OUTPUTS)?;
-        let outputs = resolve_ports(ENV_OUTPUTS, var(ENV_OUTPUTS), S::OUTPUTS)?
-            .into_iter()
-            .zip(S::OUTPUTS)
-            .map(|(service, spec)| {
-                (!spec.optional || mapped.contains_key(spec.name)).then_some(service)
-            })
-            .collect();
-        let capacities = port_values(ENV_CAPACITIES, var(ENV_CAPACITIES), S::OUTPUTS)?;
-        let capacities = S::OUTPUTS
-            .iter()
-            .map(|spec| match capacities.get(spec.name) {
-                None => Ok(CLOUD_CAPACITY),
-                Some(value) => match value.parse::<usize>() {
-                    Ok(points) if points > 0 => Ok(points),
-                    _ => Err(RuntimeError::Env {
-                        var: ENV_CAPACITIES,
-                        reason: format!("`{}={value}`: not a positive number of points", spec.name),
-                    }),
-                },
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        let spin_us = parse(ENV_SPIN_US, var(ENV_SPIN_US), 0u64)?;
-        let stats_topic =
-            var(ENV_STATS_TOPIC).unwrap_or_else(|| super::stats_topic_name("", &name));
+    /// What a stage started by hand (no launcher) gets: its binary's name, the
+    /// default domain, its port names as topic names and default parameters.
+    pub fn standalone(name: &str) -> Result<Self, RuntimeError> {
         Ok(Self {
-            id,
-            domain: Domain::from_env_or(DEFAULT_DOMAIN)?,
+            name: name.to_owned(),
+            id: 0,
+            domain: Domain::new(DEFAULT_DOMAIN)?,
+            params: String::new(),
+            inputs: Vec::new(),
+            outputs: Vec::new(),
+            capacities: Vec::new(),
+            spin: Duration::ZERO,
+            epoch_ns: 0,
+            deadline: Duration::from_millis(1000),
+            restarts: 0,
+            stats_topic: super::stats_topic_name("", name),
+            results: None,
+            stage_names: Vec::new(),
+            watermarks_fd: None,
+            start_gate: false,
+        })
+    }
+
+    /// Writes every variable into the environment of the stage's process.
+    pub fn apply_to(&self, command: &mut Command) {
+        let lines = |pairs: &[(String, String)]| {
+            pairs
+                .iter()
+                .map(|(port, value)| format!("{port}={value}\n"))
+                .collect::<String>()
+        };
+        command
+            .env(DOMAIN_ENV, self.domain.name())
+            .env(ENV_STAGE, &self.name)
+            .env(ENV_STAGE_ID, self.id.to_string())
+            .env(ENV_PARAMS, &self.params)
+            .env(ENV_INPUTS, lines(&self.inputs))
+            .env(ENV_OUTPUTS, lines(&self.outputs))
+            .env(ENV_CAPACITIES, lines(&self.capacities))
+            .env(ENV_SPIN_US, self.spin.as_micros().to_string())
+            .env(ENV_EPOCH_NS, self.epoch_ns.to_string())
+            .env(ENV_DEADLINE_MS, self.deadline.as_millis().to_string())
+            .env(ENV_RESTARTS, self.restarts.to_string())
+            .env(ENV_STATS_TOPIC, &self.stats_topic)
+            .env(
+                ENV_RESULTS,
+                self.results.as_deref().unwrap_or(Path::new("")),
+            )
+            .env(ENV_STAGE_NAMES, self.stage_names.join(","))
+            .env(
+                ENV_WATERMARKS_FD,
+                self.watermarks_fd
+                    .map_or(String::new(), |fd| fd.to_string()),
+            )
+            .env(ENV_START_GATE, if self.start_gate { "1" } else { "" });
+    }
+
+    /// Reads the environment; what is not set keeps its [`standalone`](Self::standalone) value.
+    pub fn from_env(default_name: &str) -> Result<Self, RuntimeError> {
+        Self::from_vars(default_name, |key| std::env::var(key).ok())
+    }
+
+    /// [`from_env`](Self::from_env) over any source of variables (an empty one is unset).
+    pub fn from_vars(
+        default_name: &str,
+        lookup: impl Fn(&str) -> Option<String>,
+    ) -> Result<Self, RuntimeError> {
+        let var = |key: &str| lookup(key).filter(|v| !v.is_empty());
+        let name = var(ENV_STAGE).unwrap_or_else(|| default_name.to_owned());
+        let defaults = Self::standalone(&name)?;
+        let deadline_ms = parse(ENV_DEADLINE_MS, var(ENV_DEADLINE_MS), 1000u64)?;
+        let spin_us = parse(ENV_SPIN_US, var(ENV_SPIN_US), 0u64)?;
+        let watermarks_fd = match var(ENV_WATERMARKS_FD) {
+            None => None,
+            Some(v) => Some(parse(ENV_WATERMARKS_FD, Some(v), 0)?),
+        };
+        Ok(Self {
+            id: parse(ENV_STAGE_ID, var(ENV_STAGE_ID), 0u32)?,
+            domain: Domain::new(&var(DOMAIN_ENV).unwrap_or_else(|| DEFAULT_DOMAIN.to_owned()))?,
             params: var(ENV_PARAMS).unwrap_or_default(),
-            inputs,
-            outputs,
-            capacities,
+            inputs: pairs(ENV_INPUTS, var(ENV_INPUTS))?,
+            outputs: pairs(ENV_OUTPUTS, var(ENV_OUTPUTS))?,
+            capacities: pairs(ENV_CAPACITIES, var(ENV_CAPACITIES))?,
             spin: Duration::from_micros(spin_us),
-            epoch_ns,
+            epoch_ns: parse(ENV_EPOCH_NS, var(ENV_EPOCH_NS), 0u64)?,
             deadline: Duration::from_millis(deadline_ms.max(1)),
-            stats_topic,
+            restarts: parse(ENV_RESTARTS, var(ENV_RESTARTS), 0u32)?,
+            stats_topic: var(ENV_STATS_TOPIC).unwrap_or(defaults.stats_topic),
+            results: var(ENV_RESULTS).map(PathBuf::from),
+            stage_names: var(ENV_STAGE_NAMES)
+                .map(|v| v.split(',').map(str::to_owned).collect())
+                .unwrap_or_default(),
+            watermarks_fd,
+            start_gate: var(ENV_START_GATE).is_some(),
             name,
+        })
+    }
+
+    /// The ports of `S`, each the service the launch file connects it to, or its
+    /// own name when none is given; a port `S` does not declare is an error.
+    pub fn ports<S: Stage>(&self) -> Result<StagePorts, RuntimeError> {
+        let inputs = known(ENV_INPUTS, &self.inputs, S::INPUTS)?;
+        let outputs = known(ENV_OUTPUTS, &self.outputs, S::OUTPUTS)?;
+        let capacities = known(ENV_CAPACITIES, &self.capacities, S::OUTPUTS)?;
+        let service = |map: &BTreeMap<&str, &str>, spec: &PortSpec| {
+            map.get(spec.name).map_or(spec.name, |s| s).to_owned()
+        };
+        Ok(StagePorts {
+            inputs: S::INPUTS
+                .iter()
+                .map(|spec| service(&inputs, spec))
+                .collect(),
+            outputs: S::OUTPUTS
+                .iter()
+                .map(|spec| {
+                    (!spec.optional || outputs.contains_key(spec.name))
+                        .then(|| service(&outputs, spec))
+                })
+                .collect(),
+            capacities: S::OUTPUTS
+                .iter()
+                .map(|spec| match capacities.get(spec.name) {
+                    None => Ok(CLOUD_CAPACITY),
+                    Some(value) => match value.parse::<usize>() {
+                        Ok(points) if points > 0 => Ok(points),
+                        _ => Err(RuntimeError::Env {
+                            var: ENV_CAPACITIES,
+                            reason: format!(
+                                "`{}={value}`: not a positive number of points",
+                                spec.name
+                            ),
+                        }),
+                    },
+                })
+                .collect::<Result<Vec<_>, _>>()?,
         })
     }
 
@@ -116,6 +234,22 @@ impl StageEnv {
             reason: e.to_string(),
         })
     }
+}
+
+/// The run's results folder, for a stage that writes files (`ENV_RESULTS`).
+pub fn results_dir() -> Option<PathBuf> {
+    std::env::var_os(ENV_RESULTS)
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+}
+
+/// Every stage's name in the order of their ids, so trace entries can be named.
+pub fn stage_names() -> Vec<String> {
+    std::env::var(ENV_STAGE_NAMES)
+        .unwrap_or_default()
+        .split(',')
+        .map(str::to_owned)
+        .collect()
 }
 
 fn parse<T: std::str::FromStr>(
@@ -135,40 +269,32 @@ where
     }
 }
 
-/// Service name of each declared port, in declaration order.
-fn resolve_ports(
-    var: &'static str,
-    value: Option<String>,
-    specs: &[PortSpec],
-) -> Result<Vec<String>, RuntimeError> {
-    let map = port_values(var, value, specs)?;
-    Ok(specs
-        .iter()
-        .map(|s| {
-            map.get(s.name)
-                .cloned()
-                .unwrap_or_else(|| s.name.to_owned())
-        })
-        .collect())
-}
-
-/// `port=value` lines of a variable, each port one of `specs`.
-fn port_values(
-    var: &'static str,
-    value: Option<String>,
-    specs: &[PortSpec],
-) -> Result<BTreeMap<String, String>, RuntimeError> {
-    let mut map = BTreeMap::new();
-    for line in value
+/// `port=value` lines of a variable.
+fn pairs(var: &'static str, value: Option<String>) -> Result<Vec<(String, String)>, RuntimeError> {
+    value
         .as_deref()
         .unwrap_or("")
         .lines()
         .filter(|l| !l.trim().is_empty())
-    {
-        let (port, value) = line.split_once('=').ok_or_else(|| RuntimeError::Env {
-            var,
-            reason: format!("`{line}` is not `port=value`"),
-        })?;
+        .map(|line| {
+            line.split_once('=')
+                .map(|(port, value)| (port.to_owned(), value.to_owned()))
+                .ok_or_else(|| RuntimeError::Env {
+                    var,
+                    reason: format!("`{line}` is not `port=value`"),
+                })
+        })
+        .collect()
+}
+
+/// `pairs` by port, each port one of `specs`.
+fn known<'a>(
+    var: &'static str,
+    pairs: &'a [(String, String)],
+    specs: &[PortSpec],
+) -> Result<BTreeMap<&'a str, &'a str>, RuntimeError> {
+    let mut map = BTreeMap::new();
+    for (port, value) in pairs {
         if !specs.iter().any(|s| s.name == port) {
             let known: Vec<_> = specs.iter().map(|s| s.name).collect();
             return Err(RuntimeError::Env {
@@ -176,7 +302,107 @@ fn port_values(
                 reason: format!("unknown port `{port}`, the stage has {known:?}"),
             });
         }
-        map.insert(port.to_owned(), value.to_owned());
+        map.insert(port.as_str(), value.as_str());
     }
     Ok(map)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::MsgKind;
+
+    struct Probe;
+
+    impl Stage for Probe {
+        type Params = ();
+        const INPUTS: &'static [PortSpec] = &[
+            PortSpec::new("scan", MsgKind::Cloud),
+            PortSpec::new("odom", MsgKind::Odometry),
+        ];
+        const OUTPUTS: &'static [PortSpec] = &[
+            PortSpec::new("out", MsgKind::Cloud),
+            PortSpec::optional("debug", MsgKind::Cloud),
+        ];
+        fn new(_: ()) -> Result<Self, crate::runtime::StageError> {
+            Ok(Probe)
+        }
+    }
+
+    /// The variables `apply_to` gives a command, as the stage would read them.
+    fn written(env: &StageEnv) -> BTreeMap<String, String> {
+        let mut command = Command::new("true");
+        env.apply_to(&mut command);
+        command
+            .get_envs()
+            .filter_map(|(k, v)| Some((k.to_str()?.to_owned(), v?.to_str()?.to_owned())))
+            .collect()
+    }
+
+    fn launched() -> StageEnv {
+        StageEnv {
+            name: "filter".into(),
+            id: 3,
+            domain: Domain::new("t42").unwrap(),
+            params: "leaf_m = 0.25\n".into(),
+            inputs: vec![("scan".into(), "uav1/scan".into())],
+            outputs: vec![("out".into(), "uav1/filtered".into())],
+            capacities: vec![("out".into(), "524288".into())],
+            spin: Duration::from_micros(150),
+            epoch_ns: 1_700_000_000_000_000_000,
+            deadline: Duration::from_millis(250),
+            restarts: 2,
+            stats_topic: "uav1/stats/filter".into(),
+            results: Some(PathBuf::from("/tmp/run")),
+            stage_names: vec!["sim".into(), "filter".into()],
+            watermarks_fd: Some(7),
+            start_gate: true,
+        }
+    }
+
+    #[test]
+    fn what_the_launcher_writes_the_stage_reads_back() {
+        let env = launched();
+        let vars = written(&env);
+        let back = StageEnv::from_vars("unused", |k| vars.get(k).cloned()).unwrap();
+        assert_eq!(format!("{back:?}"), format!("{env:?}"));
+        let ports = back.ports::<Probe>().unwrap();
+        // Unconnected ports take their own names; an optional output is not opened.
+        assert_eq!(ports.inputs, ["uav1/scan", "odom"]);
+        assert_eq!(ports.outputs, [Some("uav1/filtered".to_owned()), None]);
+        assert_eq!(ports.capacities, [524_288, CLOUD_CAPACITY]);
+    }
+
+    #[test]
+    fn a_stage_started_by_hand_is_standalone() {
+        let env = StageEnv::from_vars("segment", |_| None).unwrap();
+        assert_eq!(
+            format!("{env:?}"),
+            format!("{:?}", StageEnv::standalone("segment").unwrap())
+        );
+        // Nothing written for a restart-free, ungated start reads as set.
+        let vars = written(&StageEnv::standalone("segment").unwrap());
+        let back = StageEnv::from_vars("other", |k| vars.get(k).cloned()).unwrap();
+        assert_eq!(back.name, "segment");
+        assert!(!back.start_gate && back.watermarks_fd.is_none() && back.results.is_none());
+    }
+
+    #[test]
+    fn a_bad_variable_is_named_with_its_value() {
+        let mut vars = written(&launched());
+        vars.insert(ENV_INPUTS.into(), "lidar=uav1/scan\n".into());
+        let env = StageEnv::from_vars("x", |k| vars.get(k).cloned()).unwrap();
+        let e = env.ports::<Probe>().unwrap_err().to_string();
+        assert!(e.contains(ENV_INPUTS) && e.contains("`lidar`"), "{e}");
+        vars.insert(ENV_INPUTS.into(), "scan=uav1/scan\n".into());
+        vars.insert(ENV_CAPACITIES.into(), "out=lots\n".into());
+        let env = StageEnv::from_vars("x", |k| vars.get(k).cloned()).unwrap();
+        let e = env.ports::<Probe>().unwrap_err().to_string();
+        assert!(e.contains("out=lots"), "{e}");
+        vars.insert(ENV_DEADLINE_MS.into(), "soon".into());
+        let e = StageEnv::from_vars("x", |k| vars.get(k).cloned())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(ENV_DEADLINE_MS) && e.contains("soon"), "{e}");
+    }
 }

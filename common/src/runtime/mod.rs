@@ -19,9 +19,9 @@ pub mod usage;
 mod watermark;
 
 pub use env::{
-    is_restart, StageEnv, ENV_CAPACITIES, ENV_CHECK, ENV_DEADLINE_MS, ENV_EPOCH_NS, ENV_INPUTS,
-    ENV_OUTPUTS, ENV_PARAMS, ENV_RESTARTS, ENV_RESULTS, ENV_SPIN_US, ENV_STAGE, ENV_STAGE_ID,
-    ENV_STAGE_NAMES, ENV_STATS_TOPIC, EXIT_CONFIG,
+    is_restart, results_dir, stage_names, StageEnv, StagePorts, ENV_CAPACITIES, ENV_CHECK,
+    ENV_DEADLINE_MS, ENV_EPOCH_NS, ENV_INPUTS, ENV_OUTPUTS, ENV_PARAMS, ENV_RESTARTS, ENV_RESULTS,
+    ENV_SPIN_US, ENV_STAGE, ENV_STAGE_ID, ENV_STAGE_NAMES, ENV_STATS_TOPIC, EXIT_CONFIG,
 };
 pub use error::{RuntimeError, StageError};
 pub use gate::{Expected, StartGate, ENV_START_GATE};

@@ -9,7 +9,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use super::gate::{GateListener, ENV_START_GATE};
+use super::gate::GateListener;
 use super::outputs::Outputs;
 use super::ports::{FixedMessage, InPort, OutPort};
 use super::seq::SeqTracker;
@@ -18,7 +18,7 @@ use super::stage::{Input, Stage, Tick};
 use super::stats::Percentiles;
 use super::usage;
 use super::watermark::Watermarks;
-use super::{RuntimeError, StageEnv, StageError};
+use super::{RuntimeError, StageEnv, StageError, StagePorts};
 use crate::clock::{monotonic_ns, realtime_ns};
 use crate::msg::{Header, MsgKind, StageStats};
 
@@ -64,7 +64,8 @@ pub fn run_main<S: Stage>(default_name: &str) -> ExitCode {
 
 /// Runs `S` until SIGTERM/SIGINT. Returns an error only when the stage cannot start.
 pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
-    let env = StageEnv::from_env::<S>(default_name)?;
+    let env = StageEnv::from_env(default_name)?;
+    let wiring = env.ports::<S>()?;
     let params = env.params::<S>()?;
     let mut stage = S::new(params).map_err(|source| RuntimeError::Stage {
         stage: env.name.clone(),
@@ -90,14 +91,14 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
     node.try_cleanup_dead_nodes();
     // Before any port, so the launcher cannot see this stage connected and open the
     // gate before it listens.
-    let gate = std::env::var(ENV_START_GATE)
-        .is_ok_and(|v| !v.is_empty())
+    let gate = env
+        .start_gate
         .then(|| GateListener::open(&node))
         .transpose()?;
 
     let mut inputs = Vec::new();
     let mut listeners: Vec<Listener<Ipc>> = Vec::new();
-    for (spec, service) in S::INPUTS.iter().zip(&env.inputs) {
+    for (spec, service) in S::INPUTS.iter().zip(&wiring.inputs) {
         inputs.push(with_cleanup(&node, || {
             InPort::open(&node, service, spec.kind)
         })?);
@@ -105,7 +106,11 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
     }
     let mut ports = Vec::new();
     let mut notifiers = Vec::new();
-    for ((spec, service), capacity) in S::OUTPUTS.iter().zip(&env.outputs).zip(&env.capacities) {
+    for ((spec, service), capacity) in S::OUTPUTS
+        .iter()
+        .zip(&wiring.outputs)
+        .zip(&wiring.capacities)
+    {
         let Some(service) = service else {
             ports.push(None);
             notifiers.push(None);
@@ -145,6 +150,7 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
 
     let mut state = LoopState {
         env: &env,
+        wiring: &wiring,
         trackers: vec![SeqTracker::default(); inputs.len()],
         silent: vec![false; inputs.len()],
         ports: &ports,
@@ -160,8 +166,8 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         env.name,
         env.id,
         env.domain.name(),
-        env.inputs,
-        env.outputs
+        wiring.inputs,
+        wiring.outputs
     );
 
     if let Some(gate) = gate {
@@ -392,6 +398,7 @@ const WARM_UP_MESSAGES: u64 = 100;
 
 struct LoopState<'a> {
     env: &'a StageEnv,
+    wiring: &'a StagePorts,
     trackers: Vec<SeqTracker>,
     silent: Vec<bool>,
     ports: &'a [Option<OutPort>],
@@ -415,7 +422,7 @@ impl LoopState<'_> {
             ports: self.ports,
             notifiers: self.notifiers,
             specs,
-            capacities: &self.env.capacities,
+            capacities: &self.wiring.capacities,
             header,
             stage_id: self.env.id,
             received_ns,
@@ -459,7 +466,7 @@ impl LoopState<'_> {
                 Ok(Some(())) if self.stats.received - before < max as u64 => {}
                 Ok(Some(())) | Ok(None) => break,
                 Err(e) => {
-                    tracing::warn!("receive on `{}`: {e}", self.env.inputs[port]);
+                    tracing::warn!("receive on `{}`: {e}", self.wiring.inputs[port]);
                     break;
                 }
             }
@@ -469,7 +476,7 @@ impl LoopState<'_> {
             tracing::info!(
                 "input `{}` ({}) is back",
                 S::INPUTS[port].name,
-                self.env.inputs[port]
+                self.wiring.inputs[port]
             );
         }
         received
@@ -579,7 +586,7 @@ impl LoopState<'_> {
         {
             tracing::warn!(
                 "input `{}` silent for more than {} ms; still serving",
-                self.env.inputs[port],
+                self.wiring.inputs[port],
                 stage
                     .deadline(port)
                     .unwrap_or(self.env.deadline)

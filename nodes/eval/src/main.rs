@@ -14,8 +14,8 @@ use pylonloc_common::eval::spill::{row_stamped, stamped_row, Spill};
 use pylonloc_common::eval::tum::{Stamped, TumWriter};
 use pylonloc_common::msg::{FixStatus, Header, MsgKind};
 use pylonloc_common::runtime::{
-    run_main, Input, Outputs, Payload, Percentiles, PortSpec, Stage, StageError, ENV_RESULTS,
-    ENV_STAGE_NAMES,
+    results_dir, run_main, stage_names, Input, Outputs, Payload, Percentiles, PortSpec, Stage,
+    StageError,
 };
 
 #[derive(Debug, Default, serde::Deserialize)]
@@ -178,19 +178,13 @@ impl Stage for Eval {
 
     fn new(params: Params) -> Result<Self, StageError> {
         let out = if params.out.as_os_str().is_empty() {
-            std::env::var_os(ENV_RESULTS)
-                .map(PathBuf::from)
-                .unwrap_or_else(|| PathBuf::from("."))
+            results_dir().unwrap_or_else(|| PathBuf::from("."))
         } else {
             params.out
         };
         Ok(Self {
             out,
-            names: std::env::var(ENV_STAGE_NAMES)
-                .unwrap_or_default()
-                .split(',')
-                .map(str::to_owned)
-                .collect(),
+            names: stage_names(),
             ..Default::default()
         })
     }
