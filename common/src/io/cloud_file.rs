@@ -124,6 +124,7 @@ fn localized(xyz: Vec<[f64; 3]>, classes: Option<Vec<u32>>) -> CloudFile {
 /// model is small and local, so f32 keeps millimetres; a georeferenced file (UTM
 /// offsets of 10^5-10^6 m) would lose them and is refused with the reason.
 fn read_las(path: &Path) -> Result<Vec<[f32; 3]>, FileError> {
+    check_evlrs(path)?;
     let mut reader = las::Reader::from_path(path).map_err(|e| FileError::new(path, e))?;
     let bounds = reader.header().bounds();
     let far = [bounds.min.x, bounds.min.y, bounds.max.x, bounds.max.y]
@@ -145,6 +146,50 @@ fn read_las(path: &Path) -> Result<Vec<[f32; 3]>, FileError> {
         points.push([p.x as f32, p.y as f32, p.z as f32]);
     }
     Ok(points)
+}
+
+/// The las crate sizes each extended VLR (LAS 1.4) by the 64-bit length in its
+/// header before reading it, so a damaged length panics or reserves gigabytes
+/// (found by the fuzzer): every EVLR the header announces must lie in the file.
+fn check_evlrs(path: &Path) -> Result<(), FileError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io = |e: std::io::Error| FileError::new(path, e);
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    let mut header = [0u8; 247];
+    // A file too short for them, or older than 1.4, has no EVLRs to check.
+    if file.read_exact(&mut header).is_err() || (header[24], header[25]) < (1, 4) {
+        return Ok(());
+    }
+    let start = u64::from_le_bytes(std::array::from_fn(|k| header[235 + k]));
+    let count = u32::from_le_bytes(std::array::from_fn(|k| header[243 + k]));
+    if start == 0 {
+        return Ok(());
+    }
+    let mut at = start;
+    for i in 0..count {
+        let mut record = [0u8; 60];
+        let read = at.checked_add(60).is_some_and(|end| end <= len)
+            && file.seek(SeekFrom::Start(at)).is_ok()
+            && file.read_exact(&mut record).is_ok();
+        if !read {
+            return Err(FileError::new(
+                path,
+                format!("extended VLR {i} of {count} at byte {at} lies beyond the end of the file ({len} bytes)"),
+            ));
+        }
+        let size = u64::from_le_bytes(std::array::from_fn(|k| record[20 + k]));
+        at = match (at + 60).checked_add(size) {
+            Some(end) if end <= len => end,
+            _ => {
+                return Err(FileError::new(
+                    path,
+                    format!("extended VLR {i} at byte {at} claims {size} bytes, beyond the end of the file ({len} bytes)"),
+                ))
+            }
+        };
+    }
+    Ok(())
 }
 
 /// CloudCompare's ASCII export: x y z first on each line, then anything.
@@ -240,4 +285,55 @@ fn read_npy(path: &Path) -> Result<Labelled, FileError> {
             .collect()
     });
     Ok((xyz, classes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A LAS 1.4 file with one point, written by the las crate.
+    fn las_1_4(path: &Path) -> Vec<u8> {
+        let mut builder = las::Builder::from((1, 4));
+        builder.point_format = las::point::Format::new(6).expect("format 6 exists");
+        let header = builder.into_header().expect("a valid header");
+        let mut writer = las::Writer::from_path(path, header).expect("writable");
+        let point = las::Point {
+            x: 1.0,
+            y: 2.0,
+            z: 3.0,
+            gps_time: Some(0.0),
+            ..Default::default()
+        };
+        writer.write_point(point).expect("written");
+        drop(writer);
+        std::fs::read(path).expect("readable")
+    }
+
+    #[test]
+    fn an_extended_vlr_longer_than_the_file_is_an_error_naming_it() {
+        let dir = std::env::temp_dir().join(format!("pylonloc-evlr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("model.las");
+        let mut bytes = las_1_4(&path);
+        assert_eq!(read(&path).unwrap().points, [[1.0, 2.0, 3.0]]);
+        // One EVLR after the points, whose length no file could hold.
+        let start = bytes.len() as u64;
+        bytes[235..243].copy_from_slice(&start.to_le_bytes());
+        bytes[243..247].copy_from_slice(&1u32.to_le_bytes());
+        let mut evlr = [0u8; 60];
+        evlr[20..28].copy_from_slice(&u64::MAX.to_le_bytes());
+        bytes.extend_from_slice(&evlr);
+        std::fs::write(&path, &bytes).unwrap();
+        let e = read(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("model.las") && e.contains("extended VLR 0"),
+            "{e}"
+        );
+        // And one that starts beyond the end.
+        bytes[235..243].copy_from_slice(&(start * 8).to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let e = read(&path).unwrap_err().to_string();
+        assert!(e.contains("beyond the end of the file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
