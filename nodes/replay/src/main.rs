@@ -23,7 +23,9 @@ use pylonloc_common::io::replay::{
 };
 use pylonloc_common::msg::{CloudLayout, FrameId, Header, MsgKind, Pose, Trace};
 use pylonloc_common::pose_history::PoseHistory;
-use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError, Tick};
+use pylonloc_common::runtime::{
+    run_main, Input, Next, Outputs, Pacer, Pacing, PortSpec, Stage, StageError, Tick,
+};
 
 #[derive(Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -54,13 +56,6 @@ struct Params {
     lockstep_timeout_ms: u64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-enum Pacing {
-    Realtime,
-    Lockstep,
-}
-
 impl Default for Params {
     fn default() -> Self {
         Self {
@@ -86,12 +81,11 @@ const PERIOD: Duration = Duration::from_millis(5);
 
 struct Replay {
     source: ReplaySource,
-    pacing: Pacing,
+    pacer: Pacer,
     rate: f64,
     frame_id: Option<FrameId>,
     /// A ROS cloud's sweep time, on the log's clock.
     sweep_ns: u64,
-    lockstep_timeout: Duration,
     /// Log time of the first message and the wall-clock moment it was replayed.
     start: Option<(u64, Instant)>,
     poses: PoseHistory,
@@ -189,11 +183,11 @@ impl Stage for Replay {
         };
         Ok(Self {
             source,
-            pacing: p.pacing,
+            // A replay starts from the log's beginning whenever it starts.
+            pacer: Pacer::new(p.pacing, p.lockstep_timeout_ms, PERIOD, false),
             rate,
             sweep_ns: (p.sweep_s * 1e9).round() as u64,
             frame_id: (!p.frame_id.is_empty()).then(|| FrameId::new(&p.frame_id)),
-            lockstep_timeout: Duration::from_millis(p.lockstep_timeout_ms.max(1)),
             start: None,
             poses: PoseHistory::new(400, 200_000_000),
             seq: [0; 3],
@@ -207,11 +201,11 @@ impl Stage for Replay {
     }
 
     fn period(&self) -> Option<Duration> {
-        (self.pacing == Pacing::Realtime).then_some(PERIOD)
+        self.pacer.period()
     }
 
     fn deadline(&self, _port: usize) -> Option<Duration> {
-        Some(self.lockstep_timeout)
+        Some(self.pacer.deadline())
     }
 
     fn warn_when_silent(&self, _port: usize) -> bool {
@@ -220,19 +214,20 @@ impl Stage for Replay {
 
     /// Lockstep: the pipeline answered a scan.
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let answered = input.header.seq;
-        if self.pacing == Pacing::Lockstep && self.released.is_none_or(|s| answered >= s) {
-            self.step(out)?;
+        let next = self.released.map_or(0, |s| s + 1);
+        match self.pacer.answered(input.header.seq, next) {
+            Next::Wait => Ok(()),
+            // A replay never resumes: an answer it did not wait for releases too.
+            Next::Step | Next::ResumeAfter(_) => self.step(out),
         }
-        Ok(())
     }
 
     /// Lockstep: nobody answered in time; go on (also starts the replay).
     fn on_idle(&mut self, _port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        if self.pacing == Pacing::Lockstep {
-            self.step(out)?;
+        match self.pacer.idle() {
+            Next::Wait => Ok(()),
+            _ => self.step(out),
         }
-        Ok(())
     }
 
     /// Real time: everything whose log time has come, in log order.

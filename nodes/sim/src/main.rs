@@ -6,13 +6,13 @@ mod worker;
 
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use pylonloc_common::msg::{
     CloudLayout, FrameId, GroundTruth, MsgKind, Odometry, OdometrySource, Pose,
 };
 use pylonloc_common::runtime::{
-    is_restart, run_main, Input, Outputs, PortSpec, Stage, StageError, Tick,
+    is_restart, run_main, Input, Next, Outputs, Pacer, Pacing, PortSpec, Stage, StageError, Tick,
 };
 use pylonloc_common::sim::simulation::Simulation;
 
@@ -37,13 +37,6 @@ struct Params {
     /// cores, as no LiDAR driver would (latency benchmarks). Real time always
     /// renders ahead.
     render_ahead: bool,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-enum Pacing {
-    Realtime,
-    Lockstep,
 }
 
 impl Default for Params {
@@ -72,17 +65,9 @@ struct SimStage {
     next_fcu: usize,
     next_gps: usize,
     next_scan: u64,
-    pacing: Pacing,
-    lockstep_timeout: Duration,
+    pacer: Pacer,
     render_ahead: bool,
-    /// Lockstep after a restart: until then, wait for the pipeline's last answer
-    /// (the `done` topic's history) before starting the flight from the beginning.
-    resume_until: Option<Instant>,
 }
-
-/// How long a restarted lockstep simulator waits for the pipeline's last answer;
-/// publishers hand their history to a new subscriber within a second.
-const RESUME_WAIT: Duration = Duration::from_millis(2500);
 
 impl Stage for SimStage {
     type Params = Params;
@@ -123,21 +108,18 @@ impl Stage for SimStage {
             next_fcu: 0,
             next_gps: 0,
             next_scan: 0,
-            pacing: params.pacing,
-            lockstep_timeout: Duration::from_millis(params.lockstep_timeout_ms.max(1)),
+            pacer: Pacer::new(params.pacing, params.lockstep_timeout_ms, FCU_PERIOD, true),
             // In real time a scan must be ready when it is due.
             render_ahead: params.render_ahead || params.pacing == Pacing::Realtime,
-            resume_until: (params.pacing == Pacing::Lockstep && is_restart())
-                .then(|| Instant::now() + RESUME_WAIT),
         })
     }
 
     fn period(&self) -> Option<Duration> {
-        (self.pacing == Pacing::Realtime).then_some(FCU_PERIOD)
+        self.pacer.period()
     }
 
     fn deadline(&self, _port: usize) -> Option<Duration> {
-        Some(self.lockstep_timeout)
+        Some(self.pacer.deadline())
     }
 
     fn warn_when_silent(&self, _port: usize) -> bool {
@@ -146,35 +128,27 @@ impl Stage for SimStage {
 
     /// Only lockstep pacing waits for the pipeline's answers.
     fn uses_input(&self, _port: usize) -> bool {
-        self.pacing == Pacing::Lockstep
+        self.pacer.lockstep()
     }
 
     /// Lockstep: the pipeline answered a scan (the only pacing that reads `done`).
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let answered = input.header.seq;
-        if answered + 1 > self.next_scan {
-            // An answer to a scan this process never sent: it was restarted, and the
-            // `done` topic's history says how far the flight got. Resume after it
-            // instead of replaying scans the pipeline drops as repeats.
-            self.resume_after(answered);
+        match self.pacer.answered(input.header.seq, self.next_scan) {
+            Next::Wait => Ok(()),
+            Next::Step => self.step(out),
+            Next::ResumeAfter(answered) => {
+                self.resume_after(answered);
+                self.step(out)
+            }
         }
-        self.resume_until = None;
-        if answered + 1 >= self.next_scan {
-            self.step(out)?;
-        }
-        Ok(())
     }
 
     /// Lockstep: nobody answered in time; go on (also starts the flight).
     fn on_idle(&mut self, _port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        if self.resume_until.is_some_and(|t| Instant::now() < t) {
-            return Ok(());
+        match self.pacer.idle() {
+            Next::Wait => Ok(()),
+            _ => self.step(out),
         }
-        self.resume_until = None;
-        if self.pacing == Pacing::Lockstep {
-            self.step(out)?;
-        }
-        Ok(())
     }
 
     fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
