@@ -6,6 +6,7 @@ mod env;
 mod error;
 mod gate;
 mod handoff;
+mod join;
 mod outputs;
 mod pacing;
 mod ports;
@@ -27,6 +28,7 @@ pub use env::{
 pub use error::{RuntimeError, StageError};
 pub use gate::{Expected, StartGate, ENV_START_GATE};
 pub use handoff::{Handoff, HandoffSender};
+pub use join::SeqJoin;
 pub use outputs::Outputs;
 pub use pacing::{Next, Pacer, Pacing};
 pub use ports::FixedMessage;

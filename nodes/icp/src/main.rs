@@ -2,7 +2,6 @@
 //! fixes out: one message per scan, the best valid fix or why there is none. A
 //! valid fix is stamped when the sweep passed the tower.
 
-use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -11,7 +10,9 @@ use pylonloc_common::perception::tower_localizer::{
     best_fix, LocalizerParams, NoFix, TowerLocalizer,
 };
 use pylonloc_common::perception::tower_map::TowerMap;
-use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
+use pylonloc_common::runtime::{
+    run_main, Input, Outputs, Payload, PortSpec, SeqJoin, Stage, StageError,
+};
 
 #[derive(Debug, Default, serde::Deserialize)]
 #[serde(default)]
@@ -22,16 +23,14 @@ struct Params {
     localizer: LocalizerParams,
 }
 
-/// Candidates kept waiting for their clusters. Segment sends a scan's candidates
-/// before its clusters, but the runtime hands over the first input's messages
-/// first: a stage that fell a scan behind sees the next scan's candidates before
-/// this scan's clusters. Covers as many scans as the clusters topic buffers.
+/// Scans whose candidates may wait for their clusters: as many as the clusters
+/// topic buffers.
 const PENDING: usize = 4;
 
 struct Icp {
     localizer: TowerLocalizer,
-    candidates: VecDeque<(u64, Candidates)>,
-    clusters: Option<u64>,
+    /// A scan's candidates, waiting for its clusters (segment sends them first).
+    candidates: SeqJoin<Candidates>,
     points: Vec<PointXYZI>,
 }
 
@@ -52,38 +51,25 @@ impl Stage for Icp {
             .map_err(|reason| StageError::InvalidParam { key: "map", reason })?;
         Ok(Self {
             localizer: TowerLocalizer::new(map, params.localizer),
-            candidates: VecDeque::with_capacity(PENDING),
-            clusters: None,
+            candidates: SeqJoin::new(PENDING),
             points: Vec::new(),
         })
     }
 
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
         let seq = input.header.seq;
-        match input.payload {
-            Payload::Candidates(c) => {
-                if self.candidates.len() == PENDING {
-                    self.candidates.pop_front();
-                }
-                self.candidates.push_back((seq, *c));
-            }
+        let paired = match input.payload {
+            Payload::Candidates(c) => self.candidates.first(seq, *c),
             Payload::Cloud(points) => {
                 self.points.clear();
                 self.points.extend_from_slice(points);
-                self.clusters = Some(seq);
+                self.candidates.second(seq)
             }
             _ => return Err(StageError::BadInput("unexpected message kind".into())),
-        }
-        if self.clusters != Some(seq) {
-            return Ok(());
-        }
-        let Some(i) = self.candidates.iter().position(|(cs, _)| *cs == seq) else {
+        };
+        let Some(candidates) = paired else {
             return Ok(());
         };
-        let (_, candidates) = self.candidates[i];
-        // Older ones lost their clusters (a gap the clusters input counts).
-        self.candidates.drain(..=i);
-        self.clusters = None;
         let prior = input.header.pose;
         let outcomes = self
             .localizer
