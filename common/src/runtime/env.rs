@@ -159,7 +159,6 @@ impl StageEnv {
     ) -> Result<Self, RuntimeError> {
         let var = |key: &str| lookup(key).filter(|v| !v.is_empty());
         let name = var(ENV_STAGE).unwrap_or_else(|| default_name.to_owned());
-        let defaults = Self::standalone(&name)?;
         let deadline_ms = parse(ENV_DEADLINE_MS, var(ENV_DEADLINE_MS), 1000u64)?;
         let spin_us = parse(ENV_SPIN_US, var(ENV_SPIN_US), 0u64)?;
         let watermarks_fd = match var(ENV_WATERMARKS_FD) {
@@ -177,7 +176,7 @@ impl StageEnv {
             epoch_ns: parse(ENV_EPOCH_NS, var(ENV_EPOCH_NS), 0u64)?,
             deadline: Duration::from_millis(deadline_ms.max(1)),
             restarts: parse(ENV_RESTARTS, var(ENV_RESTARTS), 0u32)?,
-            stats_topic: var(ENV_STATS_TOPIC).unwrap_or(defaults.stats_topic),
+            stats_topic: var(ENV_STATS_TOPIC).unwrap_or_else(|| super::stats_topic_name("", &name)),
             results: var(ENV_RESULTS).map(PathBuf::from),
             stage_names: var(ENV_STAGE_NAMES)
                 .map(|v| v.split(',').map(str::to_owned).collect())

@@ -61,10 +61,6 @@ impl Pacer {
         }
     }
 
-    pub fn pacing(&self) -> Pacing {
-        self.pacing
-    }
-
     pub fn lockstep(&self) -> bool {
         self.pacing == Pacing::Lockstep
     }
