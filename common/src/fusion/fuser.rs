@@ -4,6 +4,7 @@
 
 use std::collections::VecDeque;
 
+use super::fix::FixPose;
 use super::kalman::Update;
 use super::models::{FusionParams, HeadingFilter, PositionFilter};
 use crate::angle::wrap;
@@ -21,16 +22,10 @@ pub enum Measurement {
         sigma: f64,
         yaw_rate: f64,
     },
-    /// A tower fix: position (2x2 row-major covariance) and heading (variance,
-    /// symmetric ambiguity; an ambiguity of 0 is a position-only fix).
-    Fix {
-        x: f64,
-        y: f64,
-        cov: [f64; 4],
-        heading: f64,
-        heading_var: f64,
-        ambiguity: f64,
-    },
+    /// A tower fix: position and heading with their joint covariance, the tower
+    /// it was taken from, and the heading's symmetric ambiguity (0: a
+    /// position-only fix, its heading unknown).
+    Fix { pose: FixPose, ambiguity: f64 },
 }
 
 /// Counts over everything applied so far.
@@ -250,21 +245,26 @@ fn apply(f: &mut Filters, t: f64, m: &Measurement, p: &FusionParams) -> Option<b
             }
             None
         }
-        Measurement::Fix {
-            x,
-            y,
-            cov,
-            heading,
-            heading_var,
-            ambiguity,
-        } => {
+        Measurement::Fix { pose, ambiguity } => {
             let (pos, hdg) = (f.pos.as_mut()?, f.hdg.as_mut()?);
-            // A fix is one measurement: gated as a whole on its position.
+            // A fix is one measurement: gated as a whole.
             let backup = (pos.clone(), hdg.clone());
-            if !ok(pos.fix(x, y, cov, p)) {
+            if ambiguity > 0.0 && !ok(hdg.fix(pose.heading, pose.cov[8], ambiguity, p)) {
                 return Some(false);
             }
-            if ambiguity > 0.0 && !ok(hdg.fix(heading, heading_var, ambiguity, p)) {
+            // Its range and bearing from the tower, at the heading the filter now
+            // holds (the fix's own heading in it, when it gave one): `fix.rs`.
+            let heading = if p.fix_at_fused_heading {
+                hdg.kf.state(0)
+            } else {
+                f64::NAN
+            };
+            let var = hdg
+                .kf
+                .cov(0, 0)
+                .max(p.fused_heading_floor_deg.to_radians().powi(2));
+            let at = pose.at_heading(heading, var, p.fix_cov_scale);
+            if !ok(pos.fix(at.x, at.y, at.cov, p)) {
                 *pos = backup.0;
                 *hdg = backup.1;
                 return Some(false);
@@ -277,18 +277,22 @@ fn apply(f: &mut Filters, t: f64, m: &Measurement, p: &FusionParams) -> Option<b
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fusion::fix::testing::east_of;
 
     fn fix(x: f64, y: f64, heading: f64) -> Measurement {
         fix_of_ambiguity(x, y, heading, std::f64::consts::PI)
     }
 
     fn fix_of_ambiguity(x: f64, y: f64, heading: f64, ambiguity: f64) -> Measurement {
+        // No lever arm: the tower stands where the fix puts the UAV.
         Measurement::Fix {
-            x,
-            y,
-            cov: [0.01, 0.0, 0.0, 0.01],
-            heading,
-            heading_var: 1e-4,
+            pose: FixPose {
+                x,
+                y,
+                heading,
+                cov: [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 1e-4],
+                tower: [x, y],
+            },
             ambiguity,
         }
     }
@@ -405,6 +409,72 @@ mod tests {
         assert!(s.x.abs() < 0.3, "x {}", s.x);
         assert!((s.heading - 0.3).abs() < 0.01, "heading {}", s.heading);
         assert_eq!(f.counts.fixes_used, 100, "{:?}", f.counts);
+    }
+
+    /// 30 s standing at the origin, GPS 3 m north of it, a true compass and a
+    /// gyro that sees no turn, and a fix per scan from a tower 40 m west whose
+    /// heading is 2 deg off, to one side and then the other (a fit's heading
+    /// error at that range): each fix stands 1.4 m to the side. The fused
+    /// position's RMS north error over the last 20 s, and its sigma at the end,
+    /// with the fixes taken at the fused heading or at their own.
+    fn north_after_far_fixes(fix_at_fused_heading: bool) -> (f64, f64) {
+        let params = FusionParams {
+            fix_cov_scale: 25.0,
+            fix_heading_var_scale: 3.0,
+            fix_at_fused_heading,
+            ..Default::default()
+        };
+        let mut f = Fuser::new(params, 1.0);
+        let r = 40.0;
+        let mut north2 = Vec::new();
+        for i in 0..300 {
+            let t = i as f64 * 0.1;
+            f.add(
+                t,
+                Measurement::Gps {
+                    x: 0.0,
+                    y: 3.0,
+                    sigma: 0.3,
+                },
+            );
+            f.add(t, Measurement::Velocity { vx: 0.0, vy: 0.0 });
+            f.add(
+                t,
+                Measurement::Compass {
+                    heading: 0.3,
+                    sigma: 0.02,
+                    yaw_rate: 0.0,
+                },
+            );
+            let e = if i % 2 == 0 { 2.0 } else { -2.0f64 }.to_radians();
+            let pose = east_of([-r, 0.0], r, 0.3, e, 1.0);
+            f.add(
+                t + 0.05,
+                Measurement::Fix {
+                    pose,
+                    ambiguity: std::f64::consts::PI,
+                },
+            );
+            if t >= 10.0 {
+                north2.push(f.state_at(t + 0.05).unwrap().y.powi(2));
+            }
+        }
+        let rms = (north2.iter().sum::<f64>() / north2.len() as f64).sqrt();
+        (rms, f.state_at(30.0).unwrap().pos_cov[3].sqrt())
+    }
+
+    #[test]
+    fn a_far_fix_gives_its_range_and_bearing_at_the_fused_heading() {
+        let (north, sigma) = north_after_far_fixes(true);
+        let (as_given, sigma_as_given) = north_after_far_fixes(false);
+        eprintln!("north error {north:.3} m RMS (sigma {sigma:.3}); as given {as_given:.3} m ({sigma_as_given:.3})");
+        assert!(north < 0.05, "north error {north} m RMS");
+        // Taken as given, each fix pulls the estimate to its side.
+        assert!(north < 0.5 * as_given, "{north} m against {as_given} m");
+        assert!(
+            sigma < 0.5 * sigma_as_given,
+            "{sigma} against {sigma_as_given}"
+        );
     }
 
     #[test]

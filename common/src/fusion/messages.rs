@@ -2,6 +2,7 @@
 //! or tower-fix message gives, and the estimate message of a filter state, so that
 //! the fuse stage only routes its ports to a [`Fuser`](super::fuser::Fuser).
 
+use super::fix::FixPose;
 use super::fuser::{Counts, Measurement, State};
 use crate::msg::{Estimate, FixStatus, FrameId, Odometry, TowerFix};
 
@@ -39,13 +40,14 @@ pub fn flight_controller(f: &Odometry) -> [Measurement; 2] {
 
 /// A valid tower fix's position and heading; `None` for a scan without one.
 pub fn tower_fix(fix: &TowerFix) -> Option<Measurement> {
-    let c = &fix.covariance;
     (fix.status == FixStatus::Valid).then_some(Measurement::Fix {
-        x: fix.x,
-        y: fix.y,
-        cov: [c[0], c[1], c[3], c[4]],
-        heading: fix.yaw,
-        heading_var: c[8],
+        pose: FixPose {
+            x: fix.x,
+            y: fix.y,
+            heading: fix.yaw,
+            cov: fix.covariance,
+            tower: [fix.tower_position[0], fix.tower_position[1]],
+        },
         ambiguity: fix.heading_ambiguity,
     })
 }

@@ -29,6 +29,16 @@ pub struct FusionParams {
     pub fix_cov_scale: f64,
     /// Tower-fix heading variance times this (overconfident by another factor).
     pub fix_heading_var_scale: f64,
+    /// A fix's position is its range and bearing from the tower at the fused
+    /// heading (`fix.rs`); false takes it at the fix's own heading, as ICP gave
+    /// it, to see what that buys.
+    pub fix_at_fused_heading: bool,
+    /// The fused heading's sigma is taken as at least this when a fix is turned to
+    /// it, deg: where the compass is disturbed most the heading can be off by more
+    /// than its variance says, and the same error would then be turned into every
+    /// fix (scenarios/heading_hold.toml: 0.9 deg on average at its fixes; with 0
+    /// its ATE is 18 % worse than with fixes taken as given, with 1 6 % better).
+    pub fused_heading_floor_deg: f64,
     /// White angular acceleration driving the heading rate, rad/s².
     pub yaw_accel_sigma: f64,
     /// Noise of the gyro's turn rate, deg/s. Between tower fixes the gyro, which
@@ -61,6 +71,8 @@ impl Default for FusionParams {
             velocity_sigma_mps: 0.1,
             fix_cov_scale: 1.0,
             fix_heading_var_scale: 1.0,
+            fix_at_fused_heading: true,
+            fused_heading_floor_deg: 1.0,
             yaw_accel_sigma: 2.0,
             gyro_sigma_dps: 0.5,
             compass_bias_sigma: 25f64.to_radians(),
@@ -189,15 +201,15 @@ impl PositionFilter {
         self.kf.update(&h, &[vx, vy], &r, f64::INFINITY, |_, v| v)
     }
 
-    /// A tower fix: the position itself, with its 2x2 covariance (row-major).
+    /// A tower fix: the position itself, with its 2x2 covariance (row-major, as
+    /// the filter takes it: `fix.rs` scales ICP's by `fix_cov_scale`).
     pub fn fix(&mut self, x: f64, y: f64, cov: [f64; 4], p: &FusionParams) -> Update {
         let h = mat(
             2,
             6,
             &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
         );
-        let c = p.fix_cov_scale;
-        let r = mat(2, 2, &[cov[0] * c, cov[1] * c, cov[2] * c, cov[3] * c]);
+        let r = mat(2, 2, &cov);
         self.kf.update(&h, &[x, y], &r, Self::gate(p, 2), |_, v| v)
     }
 }
