@@ -223,7 +223,7 @@ pub fn vision_message(est: &Estimate, time_usec: u64, kind: VisionMessage) -> Ma
     let yaw = yaw_ned_to_enu(est.heading);
     // ENU (x, y, z, roll, pitch, yaw) covariance to NED: x and y swap, z and yaw
     // change sign (their variances stay, their cross terms flip).
-    let c = |r: usize, k: usize| est.pose_covariance[r * 6 + k] as f32;
+    let c = |r: usize, k: usize| est.pose_cov(r, k) as f32;
     let mut cov = [0f32; 21];
     // Upper triangle, row-major, of (x, y, z, roll, pitch, yaw).
     let ned = [1usize, 0, 2, 3, 4, 5];

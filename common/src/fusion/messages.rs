@@ -62,15 +62,7 @@ pub fn estimate(
     child_frame_id: FrameId,
     gps_only: bool,
 ) -> Estimate {
-    let mut pose_covariance = [0.0; 36];
-    let mut twist_covariance = [0.0; 36];
-    for (r, c) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-        pose_covariance[r * 6 + c] = s.pos_cov[r * 2 + c];
-        twist_covariance[r * 6 + c] = s.vel_cov[r * 2 + c];
-    }
-    pose_covariance[2 * 6 + 2] = PASSED_THROUGH_Z_VAR;
-    pose_covariance[5 * 6 + 5] = s.heading_var;
-    Estimate {
+    let mut e = Estimate {
         child_frame_id,
         x: s.x,
         y: s.y,
@@ -79,8 +71,6 @@ pub fn estimate(
         vx: s.vx,
         vy: s.vy,
         vz: 0.0,
-        pose_covariance,
-        twist_covariance,
         fixes_used: counts.fixes_used,
         fixes_rejected: counts.fixes_rejected,
         gps_rejected: counts.gps_rejected,
@@ -88,7 +78,10 @@ pub fn estimate(
         gps_reacquired: counts.gps_reacquired,
         compass_reacquired: counts.compass_reacquired,
         gps_only: gps_only || counts.fixes_used == 0,
-    }
+        ..Default::default()
+    };
+    e.set_covariances(s.pos_cov, PASSED_THROUGH_Z_VAR, s.heading_var, s.vel_cov);
+    e
 }
 
 #[cfg(test)]

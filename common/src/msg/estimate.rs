@@ -59,6 +59,41 @@ impl Default for Estimate {
     }
 }
 
+/// Where a horizontal estimator's figures go in the 6x6 covariances, ROS's order:
+/// (x, y, z, roll, pitch, yaw) for the pose, (vx, vy, vz, wx, wy, wz) for the
+/// twist, row-major.
+impl Estimate {
+    /// Entry (`row`, `col`) of the pose covariance.
+    pub fn pose_cov(&self, row: usize, col: usize) -> f64 {
+        self.pose_covariance[row * 6 + col]
+    }
+
+    /// Entry (`row`, `col`) of the twist covariance.
+    pub fn twist_cov(&self, row: usize, col: usize) -> f64 {
+        self.twist_covariance[row * 6 + col]
+    }
+
+    /// Both covariances from what a filter of horizontal position, velocity and
+    /// heading knows: the (x, y) and (vx, vy) blocks (2x2, row-major), the
+    /// variances of z and the heading; every other entry zero.
+    pub fn set_covariances(
+        &mut self,
+        position: [f64; 4],
+        z_var: f64,
+        heading_var: f64,
+        velocity: [f64; 4],
+    ) {
+        self.pose_covariance = [0.0; 36];
+        self.twist_covariance = [0.0; 36];
+        for (r, c) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+            self.pose_covariance[r * 6 + c] = position[r * 2 + c];
+            self.twist_covariance[r * 6 + c] = velocity[r * 2 + c];
+        }
+        self.pose_covariance[2 * 6 + 2] = z_var;
+        self.pose_covariance[5 * 6 + 5] = heading_var;
+    }
+}
+
 /// serde derives arrays only up to 32 elements.
 fn as_seq<S: serde::Serializer>(v: &[f64; 36], s: S) -> Result<S::Ok, S::Error> {
     s.collect_seq(v.iter())

@@ -341,11 +341,10 @@ pub fn location_fix(
     frame_id: &str,
 ) -> LocationFix {
     let [lat, lon, alt] = origin.geodetic([e.x, e.y, e.z]);
-    let c = &e.pose_covariance;
     // ENU covariance, row-major 3x3, as NavSatFix has it.
     let cov = [0, 1, 2]
         .iter()
-        .flat_map(|&r| [0, 1, 2].map(move |k| c[r * 6 + k]))
+        .flat_map(|&r| [0, 1, 2].map(move |k| e.pose_cov(r, k)))
         .collect();
     LocationFix {
         timestamp: Some(timestamp(stamp_ns)),
@@ -452,8 +451,7 @@ mod tests {
     fn the_location_fix_is_the_estimate_on_the_globe() {
         let origin = LocalFrame::new(49.2, 16.6, 250.0);
         let mut e = estimate(100.0, 200.0, 0.0);
-        e.pose_covariance[0] = 4.0;
-        e.pose_covariance[7] = 9.0;
+        e.set_covariances([4.0, 0.0, 0.0, 9.0], 0.0, 0.0, [0.0; 4]);
         let m = location_fix(&origin, &e, 0, "uav1/pylonloc_origin");
         let back = origin.enu(m.latitude, m.longitude, m.altitude);
         assert!(
