@@ -34,10 +34,11 @@ pub struct FusionParams {
     /// it, to see what that buys.
     pub fix_at_fused_heading: bool,
     /// The fused heading's sigma is taken as at least this when a fix is turned to
-    /// it, deg: where the compass is disturbed most the heading can be off by more
-    /// than its variance says, and the same error would then be turned into every
-    /// fix (scenarios/heading_hold.toml: 0.9 deg on average at its fixes; with 0
-    /// its ATE is 18 % worse than with fixes taken as given, with 1 6 % better).
+    /// it, deg: the heading can be off by more than its variance says, and the
+    /// same error would then be turned into every fix (scenarios/heading_hold.toml:
+    /// its fits' headings average -0.7 deg, and the fused heading follows them, 0.9
+    /// deg off on average at its fixes; with 0 its ATE is 18 % worse than with
+    /// fixes taken as given, with 1 6 % better).
     pub fused_heading_floor_deg: f64,
     /// White angular acceleration driving the heading rate, rad/s².
     pub yaw_accel_sigma: f64,
