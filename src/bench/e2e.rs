@@ -64,16 +64,12 @@ fn growth_percent(from: f64, to: f64) -> f64 {
 /// The stages between a scan and its estimate, pinned together by [`pinned`].
 const CHAIN: [&str; 4] = ["filter", "segment", "icp", "fuse"];
 
-/// The same flight with the chain's stages of the launch file on a core of their
-/// own (the machine's last) and every other stage on the other cores, for its
-/// latency beside the unpinned run's: what an onboard computer does with its
-/// real-time chain, so that the simulator or a recorder never takes its core.
+/// The same flight with the chain's stages of the launch file on one core (the
+/// machine's last), for its latency beside the unpinned run's.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Pinned {
     pub cpu: usize,
     pub stages: Vec<String>,
-    /// Where the other stages ran (empty on a one-CPU machine: everywhere).
-    pub others_cpus: String,
     pub p50_ms: f64,
     pub p99_ms: f64,
     pub max_ms: f64,
@@ -81,31 +77,21 @@ pub struct Pinned {
 
 pub fn pinned(settings: &Settings, work: &Path) -> Result<Pinned, String> {
     let file = crate::launch_file::LaunchFile::load(&settings.launch).map_err(|e| e.to_string())?;
-    let available = crate::sched::CpuSet::available();
-    let cpu = *available.cpus().last().unwrap_or(&0);
-    let others = crate::sched::CpuSet::new(
-        available
-            .cpus()
-            .iter()
-            .copied()
-            .filter(|&c| c != cpu)
-            .collect(),
-    )
-    .ok();
-    let (stages, rest): (Vec<_>, Vec<_>) = file
+    let cpu = *crate::sched::CpuSet::available()
+        .cpus()
+        .last()
+        .unwrap_or(&0);
+    let stages: Vec<String> = file
         .stages
         .iter()
+        .filter(|s| CHAIN.contains(&s.name.as_str()))
         .map(|s| s.name.clone())
-        .partition(|name| CHAIN.contains(&name.as_str()));
-    let mut sets: Vec<String> = stages.iter().map(|s| format!("{s}.cpus={cpu}")).collect();
-    if let Some(others) = &others {
-        sets.extend(rest.iter().map(|s| format!("{s}.cpus={others}")));
-    }
+        .collect();
+    let sets: Vec<String> = stages.iter().map(|s| format!("{s}.cpus={cpu}")).collect();
     let e2e = flight(settings, work, "e2e-pinned", &sets)?;
     Ok(Pinned {
         cpu,
         stages,
-        others_cpus: others.map_or(String::new(), |o| o.to_string()),
         p50_ms: e2e.p50_ms,
         p99_ms: e2e.p99_ms,
         max_ms: e2e.max_ms,

@@ -316,14 +316,9 @@ pub fn markdown(b: &Bench) -> String {
     let p = &b.e2e_pinned;
     let _ = writeln!(
         md,
-        "The same flight with {} on CPU {}{} (launch.toml `cpus`): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; p99 pinned / unpinned {:.2} (goal <= 1: {}).\n",
+        "The same flight with {} on CPU {} (launch.toml `cpus`): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; p99 pinned / unpinned {:.2} (goal <= 1: {}).\n",
         p.stages.join(", "),
         p.cpu,
-        if p.others_cpus.is_empty() {
-            String::new()
-        } else {
-            format!(" and every other stage on CPU {}", p.others_cpus)
-        },
         p.p50_ms,
         p.p99_ms,
         p.max_ms,
