@@ -186,16 +186,17 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
     }
     // sample_584's support is found from the first view: the check above ran.
     assert!(fixes >= 1, "no TS40K view gave a fix");
-    // Samples 578, 581, 584 and 585 from both views: a candidate stands on the
-    // support (its height-balanced centre, which the bushes at its foot do not
-    // pull off). In 575, 577, 588 and 591 the ground and bushes join the pole to a
+    // Samples 578, 581, 584 and 585 from both views, 575 from the second and
+    // 577 from the first: a candidate stands on the support (the axis its
+    // profile fits best, which the trees beside it and the bushes at its foot do
+    // not pull off). In the other views of 575 and 577, and in 588 and 591, the ground and bushes join the pole to a
     // stand of trees (TS40K class 12, from 1.5 m off the pole outwards, 10-25 m
-    // tall, ten times its points) into one cluster; the column that covers the
-    // most heights is the trees', and the core judged stands 8-14 m from the
-    // pole, which lies outside it. Judging every tall column of such a cluster
-    // (tried) finds the pole in 577 only and passes a dozen tree columns to ICP.
+    // tall, ten times its points) into one cluster; the trees fill the ring
+    // around the pole at most heights, and a column 7-12 m off in the stand,
+    // whose near side the sensor sees as a thin shell, fits more heights. ICP's
+    // fitness rejects that column (0.2-0.45 m^2) and no fix comes of it.
     assert!(
-        found >= 8,
+        found >= 10,
         "a candidate on the support in {found} of 16 views"
     );
 }

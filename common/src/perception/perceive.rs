@@ -8,7 +8,7 @@ use super::segment::{pack, segment, SegmentParams};
 use super::tower_localizer::{best_fix, CandidateOutcome, LocalizerParams, TowerLocalizer};
 use crate::msg::{Candidates, PointXYZI, Pose};
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PerceiveParams {
     pub filter: FilterParams,
@@ -55,7 +55,10 @@ pub fn perceive(
         &mut FilterScratch::default(),
         &mut filtered,
     );
-    let found = segment(&filtered, &params.segment.for_map(localizer.map.envelope()));
+    let found = segment(
+        &filtered,
+        &params.segment.clone().for_map(localizer.map.envelope()),
+    );
     let (mut candidates, mut clusters) = (Candidates::default(), Vec::new());
     pack(&filtered, &found, &mut candidates, &mut clusters);
     let outcomes = localizer.update(0, pose, candidates.as_slice(), &clusters);

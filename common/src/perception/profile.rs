@@ -50,10 +50,64 @@ impl Profile {
             .flatten()
     }
 
+    /// The reach at height `z`, with heights below and above the profile taken
+    /// at its lowest and highest slice: where a cluster's base is not the
+    /// tower's (a slope, a base out of view) a tower is not cut off, and what
+    /// stands above it is still judged, by the reach of its top.
+    pub fn reach_clamped(&self, z: f32) -> f32 {
+        let k = (z / SLICE_M + DILATE_SLICES as f32).floor();
+        let last = self.reach_m.len().saturating_sub(1);
+        self.reach_m
+            .get((k.max(0.0) as usize).min(last))
+            .copied()
+            .unwrap_or(0.0)
+    }
+
+    /// The widest of two profiles at each height: what any of a map's models
+    /// can explain.
+    pub fn widest(mut self, other: &Profile) -> Self {
+        if other.reach_m.len() > self.reach_m.len() {
+            self.reach_m.resize(other.reach_m.len(), 0.0);
+        }
+        for (r, o) in self.reach_m.iter_mut().zip(&other.reach_m) {
+            *r = r.max(*o);
+        }
+        self
+    }
+
+    /// This profile widened by `share` of its reach and then `margin_m`.
+    pub fn widened(&self, share: f32, margin_m: f32) -> Widened<'_> {
+        Widened {
+            profile: self,
+            share,
+            margin_m,
+        }
+    }
+
     /// Whether a point of the tower frame lies within `margin_m` of the profile.
     pub fn contains(&self, p: [f64; 3], margin_m: f32) -> bool {
         self.reach_at(p[2] as f32)
             .is_some_and(|r| p[0].hypot(p[1]) <= (r + margin_m) as f64)
+    }
+}
+
+/// A profile with tolerances: an axis found a little off a lattice tower's
+/// centre moves its far side by as much, more at its wide cross-arms than at a
+/// pole's thin shaft, so the tolerance grows with the reach; a fixed width
+/// beyond a pole would take in the tree a metre from it.
+#[derive(Debug, Clone, Copy)]
+pub struct Widened<'a> {
+    pub profile: &'a Profile,
+    /// Fraction of the reach added.
+    pub share: f32,
+    /// Added after that, m.
+    pub margin_m: f32,
+}
+
+impl Widened<'_> {
+    /// The widened reach at height `z` ([`Profile::reach_clamped`]), m.
+    pub fn reach(&self, z: f32) -> f32 {
+        self.profile.reach_clamped(z) * (1.0 + self.share) + self.margin_m
     }
 }
 
@@ -80,5 +134,29 @@ mod tests {
         assert!(!p.contains([1.5, 0.0, 1.0], 1.0));
         assert!(p.contains([0.5, 0.5, 1.0], 1.0));
         assert!(p.contains([2.5, 2.0, 18.0], 1.0));
+        // Above and below, the nearest slice's reach.
+        assert!((p.reach_clamped(40.0) - 0.2).abs() < 1e-6);
+        assert!((p.reach_clamped(-9.0) - 0.2).abs() < 1e-6);
+        // Widened by a fifth and 0.5 m: 0.74 m at the shaft, 4.1 m at the arms.
+        let w = p.widened(0.2, 0.5);
+        assert!((w.reach(5.0) - 0.74).abs() < 1e-6 && (w.reach(18.0) - 4.1).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_widest_of_a_pole_and_a_lattice_tower_is_each_ones_reach_where_wider() {
+        let pole: Vec<PointXYZI> = (0..150)
+            .map(|k| PointXYZI::new(0.3, 0.0, k as f32 * 0.1, 0.0))
+            .collect();
+        // A 40 m tower narrowing from 5 m at its base to 1 m at its top.
+        let tower: Vec<PointXYZI> = (0..400)
+            .map(|k| {
+                let z = k as f32 * 0.1;
+                PointXYZI::new(5.0 - z * 0.1, 0.0, z, 0.0)
+            })
+            .collect();
+        let both = Profile::of(&pole).widest(&Profile::of(&tower));
+        assert!((both.reach_at(10.0).unwrap() - 4.2).abs() < 0.05);
+        assert!((both.reach_at(38.0).unwrap() - 1.4).abs() < 0.05);
+        assert_eq!(both, Profile::of(&tower).widest(&Profile::of(&pole)));
     }
 }

@@ -3,10 +3,11 @@
 //! `cluster`, `axis` and `pca`.
 //!
 //! What a tower's extent is comes from the map ([`TowerEnvelope`]: the tallest
-//! model and the widest reach of its cross-arms), never from one tower's numbers.
-//! Each cluster is judged on its core, the points within the map's reach of the
-//! cluster's tower axis (`axis.rs`): conductors that run through a tower, and
-//! bushes that grow into its base, join its cluster but mostly lie outside.
+//! model and how far the models reach at each height), never from one tower's
+//! numbers. Each cluster is judged on its core, the points within that reach of
+//! the cluster's tower axis (`axis.rs`): conductors that run through a tower,
+//! bushes that grow into its base and trees beside it join its cluster but
+//! mostly lie outside.
 
 use super::axis::{balanced_centre, tower_axis, AxisScratch};
 use super::cluster::{euclidean_clusters_into, ClusterParams, ClusterScratch, Clusters};
@@ -14,7 +15,7 @@ use super::pca::pca;
 use super::tower_map::TowerEnvelope;
 use crate::msg::{Candidate, Candidates, PointXYZI, Verdict, MAX_CANDIDATES};
 
-#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SegmentParams {
     pub cluster: ClusterParams,
@@ -29,7 +30,9 @@ pub struct SegmentParams {
     /// A core may be this much taller than the map's tallest model (a model
     /// scanned from the air misses the lowest metres; uneven ground), fraction.
     pub height_margin: f32,
-    /// Cores reach this much beyond the map's widest model, m.
+    /// Cores reach this share of the map's models' reach at each height beyond
+    /// it, fraction, and then `reach_margin_m`, m.
+    pub reach_margin: f32,
     pub reach_margin_m: f32,
     /// The map's towers; set from the map ([`SegmentParams::for_map`]).
     #[serde(skip)]
@@ -44,7 +47,8 @@ impl Default for SegmentParams {
             tall_m: 8.0,
             min_height_m: 4.0,
             height_margin: 0.15,
-            reach_margin_m: 2.0,
+            reach_margin: 0.2,
+            reach_margin_m: 0.7,
             envelope: TowerEnvelope::default(),
         }
     }
@@ -59,11 +63,6 @@ impl SegmentParams {
     /// Tallest core that is a tower, m.
     pub fn max_height_m(&self) -> f32 {
         self.envelope.max_height_m * (1.0 + self.height_margin) + 1.0
-    }
-
-    /// Radius of a core around its axis, m.
-    pub fn core_radius_m(&self) -> f32 {
-        self.envelope.max_reach_m + self.reach_margin_m
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -81,8 +80,11 @@ impl SegmentParams {
             return Err(format!("min_height_m = {} must be >= 0", self.min_height_m));
         }
         let non_negative = |v: f32| v >= 0.0;
-        if !non_negative(self.height_margin) || !non_negative(self.reach_margin_m) {
-            return Err("height_margin and reach_margin_m must be >= 0".into());
+        if ![self.height_margin, self.reach_margin, self.reach_margin_m]
+            .into_iter()
+            .all(non_negative)
+        {
+            return Err("height_margin, reach_margin and reach_margin_m must be >= 0".into());
         }
         if self.envelope.max_height_m.is_nan() || self.envelope.max_height_m <= 0.0 {
             return Err(
@@ -135,10 +137,18 @@ pub fn segment_into(
     );
     let max_height = params.max_height_m();
     for idx in scratch.clusters.iter() {
-        let Some(axis) = tower_axis(points, idx, &mut scratch.axis) else {
+        let profile = params
+            .envelope
+            .profile
+            .widened(params.reach_margin, params.reach_margin_m);
+        let Some(axis) = tower_axis(points, idx, &profile, &mut scratch.axis) else {
             continue;
         };
-        push_core(points, idx, axis, params.core_radius_m(), &mut out.cores);
+        out.cores.push(
+            idx.iter()
+                .copied()
+                .filter(|&i| axis.holds(&points[i as usize], &profile)),
+        );
         let core = out.cores.get(out.cores.len() - 1);
         let (Some(shape), Some(centre)) = (
             pca(points, core),
@@ -171,15 +181,6 @@ pub fn segment_into(
     }
 }
 
-/// Appends to `cores` the points of `idx` within `radius` (horizontally) of `axis`.
-fn push_core(points: &[PointXYZI], idx: &[u32], axis: [f32; 2], radius: f32, cores: &mut Clusters) {
-    let r2 = radius * radius;
-    cores.push(idx.iter().copied().filter(|&i| {
-        let p = &points[i as usize];
-        (p.x - axis[0]).powi(2) + (p.y - axis[1]).powi(2) <= r2
-    }));
-}
-
 /// The message form: every candidate described (up to `MAX_CANDIDATES`), the
 /// accepted ones' points concatenated into `cloud` as their `first`/`len` say.
 pub fn pack(
@@ -204,6 +205,7 @@ pub fn pack(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::perception::profile::Profile;
 
     #[test]
     fn a_pole_is_accepted_a_wall_is_not_and_a_leaning_beam_is_tilted() {
@@ -233,6 +235,12 @@ mod tests {
         .for_map(TowerEnvelope {
             max_height_m: 20.0,
             max_reach_m: 10.0,
+            // Models 10 m across at every height.
+            profile: Profile::of(
+                &(0..20)
+                    .map(|k| PointXYZI::new(10.0, 0.0, k as f32, 0.0))
+                    .collect::<Vec<_>>(),
+            ),
         });
         let found = segment(&pts, &params);
         let verdict_at = |x: f32| {
@@ -252,7 +260,7 @@ mod tests {
             &pts,
             &SegmentParams {
                 tall_m: 8.0,
-                ..params
+                ..params.clone()
             },
         );
         let beam = lenient

@@ -112,12 +112,15 @@ pub struct TowerMap {
 
 /// The extremes of a map's tower models: what the segment step takes a tower's
 /// shape to be.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct TowerEnvelope {
     /// The tallest model, m.
     pub max_height_m: f32,
     /// The farthest any model reaches from its vertical axis, m.
     pub max_reach_m: f32,
+    /// The farthest any model reaches at each height.
+    #[serde(skip)]
+    pub profile: Profile,
 }
 
 impl TowerEnvelope {
@@ -125,6 +128,7 @@ impl TowerEnvelope {
         models.into_iter().fold(Self::default(), |e, m| Self {
             max_height_m: e.max_height_m.max(m.height_m),
             max_reach_m: e.max_reach_m.max(m.radius_m),
+            profile: e.profile.widest(&m.profile),
         })
     }
 }
