@@ -238,7 +238,7 @@ pub fn accuracy(out_dir: &std::path::Path) -> Option<String> {
     }
     let _ = writeln!(
         md,
-        "\nFiles: summary.json, stamped_groundtruth.txt, stamped_traj_estimate.txt, stamped_gps_only.txt (TUM) in {}",
+        "\nFiles: summary.json, stamped_groundtruth.txt, stamped_traj_estimate.txt, stamped_gps_only.txt, stamped_fixes.txt (TUM) in {}",
         out_dir.display()
     );
     let plots: Vec<&str> = s["plots"]

@@ -93,6 +93,18 @@ fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
             "{name}: time-ordered"
         );
     }
+    // The valid fixes, one pose each: at least those the summary paired with
+    // the truth.
+    let fixes = tum::read(&out.join("stamped_fixes.txt")).unwrap();
+    let paired = summary["errors"]["fixes"]["horizontal_m"]["count"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        paired > 0 && fixes.len() as u64 >= paired,
+        "{} fixes, {paired} paired",
+        fixes.len()
+    );
+    assert!(fixes.windows(2).all(|w| w[1].t >= w[0].t), "time-ordered");
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("horizontal ATE RMSE"), "{report}");
     assert!(report.contains("relative error over"), "{report}");

@@ -11,7 +11,7 @@ use std::process::ExitCode;
 use pylonloc_common::eval::flight::{FixSample, Flight, Paired};
 use pylonloc_common::eval::metrics::{nees_2d, Consistency};
 use pylonloc_common::eval::spill::{row_stamped, stamped_row, Spill};
-use pylonloc_common::eval::tum::{Stamped, TumWriter};
+use pylonloc_common::eval::tum::{self, Stamped, TumWriter};
 use pylonloc_common::msg::{FixStatus, Header, MsgKind};
 use pylonloc_common::runtime::{
     results_dir, run_main, stage_names, Input, Outputs, Payload, Percentiles, PortSpec, Stage,
@@ -350,6 +350,10 @@ impl Eval {
             gps_only,
             fixes,
         };
+        // The valid fixes as evo reads them, to set beside the truth.
+        let mut fix_poses: Vec<Stamped> = flight.fixes.iter().map(|f| f.pose).collect();
+        fix_poses.sort_by(|a, b| a.t.total_cmp(&b.t));
+        tum::write(&self.out.join("stamped_fixes.txt"), &fix_poses)?;
         let errors = flight.errors();
         let (fused, gps) = (&errors.fused, &errors.gps_only);
         let duration = match self.truth_span {
