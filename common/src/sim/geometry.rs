@@ -66,6 +66,13 @@ pub enum Shape {
         center: V3,
         radius: f32,
     },
+    /// A disc of `radius` through `center` that faces every ray: a surveyed
+    /// point, hit at its own range. A sphere would return its near side, up to
+    /// a radius short of the point, and move a surveyed tower towards the sensor.
+    Disc {
+        center: V3,
+        radius: f32,
+    },
     /// A cylinder with hemispherical caps around the segment a-b: lattice members,
     /// conductors, poles, trunks, people.
     Capsule {
@@ -151,7 +158,7 @@ impl Aabb {
 impl Primitive {
     pub fn bounds(&self) -> Aabb {
         match self.shape {
-            Shape::Sphere { center, radius } => Aabb {
+            Shape::Sphere { center, radius } | Shape::Disc { center, radius } => Aabb {
                 min: center - V3::repeat(radius),
                 max: center + V3::repeat(radius),
             },
@@ -195,6 +202,17 @@ impl Primitive {
                 // The far root serves rays that start inside (a sphere around the sensor).
                 let t = if -b - sq > 1e-4 { -b - sq } else { -b + sq };
                 hit(t, (ray.origin + ray.dir * t - center) / radius)
+            }
+            Shape::Disc { center, radius } => {
+                let oc = ray.origin - center;
+                let t = -oc.dot(&ray.dir);
+                let miss2 = oc.norm_squared() - t * t;
+                if miss2 > radius * radius {
+                    return None;
+                }
+                // Shaded as the sphere's near side would be.
+                let near = t - (radius * radius - miss2).max(0.0).sqrt();
+                hit(t, (ray.origin + ray.dir * near - center) / radius)
             }
             Shape::Capsule { a, b, radius } => {
                 capsule(ray, a, b, radius).and_then(|(t, n)| hit(t, n))
@@ -318,6 +336,28 @@ mod tests {
                 .abs()
                 < 1e-5
         );
+
+        // A surveyed point's disc: at the point's own range from any side, a
+        // ray off its edge (0.15 m off) by a few millimetres missing it.
+        let disc = Primitive {
+            shape: Shape::Disc {
+                center: V3::new(10.0, 0.0, 0.0),
+                radius: 0.15,
+            },
+            material: Material::Steel,
+        };
+        for (from, to) in [
+            ([0., 0., 0.], [10., 0.1, 0.]),
+            ([10., -5., 3.], [10., 0., 0.]),
+        ] {
+            let d = V3::from(to) - V3::from(from);
+            let h = disc.intersect(&ray(from, d.into()), 100.0).unwrap();
+            let at_centre = (V3::new(10.0, 0.0, 0.0) - V3::from(from)).dot(&d.normalize());
+            assert!((h.t - at_centre).abs() < 1e-5, "{} vs {at_centre}", h.t);
+        }
+        assert!(disc
+            .intersect(&ray([0., 0., 0.], [10., 0.152, 0.]), 100.0)
+            .is_none());
 
         let pole = Primitive {
             shape: Shape::Capsule {

@@ -174,8 +174,8 @@ impl SceneBuilder {
     }
 
     /// A tower model placed at `world_from_tower`: each model point becomes a small
-    /// disc (a sphere of the model's disc radius, which a ray sees as a disc), and
-    /// each surveyed conductor point one of the line radius.
+    /// disc of the model's disc radius facing the ray (hit at the point's range),
+    /// and each surveyed conductor point one of the line radius.
     pub fn tower(mut self, model: &TowerModel, world_from_tower: &Isometry3<f32>) -> Self {
         for (points, radius) in [
             (&model.points, model.disc_radius_m),
@@ -184,7 +184,7 @@ impl SceneBuilder {
             for p in points {
                 let c = (world_from_tower * Point3::from(*p)).coords;
                 self.prims.push(Primitive {
-                    shape: Shape::Sphere { center: c, radius },
+                    shape: Shape::Disc { center: c, radius },
                     material: Material::Steel,
                 });
             }
