@@ -152,10 +152,17 @@ impl HeadingHold {
 }
 
 impl Flight {
+    /// The valid fixes' poses, in time order.
+    pub fn fix_poses(&self) -> Vec<Stamped> {
+        let mut poses: Vec<Stamped> = self.fixes.iter().map(|f| f.pose).collect();
+        poses.sort_by(|a, b| a.t.total_cmp(&b.t));
+        poses
+    }
+
     /// Fixes paired with the truth sample nearest their stamp (the
     /// truth comes at 100 Hz, so within 5 ms).
     pub fn fixes_paired(&self) -> Vec<Paired> {
-        let poses: Vec<Stamped> = self.fixes.iter().map(|f| f.pose).collect();
+        let poses = self.fix_poses();
         associate(&poses, &self.truth, 0.0051)
             .into_iter()
             .map(|(i, j)| (poses[i], self.truth[j]))

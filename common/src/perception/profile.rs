@@ -44,7 +44,7 @@ impl Profile {
 
     /// The model's reach at height `z`, m; `None` above and below it.
     pub fn reach_at(&self, z: f32) -> Option<f32> {
-        let k = (z / SLICE_M + DILATE_SLICES as f32).floor();
+        let k = slice_of(z);
         (k >= 0.0)
             .then(|| self.reach_m.get(k as usize).copied())
             .flatten()
@@ -55,7 +55,7 @@ impl Profile {
     /// tower's (a slope, a base out of view) a tower is not cut off, and what
     /// stands above it is still judged, by the reach of its top.
     pub fn reach_clamped(&self, z: f32) -> f32 {
-        let k = (z / SLICE_M + DILATE_SLICES as f32).floor();
+        let k = slice_of(z);
         let last = self.reach_m.len().saturating_sub(1);
         self.reach_m
             .get((k.max(0.0) as usize).min(last))
@@ -89,6 +89,11 @@ impl Profile {
         self.reach_at(p[2] as f32)
             .is_some_and(|r| p[0].hypot(p[1]) <= (r + margin_m) as f64)
     }
+}
+
+/// The index into `reach_m` of height `z` (negative below the profile).
+fn slice_of(z: f32) -> f32 {
+    (z / SLICE_M + DILATE_SLICES as f32).floor()
 }
 
 /// A profile with tolerances: an axis found a little off a lattice tower's

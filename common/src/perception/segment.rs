@@ -136,11 +136,11 @@ pub fn segment_into(
         &mut scratch.clusters,
     );
     let max_height = params.max_height_m();
+    let profile = params
+        .envelope
+        .profile
+        .widened(params.reach_margin, params.reach_margin_m);
     for idx in scratch.clusters.iter() {
-        let profile = params
-            .envelope
-            .profile
-            .widened(params.reach_margin, params.reach_margin_m);
         let Some(axis) = tower_axis(points, idx, &profile, &mut scratch.axis) else {
             continue;
         };
@@ -234,7 +234,6 @@ mod tests {
         }
         .for_map(TowerEnvelope {
             max_height_m: 20.0,
-            max_reach_m: 10.0,
             // Models 10 m across at every height.
             profile: Profile::of(
                 &(0..20)

@@ -116,8 +116,6 @@ pub struct TowerMap {
 pub struct TowerEnvelope {
     /// The tallest model, m.
     pub max_height_m: f32,
-    /// The farthest any model reaches from its vertical axis, m.
-    pub max_reach_m: f32,
     /// The farthest any model reaches at each height.
     #[serde(skip)]
     pub profile: Profile,
@@ -127,7 +125,6 @@ impl TowerEnvelope {
     pub fn of_models<'a>(models: impl IntoIterator<Item = &'a TowerModel>) -> Self {
         models.into_iter().fold(Self::default(), |e, m| Self {
             max_height_m: e.max_height_m.max(m.height_m),
-            max_reach_m: e.max_reach_m.max(m.radius_m),
             profile: e.profile.widest(&m.profile),
         })
     }

@@ -351,9 +351,7 @@ impl Eval {
             fixes,
         };
         // The valid fixes as evo reads them, to set beside the truth.
-        let mut fix_poses: Vec<Stamped> = flight.fixes.iter().map(|f| f.pose).collect();
-        fix_poses.sort_by(|a, b| a.t.total_cmp(&b.t));
-        tum::write(&self.out.join("stamped_fixes.txt"), &fix_poses)?;
+        tum::write(&self.out.join("stamped_fixes.txt"), &flight.fix_poses())?;
         let errors = flight.errors();
         let (fused, gps) = (&errors.fused, &errors.gps_only);
         let duration = match self.truth_span {
