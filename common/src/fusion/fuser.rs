@@ -358,6 +358,26 @@ mod tests {
         assert!(wrap(s.heading + 3.1).abs() < 0.01, "{}", s.heading);
     }
 
+    #[test]
+    fn the_first_fix_is_taken_as_far_from_the_compass_as_its_bias_may_be() {
+        // The compass 58 deg off from takeoff (2.3 of its bias sigma, 25 deg): a
+        // second of it, then true fixes. Had the heading filter taken its first
+        // reading's heading and bias as independent, the second reading would
+        // have halved their variances, and the gate turned these fixes away.
+        let mut f = Fuser::new(FusionParams::default(), 1.0);
+        for i in 0..30 {
+            let t = i as f64 * 0.1;
+            standing(&mut f, t, 1.0, 58f64.to_radians(), 0.0);
+            if i >= 10 {
+                f.add(t, fix(0.0, 0.0, 0.0));
+            }
+        }
+        assert_eq!(f.counts.fixes_rejected, 0, "{:?}", f.counts);
+        let s = f.state_at(3.0).unwrap();
+        assert!(s.heading.to_degrees().abs() < 1.0, "heading {}", s.heading);
+        assert!(s.x.abs() < 0.3, "x {}", s.x);
+    }
+
     /// GPS and compass at 10 Hz, standing still at the origin facing east, with
     /// GPS off by `gps_off(t)` and the compass by `compass_off(t)`.
     fn flight(gps_off: impl Fn(f64) -> f64, compass_off: impl Fn(f64) -> f64, until: f64) -> Fuser {
