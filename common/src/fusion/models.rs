@@ -90,22 +90,6 @@ fn mat(rows: usize, cols: usize, v: &[f64]) -> Mat<f64> {
     Mat::from_fn(rows, cols, |r, c| v[r * cols + c])
 }
 
-/// A filter started from one reading of state `value` plus its sensor's bias
-/// `bias` (variance `b2`) knows their sum, not each: the value is as uncertain
-/// as the bias, in the opposite direction. Taken as independent, the next
-/// reading of the same sum would seem new evidence and halve both variances,
-/// and the gate would then turn away a true fix as far from the reading as the
-/// bias may be (scenarios/heading_hold.toml: a compass 55 deg off at takeoff, a
-/// heading sigma of 18 deg instead of 25, the true fixes kept out for 0.8 s).
-///
-/// Only the heading filter starts so. The position filter's GPS-only baseline,
-/// started so too, came out 7-15 % worse on every flight (its bias model is
-/// tuned with the halved variances); its fixes were not gated either way.
-fn reading_plus_bias(kf: &mut Kalman, value: usize, bias: usize, b2: f64) {
-    kf.p[(value, bias)] = -b2;
-    kf.p[(bias, value)] = -b2;
-}
-
 /// State (x, y, vx, vy, bx, by): GPS reads position plus bias.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PositionFilter {
@@ -252,7 +236,16 @@ impl HeadingFilter {
     pub fn new(heading: f64, p: &FusionParams) -> Self {
         let b2 = p.compass_bias_sigma.powi(2);
         let mut kf = Kalman::new(&[heading, 0.0, 0.0], &[b2 + 0.01, 1.0, b2]);
-        reading_plus_bias(&mut kf, 0, 2, b2);
+        // One reading of heading plus bias knows their sum, not each: the heading
+        // is as uncertain as the bias, the other way. Taken as independent, the
+        // next reading of the same sum would seem new evidence and halve both
+        // variances, and the gate would then turn away true fixes as far from the
+        // compass as its bias may be (heading_hold starts 55 deg off: a sigma of
+        // 18 deg instead of 25 kept 7 true fixes out when its first fit failed).
+        // The position filter starts without this: its GPS-only baseline, started
+        // so, came out 5-34 % worse on the six flights, its fused figures the same.
+        kf.p[(0, 2)] = -b2;
+        kf.p[(2, 0)] = -b2;
         Self {
             kf,
             since_gyro: f64::INFINITY,
