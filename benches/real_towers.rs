@@ -54,7 +54,7 @@ fn main() {
         eprintln!("skipped: {} not found (set PYLONLOC_DATA)", dir.display());
         return;
     }
-    // PYLONLOC_SET="icp.fit.icp.metric=\"point_to_plane\";..." tries other parameters.
+    // PYLONLOC_SET="icp.fit.icp.metric=point_to_point;..." tries other parameters.
     let mut table = toml::Table::try_from(PerceiveParams::default()).expect("parameters");
     for set in std::env::var("PYLONLOC_SET")
         .unwrap_or_default()

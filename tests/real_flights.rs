@@ -23,11 +23,10 @@ fn fly(scenario: &str) -> Option<serde_json::Value> {
     Some(serde_json::from_str(&text).unwrap())
 }
 
-/// The issue's figures for a flight around a real tower, but for two held to
-/// what the flights give today: the largest fix error (1.15 m at most; the aim
-/// is 1 m) and the fix rate (`min_rate_hz`: 4.75 Hz around the square tower; the
-/// aim is 5 Hz); `lidar_silent_s`, the seconds the scenario silences the LiDAR,
-/// so that one fix status per scan can be counted.
+/// The issue's figures for a flight around a real tower, but for the fix rate,
+/// held to what the flights give today (`min_rate_hz`: 4.75 Hz around the square
+/// tower; the aim is 5 Hz); `lidar_silent_s`, the seconds the scenario silences
+/// the LiDAR, so that one fix status per scan can be counted.
 fn assert_localised(scenario: &str, min_rate_hz: f64, lidar_silent_s: f64) -> serde_json::Value {
     let Some(s) = fly(scenario) else {
         return serde_json::Value::Null;
@@ -48,14 +47,15 @@ fn assert_localised(scenario: &str, min_rate_hz: f64, lidar_silent_s: f64) -> se
         "{scenario}: ATE {ate} m, GPS-only {gps} m"
     );
     assert!(heading <= 3.0, "{scenario}: heading RMSE {heading} deg");
-    // The issue asks for 5 Hz and no fix beyond 1 m: real_square gives 4.75 Hz
-    // (fixes from beyond 30 m are known too poorly to publish) and real_cathead
-    // one fix 1.15 m off; the others pass.
+    // The issue asks for 5 Hz: real_square gives 4.75 Hz (its last leg, 42 m out,
+    // is beyond the simulated OS0's 35 m range on steel, and the fixes of its 32 m
+    // leg are known too poorly to publish); the others pass.
     assert!(
         rate >= min_rate_hz,
         "{scenario}: {rate} valid fixes per second"
     );
-    assert!(worst < 1.2, "{scenario}: a fix {worst} m from the truth");
+    // Worst today: 0.98 m (real_cathead, its tower's head out of view at 18 m).
+    assert!(worst <= 1.0, "{scenario}: a fix {worst} m from the truth");
     // One fix message per scan (10 Hz while the LiDAR is not silenced), each with
     // its status: what holds the fix rate down is in the summary, gate by gate.
     let status = &s["fix_status"];

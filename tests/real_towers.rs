@@ -110,17 +110,17 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
         let scene: Vec<[f32; 3]> = tower.tower.iter().chain(&tower.lines).copied().collect();
         let (from_scan, at) = from_scan_model(&towers, name, dir.path());
         // The issue asks 0.15 m of every fix. A model from the tower's own scan
-        // holds it (docs/real_towers.md: worst 0.09 m); one of every other survey
-        // point, which lacks the conductors that leave the arms, does in 90 % of
-        // the views (worst 0.27 m), so it is held to 0.3 m: what is reached
-        // cannot silently get worse.
+        // holds it (docs/real_towers.md: worst 0.07 m); one of every other survey
+        // point, which lacks the conductors that leave the arms, does on 12 of 14
+        // towers (worst 0.17 m, towers 010 and 014), so it is held to 0.2 m: what
+        // is reached cannot silently get worse.
         let models = [
             ("from-scan", from_scan, tower.in_tower_frame(at), 0.15),
             (
                 "every other point",
                 TowerModel::new(name, &to_points(&every_other(&tower.tower)), None).unwrap(),
                 [0.0; 3],
-                0.3,
+                0.2,
             ),
         ];
         for (label, model, model_at, within_m) in models {

@@ -10,7 +10,7 @@ use std::f64::consts::TAU;
 
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 
-use super::icp::{align_with, xy_yaw, yaw_of, IcpParams, IcpResult, IcpScratch};
+use super::icp::{align_with, xy_yaw, yaw_of, IcpParams, IcpResult, IcpScratch, Metric};
 use super::tower_map::{MapTower, TowerModel};
 use crate::angle::wrap;
 use crate::msg::{FixStatus, PointXYZI, Pose};
@@ -76,7 +76,11 @@ pub struct LocalizeParams {
 impl Default for LocalizeParams {
     fn default() -> Self {
         Self {
-            icp: IcpParams::default(),
+            // As launch.toml says why.
+            icp: IcpParams {
+                metric: Metric::PointToPlane,
+                ..IcpParams::default()
+            },
             coarse_correspondence_m: 3.0,
             coarse_iterations: 15,
             yaw_starts: 4,
