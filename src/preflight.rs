@@ -92,6 +92,11 @@ fn check_stage(file: &LaunchFile, spec: &StageSpec) -> Result<(), String> {
             || file.path.display().to_string(),
             |(l, c)| format!("{}:{l}:{c}", file.path.display()),
         );
+    // The key leads the error already: the stage's own words for it would repeat it.
+    let message = key
+        .as_deref()
+        .and_then(|k| message.split_once(&format!("invalid parameter `{k}`: ")))
+        .map_or(message.clone(), |(_, m)| m.to_owned());
     let key = key.map_or_else(
         || format!("stages.{}.params", spec.name),
         |k| format!("stages.{}.params.{k}", spec.name),
@@ -116,33 +121,56 @@ fn offending_key(params: &str, message: &str) -> Option<String> {
     (!key.is_empty()).then(|| key.to_owned())
 }
 
-/// Line and column of `key` inside the parameters of stage `stage` in the launch file.
+/// Line and column of `key` (a dotted path, `fit.icp.metric`) inside the
+/// parameters of stage `stage` in the launch file: under `[stages.S.params]`, a
+/// table below it (`[stages.S.params.fit]`), or an inline table on a line.
 fn locate_param(text: &str, stage: &str, key: &str) -> Option<(usize, usize)> {
-    let table = format!("[stages.{stage}.params]");
-    let inline = format!("[stages.{stage}]");
-    let mut in_stage = false;
+    let full: Vec<&str> = ["stages", stage, "params"]
+        .into_iter()
+        .chain(key.split('.'))
+        .collect();
+    let mut rest: Option<&[&str]> = None;
     for (i, line) in text.lines().enumerate() {
         let trimmed = line.trim();
-        if trimmed.starts_with('[') {
-            in_stage = trimmed == table || trimmed == inline;
+        if let Some(header) = trimmed.strip_prefix('[') {
+            let header: Vec<&str> = header
+                .trim_end_matches(']')
+                .split('.')
+                .map(str::trim)
+                .collect();
+            rest = (full.len() > header.len() && full.starts_with(&header))
+                .then(|| &full[header.len()..]);
             continue;
         }
-        if !in_stage {
+        let Some(rest) = rest else { continue };
+        let Some((first, value)) = line.split_once('=') else {
             continue;
-        }
-        let found = if trimmed.starts_with("params") {
-            line.find(&format!("{key} "))
-                .or_else(|| line.find(&format!("{key}=")))
-        } else if trimmed.split('=').next().map(str::trim) == Some(key) {
-            line.find(key)
-        } else {
-            None
         };
-        if let Some(col) = found {
+        if first.trim().trim_matches('"') != rest[0] {
+            continue;
+        }
+        let col = match rest {
+            [_] => line.find(rest[0]),
+            // The key inside the inline table on this line, else the table's own.
+            [.., last] => find_key(value, last)
+                .map(|c| c + first.len() + 1)
+                .or_else(|| line.find(rest[0])),
+            [] => None,
+        };
+        if let Some(col) = col {
             return Some((i + 1, col + 1));
         }
     }
     None
+}
+
+/// Where `key` stands as a key (`key =`, after `{`, `,` or a space) in `text`.
+fn find_key(text: &str, key: &str) -> Option<usize> {
+    text.match_indices(key).map(|(i, _)| i).find(|&i| {
+        let before = text[..i].trim_end().chars().last();
+        let after = text[i + key.len()..].trim_start();
+        matches!(before, None | Some('{') | Some(',')) && after.starts_with('=')
+    })
 }
 
 #[cfg(test)]
@@ -160,5 +188,14 @@ mod tests {
         assert_eq!(locate_param(text, "source", "rate_hz"), Some((5, 1)));
         let inline = "[stages.src]\nparams = { points = 5, rate_hz = 1 }\n";
         assert_eq!(locate_param(inline, "src", "rate_hz"), Some((2, 24)));
+        // A key of a table below the stage's, and one inside an inline table.
+        let nested =
+            "[stages.icp.params]\nmap = \"m\"\n[stages.icp.params.fit]\nmax_points = 3000\n\
+                      icp = { dof = \"xy_yaw\", metric = \"point_to_plane\", points = 3 }\n";
+        assert_eq!(locate_param(nested, "icp", "fit.max_points"), Some((4, 1)));
+        assert_eq!(locate_param(nested, "icp", "fit.icp.metric"), Some((5, 25)));
+        assert_eq!(locate_param(nested, "icp", "fit.icp.points"), Some((5, 52)));
+        assert_eq!(locate_param(nested, "icp", "fit.icp.missing"), Some((5, 1)));
+        assert_eq!(locate_param(nested, "icp", "map"), Some((2, 1)));
     }
 }

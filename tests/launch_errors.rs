@@ -132,3 +132,29 @@ fn only_an_evaluation_stage_may_read_ground_truth() {
         "{err}"
     );
 }
+
+#[test]
+fn a_bad_value_deep_in_a_stages_library_parameters_names_its_own_key() {
+    // The icp stage flattens the library's parameters into its own, and toml then
+    // places every error there at the table's first key (`map`): the key must
+    // still be the one that is wrong, at its own line and column.
+    let toml = support::main_launch_file(&[(
+        "metric = \"point_to_plane\"",
+        "metric = \"point_to_lines\"",
+    )]);
+    let column = toml
+        .lines()
+        .find(|l| l.contains("point_to_lines"))
+        .and_then(|l| l.find("metric"))
+        .unwrap()
+        + 1;
+    support::assert_launch_refused(
+        "deep_key",
+        &toml,
+        "point_to_lines",
+        &[
+            &format!(":{column}: stages.icp.params.fit.icp.metric: unknown variant"),
+            "expected `point_to_point` or `point_to_plane`",
+        ],
+    );
+}

@@ -228,9 +228,10 @@ impl StageEnv {
     }
 
     pub fn params<S: Stage>(&self) -> Result<S::Params, RuntimeError> {
-        toml::from_str(&self.params).map_err(|e| RuntimeError::Params {
+        super::parse_params(&self.params).map_err(|e| RuntimeError::Params {
             stage: self.name.clone(),
-            reason: e.to_string(),
+            key: e.key,
+            reason: e.message,
         })
     }
 }

@@ -35,8 +35,14 @@ pub enum StageError {
 pub enum RuntimeError {
     #[error("environment variable {var}: {reason}")]
     Env { var: &'static str, reason: String },
-    #[error("parameters of stage `{stage}`: {reason}")]
-    Params { stage: String, reason: String },
+    /// `key` is the dotted path of the parameter, when one is to blame; the
+    /// launcher finds it in the launch file by the words `invalid parameter`.
+    #[error("parameters of stage `{stage}`: {}{reason}", key.as_ref().map_or(String::new(), |k| format!("invalid parameter `{k}`: ")))]
+    Params {
+        stage: String,
+        key: Option<String>,
+        reason: String,
+    },
     #[error("stage `{stage}`: {source}")]
     Stage { stage: String, source: StageError },
     #[error("iceoryx2: {what}: {reason}")]
