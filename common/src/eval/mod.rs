@@ -6,6 +6,7 @@ pub mod flight;
 pub mod metrics;
 pub mod plot;
 pub mod real_scene;
+pub mod results;
 pub mod rpe;
 pub mod spill;
 pub mod timing;
