@@ -9,6 +9,7 @@ pub mod mesh;
 pub mod native;
 pub mod pcap;
 pub mod pcd;
+pub mod playback;
 pub mod ply;
 pub mod pylons;
 pub mod record_queue;

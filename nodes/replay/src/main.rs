@@ -12,16 +12,14 @@
 //! published is what the live run published, stamps moved from its epoch to this
 //! one, so a lockstep replay repeats the live run's estimates bit for bit.
 
-use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use pylonloc_common::geo::LocalFrame;
-use pylonloc_common::io::replay::{
-    Recorded, ReplayEvent, ReplayItem, ReplaySource, ReplayTopics, Replayed,
-};
-use pylonloc_common::msg::{CloudLayout, FrameId, Header, MsgKind, Pose, Trace};
+use pylonloc_common::io::playback::{Due, Pending, Playback};
+use pylonloc_common::io::replay::{Recorded, ReplaySource, ReplayTopics, Replayed};
+use pylonloc_common::msg::{CloudLayout, FrameId, Header, MsgKind, Pose};
 use pylonloc_common::pose_history::PoseHistory;
 use pylonloc_common::runtime::{
     run_main, Input, Next, Outputs, Pacer, Pacing, PortSpec, Stage, StageError, Tick,
@@ -80,42 +78,16 @@ const FCU: usize = 2;
 const PERIOD: Duration = Duration::from_millis(5);
 
 struct Replay {
-    source: ReplaySource,
+    playback: Playback,
     pacer: Pacer,
-    rate: f64,
     frame_id: Option<FrameId>,
     /// A ROS cloud's sweep time, on the log's clock.
     sweep_ns: u64,
-    /// Log time of the first message and the wall-clock moment it was replayed.
-    start: Option<(u64, Instant)>,
     poses: PoseHistory,
     seq: [u64; 3],
-    skipped: u64,
     /// Header seq of the last scan published: the answer that releases the next.
     released: Option<u64>,
-    /// The log has no more messages.
-    source_ended: bool,
     ended: bool,
-    /// Lockstep: scans read ahead, and the other messages not yet released.
-    scans: VecDeque<Pending>,
-    samples: Vec<Pending>,
-}
-
-/// A message read from the log, with its stamp on the pipeline clock.
-struct Pending {
-    stamp_ns: u64,
-    item: ReplayItem,
-}
-
-impl Pending {
-    /// The output it goes to.
-    fn port(&self) -> usize {
-        match self.item.message {
-            Replayed::Scan { .. } => SCAN,
-            Replayed::Gps { .. } => GPS,
-            Replayed::Fcu { .. } => FCU,
-        }
-    }
 }
 
 impl Stage for Replay {
@@ -182,21 +154,15 @@ impl Stage for Replay {
             p.rate
         };
         Ok(Self {
-            source,
+            playback: Playback::new(source, rate),
             // A replay starts from the log's beginning whenever it starts.
             pacer: Pacer::new(p.pacing, p.lockstep_timeout_ms, PERIOD, false),
-            rate,
             sweep_ns: (p.sweep_s * 1e9).round() as u64,
             frame_id: (!p.frame_id.is_empty()).then(|| FrameId::new(&p.frame_id)),
-            start: None,
             poses: PoseHistory::new(400, 200_000_000),
             seq: [0; 3],
-            skipped: 0,
             released: None,
-            source_ended: false,
             ended: false,
-            scans: VecDeque::new(),
-            samples: Vec::new(),
         })
     }
 
@@ -233,20 +199,13 @@ impl Stage for Replay {
     /// Real time: everything whose log time has come, in log order.
     fn tick(&mut self, _tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
         loop {
-            if let Some(t) = self.source.peek_time() {
-                let (t0, wall0) = *self.start.get_or_insert((t, Instant::now()));
-                let rel_s = t.saturating_sub(t0) as f64 / 1e9;
-                if wall0 + Duration::from_secs_f64(rel_s / self.rate) > Instant::now() {
-                    return Ok(());
-                }
-            }
-            match self.read(out) {
-                Some(p) => self.publish(out, p)?,
-                None if self.source_ended => {
+            match self.playback.next_due(out.epoch_ns()) {
+                Due::Message(p) => self.publish(out, p)?,
+                Due::Later => return Ok(()),
+                Due::Ended => {
                     self.end(out);
                     return Ok(());
                 }
-                None => {}
             }
         }
     }
@@ -257,7 +216,7 @@ impl Stage for Replay {
             self.seq[SCAN],
             self.seq[GPS],
             self.seq[FCU],
-            self.skipped
+            self.playback.skipped()
         );
     }
 }
@@ -266,36 +225,17 @@ impl Replay {
     /// Lockstep: the next scan, after the samples stamped before the scan that
     /// follows it (as the simulator releases them).
     fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        // Two scans ahead: a recorder may write a period's last samples after the
-        // next scan, never after the one after it.
-        while self.scans.len() < 3 && !self.source_ended {
-            if let Some(p) = self.read(out) {
-                if p.port() == SCAN {
-                    self.scans.push_back(p);
-                } else {
-                    self.samples.push(p);
-                }
+        let (due, scan) = self.playback.next_scan(out.epoch_ns());
+        for p in due {
+            self.publish(out, p)?;
+        }
+        match scan {
+            Some(scan) => self.publish(out, scan),
+            None => {
+                self.end(out);
+                Ok(())
             }
         }
-        let Some(scan) = self.scans.pop_front() else {
-            let rest = std::mem::take(&mut self.samples);
-            self.release(out, rest)?;
-            self.end(out);
-            return Ok(());
-        };
-        let until = self.scans.front().map_or(u64::MAX, |s| s.stamp_ns);
-        let (due, later) = std::mem::take(&mut self.samples)
-            .into_iter()
-            .partition(|p| p.stamp_ns < until);
-        self.samples = later;
-        self.release(out, due)?;
-        self.publish(out, scan)
-    }
-
-    /// Samples in stamp order, GPS before FCU at the same stamp.
-    fn release(&mut self, out: &mut Outputs<'_>, mut due: Vec<Pending>) -> Result<(), StageError> {
-        due.sort_by_key(|p| (p.stamp_ns, p.port()));
-        due.into_iter().try_for_each(|p| self.publish(out, p))
     }
 
     fn end(&mut self, out: &mut Outputs<'_>) {
@@ -303,54 +243,6 @@ impl Replay {
             self.ended = true;
             out.finish();
         }
-    }
-
-    /// The next message of the log with its stamp on the pipeline clock; None for
-    /// a skipped message or the end (then `source_ended`).
-    fn read(&mut self, out: &Outputs<'_>) -> Option<Pending> {
-        if self.source_ended {
-            return None;
-        }
-        let item = match self.source.next_event() {
-            ReplayEvent::Item(item) => item,
-            ReplayEvent::Skipped(reason) => {
-                self.skipped += 1;
-                tracing::warn!("replay: skipped {reason}");
-                return None;
-            }
-            ReplayEvent::End(error) => {
-                if let Some(e) = error {
-                    tracing::error!("replay: {e}; every message before it was replayed");
-                }
-                self.source_ended = true;
-                return None;
-            }
-        };
-        let (t0, _) = *self.start.get_or_insert((item.log_time_ns, Instant::now()));
-        let (recorded, native) = match &item.message {
-            Replayed::Scan {
-                stamp_ns, native, ..
-            }
-            | Replayed::Gps {
-                stamp_ns, native, ..
-            }
-            | Replayed::Fcu {
-                stamp_ns, native, ..
-            } => (*stamp_ns, native),
-        };
-        // Relative to the recording's epoch when it is known, else to the log's
-        // first message; in integers, so that at rate 1 the shift is exact.
-        let origin = native.as_ref().map_or(t0, |n| n.epoch_ns);
-        let rel = recorded.wrapping_sub(origin) as i64;
-        let scaled = if self.rate == 1.0 {
-            rel
-        } else {
-            (rel as f64 / self.rate).round() as i64
-        };
-        Some(Pending {
-            stamp_ns: out.epoch_ns().saturating_add_signed(scaled),
-            item,
-        })
     }
 
     fn publish(&mut self, out: &mut Outputs<'_>, p: Pending) -> Result<(), StageError> {
@@ -364,18 +256,21 @@ impl Replay {
                 ..
             } => {
                 let frame = self.frame_id.unwrap_or_else(|| FrameId::new(&frame_id));
-                match native {
-                    Some(n) => self.recorded_header(out, SCAN, stamp_ns, *n, Some(frame)),
+                let header = match native {
+                    Some(n) => self.playback.recorded_header(stamp_ns, &n, Some(frame)),
                     None => {
                         let pose = self.poses.at(stamp_ns).unwrap_or_default();
-                        self.header(out, SCAN, stamp_ns, frame, pose);
-                        out.header_mut().layout = CloudLayout {
-                            width: shape.width,
-                            height: shape.height,
-                            sweep_ns: self.on_pipeline_clock(self.sweep_ns),
-                        };
+                        Header {
+                            layout: CloudLayout {
+                                width: shape.width,
+                                height: shape.height,
+                                sweep_ns: self.playback.on_pipeline_clock(self.sweep_ns),
+                            },
+                            ..Playback::header(self.seq[SCAN], stamp_ns, frame, pose)
+                        }
                     }
-                }
+                };
+                self.header(out, SCAN, header);
                 self.released = Some(out.header_mut().seq);
                 out.send_cloud(SCAN, &points)?;
             }
@@ -383,74 +278,43 @@ impl Replay {
                 odometry, native, ..
             } => {
                 self.poses.push(stamp_ns, &odometry);
-                match native {
-                    Some(n) => self.recorded_header(out, FCU, stamp_ns, *n, None),
-                    None => self.header(out, FCU, stamp_ns, FrameId::new("fcu"), Pose::default()),
-                }
+                let header = self.odometry_header(FCU, stamp_ns, native.as_deref(), "fcu");
+                self.header(out, FCU, header);
                 out.send(FCU, odometry)?;
             }
             Replayed::Gps {
                 odometry, native, ..
             } => {
-                match native {
-                    Some(n) => self.recorded_header(out, GPS, stamp_ns, *n, None),
-                    None => self.header(out, GPS, stamp_ns, FrameId::new("gps"), Pose::default()),
-                }
+                let header = self.odometry_header(GPS, stamp_ns, native.as_deref(), "gps");
+                self.header(out, GPS, header);
                 out.send(GPS, odometry)?;
             }
         }
         Ok(())
     }
 
-    /// A duration of the log on the pipeline clock, which runs `rate` times faster.
-    fn on_pipeline_clock(&self, ns: u64) -> u64 {
-        if self.rate == 1.0 {
-            ns
-        } else {
-            (ns as f64 / self.rate).round() as u64
+    /// An odometry message's header: the live run's, or the next of its stream.
+    fn odometry_header(
+        &self,
+        port: usize,
+        stamp_ns: u64,
+        native: Option<&Recorded>,
+        frame: &str,
+    ) -> Header {
+        match native {
+            Some(n) => self.playback.recorded_header(stamp_ns, n, None),
+            None => Playback::header(
+                self.seq[port],
+                stamp_ns,
+                FrameId::new(frame),
+                Pose::default(),
+            ),
         }
     }
 
-    fn header(
-        &mut self,
-        out: &mut Outputs<'_>,
-        port: usize,
-        stamp_ns: u64,
-        frame: FrameId,
-        pose: Pose,
-    ) {
-        let h = out.header_mut();
-        h.seq = self.seq[port];
-        h.stamp_ns = stamp_ns;
-        h.frame_id = frame;
-        h.pose = pose;
-        h.layout = CloudLayout::default();
-        h.trace = Trace::default();
-        self.seq[port] += 1;
-    }
-
-    /// The live run's header (sequence, pose, layout), on this pipeline's clock;
-    /// `frame` as the parameters say for scans.
-    fn recorded_header(
-        &mut self,
-        out: &mut Outputs<'_>,
-        port: usize,
-        stamp_ns: u64,
-        n: Recorded,
-        frame: Option<FrameId>,
-    ) {
-        let layout = CloudLayout {
-            sweep_ns: self.on_pipeline_clock(n.header.layout.sweep_ns),
-            ..n.header.layout
-        };
-        let h: &mut Header = out.header_mut();
-        *h = Header {
-            stamp_ns,
-            frame_id: frame.unwrap_or(n.header.frame_id),
-            layout,
-            trace: Trace::default(),
-            ..n.header
-        };
+    /// The next header of `port`'s stream, as a live run's or a foreign log's.
+    fn header(&mut self, out: &mut Outputs<'_>, port: usize, header: Header) {
+        *out.header_mut() = header;
         self.seq[port] += 1;
     }
 }
