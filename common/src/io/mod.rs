@@ -13,6 +13,7 @@ pub mod playback;
 pub mod ply;
 pub mod pylons;
 pub mod record_queue;
+pub mod recorded;
 pub mod replay;
 
 use std::path::Path;

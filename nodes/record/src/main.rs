@@ -11,12 +11,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use pylonloc_common::io::mcap_file::{McapRecorder, RosType};
-use pylonloc_common::io::native::{self, NativePayload, NativeRecord};
+use pylonloc_common::io::native::{self, NativeRecord};
 use pylonloc_common::io::record_queue::RecordQueue;
+use pylonloc_common::io::recorded::{forms, Forms};
 use pylonloc_common::msg::MsgKind;
-use pylonloc_common::ros::convert;
-use pylonloc_common::ros::msgs::Header;
-use pylonloc_common::ros::pointcloud2::{returns_cloud, xyzi_cloud};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
 #[derive(Debug, serde::Deserialize)]
@@ -134,55 +132,11 @@ impl Stage for Record {
         let queue = self.queue.as_mut().expect("until stop");
         let dropped =
             |e: pylonloc_common::io::record_queue::Dropped| StageError::BadInput(e.to_string());
-        let header = |frame: &str| Header {
-            stamp_ns: h.stamp_ns,
-            frame_id: frame.to_owned(),
-        };
-        // Organised as the header says, else one row.
-        let shape = Some((h.layout.width, h.layout.height));
-        let (payload, ros) = match input.payload {
-            Payload::Cloud(points) => {
-                let cloud = xyzi_cloud(header(h.frame_id.as_str()), points, shape, &mut self.bytes);
-                let points = points.len() as u32;
-                (
-                    Some(NativePayload::Cloud { points }),
-                    Some((RosType::PointCloud2, cloud.encode())),
-                )
-            }
-            // Nothing replays them: the ROS form only.
-            Payload::Returns(returns) => {
-                let cloud =
-                    returns_cloud(header(h.frame_id.as_str()), returns, shape, &mut self.bytes);
-                (None, Some((RosType::PointCloud2, cloud.encode())))
-            }
-            Payload::Odometry(o) => (
-                Some(NativePayload::Odometry(*o)),
-                Some((
-                    RosType::Odometry,
-                    convert::to_ros_odometry(o, header(&self.world_frame), h.frame_id.as_str())
-                        .encode(),
-                )),
-            ),
-            Payload::Estimate(e) => (
-                Some(NativePayload::Estimate(Box::new(*e))),
-                Some((
-                    RosType::Odometry,
-                    convert::estimate(e, header(&self.world_frame)).encode(),
-                )),
-            ),
-            // No tower, or rejected: only the native form says so.
-            Payload::TowerFix(f) => (
-                Some(NativePayload::TowerFix(*f)),
-                convert::tower_fix(f, header(&self.world_frame))
-                    .map(|pose| (RosType::PoseWithCovarianceStamped, pose.encode())),
-            ),
-            other => {
-                return Err(StageError::BadInput(format!(
-                    "{} cannot be recorded",
-                    other.kind()
-                )))
-            }
-        };
+        let Forms {
+            native: payload,
+            ros,
+        } = forms(input.payload, h, &self.world_frame, &mut self.bytes)
+            .map_err(StageError::BadInput)?;
         if let Some(payload) = payload.filter(|_| self.native) {
             // First, so that a replay has it when the ROS form arrives.
             let cdr = NativeRecord {
