@@ -121,56 +121,28 @@ fn offending_key(params: &str, message: &str) -> Option<String> {
     (!key.is_empty()).then(|| key.to_owned())
 }
 
-/// Line and column of `key` (a dotted path, `fit.icp.metric`) inside the
-/// parameters of stage `stage` in the launch file: under `[stages.S.params]`, a
-/// table below it (`[stages.S.params.fit]`), or an inline table on a line.
+/// Line and column of `key` (a dotted path, `fit.icp.metric`) among the
+/// parameters of stage `stage` in the launch file, however the file writes the
+/// tables (`[stages.S.params.fit]`, inline, dotted keys); the deepest part of the
+/// path the file has, when it lacks the rest.
 fn locate_param(text: &str, stage: &str, key: &str) -> Option<(usize, usize)> {
-    let full: Vec<&str> = ["stages", stage, "params"]
+    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    let mut table: &dyn toml_edit::TableLike = doc.as_table();
+    let mut found = None;
+    for part in ["stages", stage, "params"]
         .into_iter()
         .chain(key.split('.'))
-        .collect();
-    let mut rest: Option<&[&str]> = None;
-    for (i, line) in text.lines().enumerate() {
-        let trimmed = line.trim();
-        if let Some(header) = trimmed.strip_prefix('[') {
-            let header: Vec<&str> = header
-                .trim_end_matches(']')
-                .split('.')
-                .map(str::trim)
-                .collect();
-            rest = (full.len() > header.len() && full.starts_with(&header))
-                .then(|| &full[header.len()..]);
-            continue;
-        }
-        let Some(rest) = rest else { continue };
-        let Some((first, value)) = line.split_once('=') else {
-            continue;
+    {
+        let Some((k, item)) = table.get_key_value(part) else {
+            break;
         };
-        if first.trim().trim_matches('"') != rest[0] {
-            continue;
-        }
-        let col = match rest {
-            [_] => line.find(rest[0]),
-            // The key inside the inline table on this line, else the table's own.
-            [.., last] => find_key(value, last)
-                .map(|c| c + first.len() + 1)
-                .or_else(|| line.find(rest[0])),
-            [] => None,
-        };
-        if let Some(col) = col {
-            return Some((i + 1, col + 1));
+        found = k.span().or(found);
+        match item.as_table_like() {
+            Some(t) => table = t,
+            None => break,
         }
     }
-    None
-}
-
-/// Where `key` stands as a key (`key =`, after `{`, `,` or a space) in `text`.
-fn find_key(text: &str, key: &str) -> Option<usize> {
-    text.match_indices(key).map(|(i, _)| i).find(|&i| {
-        let before = text[..i].trim_end().chars().last();
-        let after = text[i + key.len()..].trim_start();
-        matches!(before, None | Some('{') | Some(',')) && after.starts_with('=')
-    })
+    found.map(|span| pylonloc_common::text_position::line_column(text, span.start))
 }
 
 #[cfg(test)]

@@ -107,10 +107,8 @@ impl Playback {
             }
         }
         let scan = self.scans.pop_front();
-        let until = match scan {
-            Some(_) => self.scans.front().map_or(u64::MAX, |s| s.stamp_ns),
-            None => u64::MAX,
-        };
+        // With no scan left, none follows either: every sample is due.
+        let until = self.scans.front().map_or(u64::MAX, |s| s.stamp_ns);
         let (mut due, later): (Vec<Pending>, Vec<Pending>) = std::mem::take(&mut self.samples)
             .into_iter()
             .partition(|p| p.stamp_ns < until);

@@ -30,23 +30,25 @@ pub fn parse_params<P: DeserializeOwned>(text: &str) -> Result<P, ParamsError> {
     };
     let mut leaves = Vec::new();
     leaf_paths(&table, &mut Vec::new(), &mut leaves);
-    let without = |path: &[String]| {
-        let mut t = table.clone();
-        remove(&mut t, path);
-        toml::to_string(&t)
-            .ok()
-            .map(|text| toml::from_str::<P>(&text).map(|_| ()))
-    };
-    let found = leaves
+    // Each leaf left out once: whether the error goes away (Some(true)) or changes.
+    let outcomes: Vec<Option<bool>> = leaves
         .iter()
-        .find(|p| matches!(without(p), Some(Ok(()))))
-        .or_else(|| {
-            leaves
-                .iter()
-                .find(|p| matches!(without(p), Some(Err(e)) if e.message().trim() != message))
-        });
+        .map(|path| {
+            let mut t = table.clone();
+            remove(&mut t, path);
+            let text = toml::to_string(&t).ok()?;
+            match toml::from_str::<P>(&text) {
+                Ok(_) => Some(true),
+                Err(e) => (e.message().trim() != message).then_some(false),
+            }
+        })
+        .collect();
+    let found = outcomes
+        .iter()
+        .position(|o| *o == Some(true))
+        .or_else(|| outcomes.iter().position(|o| *o == Some(false)));
     Err(ParamsError {
-        key: found.map(|p| p.join(".")),
+        key: found.map(|i| leaves[i].join(".")),
         message,
     })
 }
