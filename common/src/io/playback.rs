@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use super::replay::{Recorded, ReplayEvent, ReplayItem, ReplaySource, Replayed};
-use crate::msg::{CloudLayout, FrameId, Header, Pose, Trace};
+use crate::msg::{CloudLayout, FrameId, Header, Trace};
 
 /// The stream a message belongs to, in the order samples of one stamp go out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -171,18 +171,6 @@ impl Playback {
             ns
         } else {
             (ns as f64 / self.rate).round() as u64
-        }
-    }
-
-    /// The header of a message from a foreign log: the next `seq` of its stream.
-    pub fn header(seq: u64, stamp_ns: u64, frame_id: FrameId, pose: Pose) -> Header {
-        Header {
-            seq,
-            stamp_ns,
-            frame_id,
-            pose,
-            layout: CloudLayout::default(),
-            trace: Trace::default(),
         }
     }
 

@@ -25,6 +25,19 @@ pub struct Header {
     pub trace: Trace,
 }
 
+impl Header {
+    /// A new message's header: level at the origin, no layout, and not the trace of
+    /// whatever released it.
+    pub fn new(seq: u64, stamp_ns: u64, frame_id: FrameId) -> Self {
+        Self {
+            seq,
+            stamp_ns,
+            frame_id,
+            ..Self::default()
+        }
+    }
+}
+
 /// Organised clouds are `height` rows (beams) of `width` columns, row-major, with
 /// NaN for missing returns, as ouster-ros publishes them. Column c was captured at
 /// `stamp_ns + c * sweep_ns / width`. Clouds cut from a sweep (filtered, clusters)

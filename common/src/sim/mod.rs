@@ -5,11 +5,13 @@
 pub mod beams;
 pub mod bvh;
 pub mod faults;
+pub mod feed;
 pub mod flight_controller;
 pub mod geometry;
 pub mod gnss;
 pub mod lattice;
 pub mod lidar;
+mod render_ahead;
 /// Deterministic randomness (moved to the crate root; kept here for the sim's paths).
 pub use crate::noise;
 pub mod scenario;

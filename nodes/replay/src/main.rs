@@ -19,7 +19,7 @@ use std::time::Duration;
 use pylonloc_common::geo::LocalFrame;
 use pylonloc_common::io::playback::{Due, Pending, Playback};
 use pylonloc_common::io::replay::{Recorded, ReplaySource, ReplayTopics, Replayed};
-use pylonloc_common::msg::{CloudLayout, FrameId, Header, MsgKind, Pose};
+use pylonloc_common::msg::{CloudLayout, FrameId, Header, MsgKind};
 use pylonloc_common::pose_history::PoseHistory;
 use pylonloc_common::runtime::{
     run_main, Input, Next, Outputs, Pacer, Pacing, PortSpec, Stage, StageError, Tick,
@@ -266,7 +266,8 @@ impl Replay {
                                 height: shape.height,
                                 sweep_ns: self.playback.on_pipeline_clock(self.sweep_ns),
                             },
-                            ..Playback::header(self.seq[SCAN], stamp_ns, frame, pose)
+                            pose,
+                            ..Header::new(self.seq[SCAN], stamp_ns, frame)
                         }
                     }
                 };
@@ -303,12 +304,7 @@ impl Replay {
     ) -> Header {
         match native {
             Some(n) => self.playback.recorded_header(stamp_ns, n, None),
-            None => Playback::header(
-                self.seq[port],
-                stamp_ns,
-                FrameId::new(frame),
-                Pose::default(),
-            ),
+            None => Header::new(self.seq[port], stamp_ns, FrameId::new(frame)),
         }
     }
 

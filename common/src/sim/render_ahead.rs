@@ -1,11 +1,11 @@
-//! Renders the next scan on a thread of its own while the stage keeps publishing
-//! flight-controller samples at 100 Hz.
+//! Renders the next scan on a thread of its own while the flight goes on
+//! publishing flight-controller samples at 100 Hz.
 
 use std::sync::mpsc;
 use std::sync::Arc;
 
-use pylonloc_common::msg::PointXYZI;
-use pylonloc_common::sim::simulation::Simulation;
+use super::simulation::Simulation;
+use crate::msg::PointXYZI;
 
 pub struct ScanWorker {
     sim: Arc<Simulation>,
