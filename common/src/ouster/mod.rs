@@ -7,6 +7,8 @@ pub mod frame;
 pub mod metadata;
 pub mod packet;
 pub mod returns;
+pub mod sequence;
+pub mod source;
 pub mod timing;
 pub mod xyz;
 
@@ -14,4 +16,6 @@ pub use frame::{AssemblyStats, Frame, FrameAssembler};
 pub use metadata::{MetadataError, SensorInfo};
 pub use packet::{Field, LidarProfile, PacketFormat};
 pub use returns::returns;
+pub use sequence::FrameSeq;
+pub use source::{PacketSource, Received};
 pub use xyz::{Intensity, XyzLut};

@@ -4,18 +4,15 @@
 //! and, when the launch file connects `returns`, every pixel's range, reflectivity,
 //! signal, near-IR, ring and column time beside it.
 
-mod pcap_feed;
-
-use std::net::UdpSocket;
-use std::os::fd::{AsRawFd, RawFd};
-use std::os::unix::net::UnixDatagram;
+use std::os::fd::RawFd;
 use std::path::Path;
 use std::process::ExitCode;
 
 use pylonloc_common::clock::realtime_ns;
-use pylonloc_common::msg::{CloudLayout, FrameId, MsgKind};
+use pylonloc_common::msg::{CloudLayout, FrameId, Header, MsgKind};
 use pylonloc_common::ouster::{
-    returns, Field, Frame, FrameAssembler, Intensity, SensorInfo, XyzLut,
+    returns, Field, Frame, FrameAssembler, FrameSeq, Intensity, PacketSource, Received, SensorInfo,
+    XyzLut,
 };
 use pylonloc_common::pose_history::PoseHistory;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
@@ -70,14 +67,8 @@ impl Default for Params {
     }
 }
 
-enum Source {
-    Udp(UdpSocket),
-    /// The pcap feeder thread's datagrams; an empty one marks the end.
-    Pcap(UnixDatagram),
-}
-
 struct Ouster {
-    source: Source,
+    source: PacketSource,
     assembler: FrameAssembler,
     publisher: Publisher,
     buf: Vec<u8>,
@@ -93,9 +84,7 @@ struct Publisher {
     params: Params,
     info: SensorInfo,
     lut: XyzLut,
-    /// seq of the first frame and its frame id, per sensor run (init id).
-    seq_base: Option<(u64, u16, u32)>,
-    last_seq: Option<u64>,
+    seq: FrameSeq,
     dropped_incomplete: u64,
     poses: PoseHistory,
     warned_no_pose: bool,
@@ -135,10 +124,8 @@ impl Stage for Ouster {
             if addr.port() == 0 {
                 addr.set_port(info.udp_port_lidar.unwrap_or(7502));
             }
-            let socket =
-                UdpSocket::bind(addr).map_err(|e| invalid("bind", format!("{addr}: {e}")))?;
-            socket.set_nonblocking(true)?;
-            set_recv_buffer(socket.as_raw_fd(), params.recv_buffer_bytes);
+            let source = PacketSource::udp(addr, params.recv_buffer_bytes)
+                .map_err(|e| invalid("bind", format!("{addr}: {e}")))?;
             tracing::info!(
                 "{} {} ({}, {} {}x{}) on udp {addr}",
                 info.prod_line,
@@ -148,15 +135,14 @@ impl Stage for Ouster {
                 info.columns_per_frame,
                 info.pixels_per_column
             );
-            Source::Udp(socket)
+            source
         } else {
             let port = match params.pcap_port {
                 0 => info.udp_port_lidar.unwrap_or(7502),
                 p => p,
             };
-            let reader = pcap_feed::start(Path::new(&params.pcap), port, params.rate)
-                .map_err(|e| invalid("pcap", e.to_string()))?;
-            Source::Pcap(reader)
+            PacketSource::pcap(Path::new(&params.pcap), port, params.rate)
+                .map_err(|e| invalid("pcap", e.to_string()))?
         };
         Ok(Self {
             // Only what the cloud carries: the range and the chosen intensity.
@@ -169,8 +155,7 @@ impl Stage for Ouster {
                 lut: XyzLut::new(&info),
                 info,
                 params,
-                seq_base: None,
-                last_seq: None,
+                seq: FrameSeq::default(),
                 dropped_incomplete: 0,
                 // 2 s of a 100 Hz flight controller.
                 poses: PoseHistory::new(200, 200_000_000),
@@ -192,10 +177,7 @@ impl Stage for Ouster {
     }
 
     fn device(&self) -> Option<RawFd> {
-        Some(match &self.source {
-            Source::Udp(s) => s.as_raw_fd(),
-            Source::Pcap(s) => s.as_raw_fd(),
-        })
+        Some(self.source.fd())
     }
 
     fn on_readable(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
@@ -207,23 +189,17 @@ impl Stage for Ouster {
         }
         // Bounded, so statistics and shutdown are served between bursts.
         for _ in 0..1024 {
-            let received = match &self.source {
-                Source::Udp(s) => s.recv(&mut self.buf),
-                Source::Pcap(s) => s.recv(&mut self.buf),
-            };
-            let len = match received {
-                Ok(len) => len,
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(()),
-                Err(e) => return Err(e.into()),
-            };
-            if len == 0 && matches!(self.source, Source::Pcap(_)) {
-                let mut result = Ok(());
-                self.assembler
-                    .flush(&mut self.publisher.each(out, &mut result));
-                out.finish();
-                return result;
+            match self.source.recv(&mut self.buf)? {
+                Received::Packet(len) => self.packet(len, out)?,
+                Received::Nothing => return Ok(()),
+                Received::End => {
+                    let mut result = Ok(());
+                    self.assembler
+                        .flush(&mut self.publisher.each(out, &mut result));
+                    out.finish();
+                    return result;
+                }
             }
-            self.packet(len, out)?;
         }
         Ok(())
     }
@@ -283,7 +259,9 @@ impl Publisher {
             return Ok(());
         };
         let period = self.info.frame_period_ns();
-        let seq = self.seq(frame, out.epoch_ns(), period);
+        // The pipeline clock's scan index, for the first frame of a sensor run.
+        let from_clock = realtime_ns().saturating_sub(out.epoch_ns()) / period;
+        let seq = self.seq.next(frame.frame_id, frame.init_id, from_clock);
         let stamp_ns = match self.params.clock {
             Clock::Sensor => first_ts,
             Clock::Host => realtime_ns().saturating_sub(last_ts - first_ts),
@@ -292,15 +270,14 @@ impl Publisher {
         if pose.is_none() && !std::mem::replace(&mut self.warned_no_pose, true) {
             tracing::warn!("ouster: no flight-controller pose near the capture time; scans go out level at the origin until one arrives");
         }
-        let header = out.header_mut();
-        header.pose = pose.unwrap_or_default();
-        header.seq = seq;
-        header.stamp_ns = stamp_ns;
-        header.frame_id = FrameId::new(&self.params.frame_id);
-        header.layout = CloudLayout {
-            width: self.info.columns_per_frame as u32,
-            height: self.info.pixels_per_column as u32,
-            sweep_ns: period,
+        *out.header_mut() = Header {
+            pose: pose.unwrap_or_default(),
+            layout: CloudLayout {
+                width: self.info.columns_per_frame as u32,
+                height: self.info.pixels_per_column as u32,
+                sweep_ns: period,
+            },
+            ..Header::new(seq, stamp_ns, FrameId::new(&self.params.frame_id))
         };
         let (lut, intensity) = (&self.lut, self.params.intensity);
         out.send_cloud_with(0, lut.points(), |cloud| {
@@ -310,49 +287,6 @@ impl Publisher {
             out.send_returns_with(RETURNS, lut.points(), |r| returns(frame, lut, first_ts, r))?;
         }
         Ok(())
-    }
-
-    /// Scan index: from the pipeline clock at the first frame of a sensor run, then
-    /// by frame id, so frames the network lost are gaps downstream.
-    fn seq(&mut self, frame: &Frame, epoch_ns: u64, period_ns: u64) -> u64 {
-        let (base_seq, base_id, _) = match self.seq_base {
-            Some(base) if base.2 == frame.init_id => base,
-            _ => {
-                let from_clock = realtime_ns().saturating_sub(epoch_ns) / period_ns;
-                let seq = self.last_seq.map_or(from_clock, |l| from_clock.max(l + 1));
-                let base = (seq, frame.frame_id, frame.init_id);
-                self.seq_base = Some(base);
-                base
-            }
-        };
-        let seq = base_seq + u64::from(frame.frame_id.wrapping_sub(base_id));
-        // A 16-bit frame id wraps after 109 min at 10 Hz: continue, never go back.
-        let seq = match self.last_seq {
-            Some(last) if seq <= last => {
-                self.seq_base = Some((last + 1, frame.frame_id, frame.init_id));
-                last + 1
-            }
-            _ => seq,
-        };
-        self.last_seq = Some(seq);
-        seq
-    }
-}
-
-fn set_recv_buffer(fd: RawFd, bytes: usize) {
-    let value = bytes.min(i32::MAX as usize) as libc::c_int;
-    // SAFETY: fd is an open socket; value outlives the call.
-    let rc = unsafe {
-        libc::setsockopt(
-            fd,
-            libc::SOL_SOCKET,
-            libc::SO_RCVBUF,
-            (&value as *const libc::c_int).cast(),
-            core::mem::size_of::<libc::c_int>() as libc::socklen_t,
-        )
-    };
-    if rc != 0 {
-        tracing::warn!("SO_RCVBUF {bytes}: {}", std::io::Error::last_os_error());
     }
 }
 
