@@ -14,23 +14,18 @@
 //! Received samples reach the stage loop through a socket pair whose full buffer
 //! drops them too.
 
-mod receive;
-
 use std::collections::BTreeMap;
 use std::process::ExitCode;
 
 use pylonloc_common::clock::monotonic_ns;
 use pylonloc_common::msg::MsgKind;
+use pylonloc_common::remote::inbox::{self, Inbox};
+use pylonloc_common::remote::outlet::{Outlet, Urgency};
 use pylonloc_common::remote::session::LinkParams;
 use pylonloc_common::remote::wire::{self, WireHeader, WireType};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 use pylonloc_common::thin::{ThinParams, Thinner};
-use zenoh::bytes::Encoding;
-use zenoh::pubsub::Publisher;
-use zenoh::qos::{CongestionControl, Priority};
-use zenoh::{Session, Wait};
-
-use receive::Inbox;
+use zenoh::Session;
 
 #[derive(Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -66,24 +61,10 @@ impl Default for Params {
     }
 }
 
-/// Per wire topic: what was sent and what the link refused.
-#[derive(Debug, Default, Clone, Copy)]
-struct Sent {
-    messages: u64,
-    bytes: u64,
-    dropped: u64,
-}
-
-struct Outgoing {
-    publisher: Publisher<'static>,
-    encoding: Encoding,
-    sent: Sent,
-}
-
 struct Bridge {
     params: Params,
     /// One per input port, declared at start; None in check mode.
-    outgoing: Vec<Option<Outgoing>>,
+    outgoing: Vec<Option<Outlet>>,
     inbox: Option<Inbox>,
     thinner: Thinner,
     bytes: Vec<u8>,
@@ -109,16 +90,16 @@ impl Params {
         }
         self.cloud.validate().map_err(|e| invalid("cloud", e))?;
         for (port, remote) in &self.receive {
-            receive::port_of(port).ok_or_else(|| {
+            inbox::port_of(port).ok_or_else(|| {
                 invalid(
                     "receive",
                     format!(
                         "`{port}` is not an output of the bridge ({})",
-                        receive::PORTS.join(", ")
+                        inbox::PORTS.join(", ")
                     ),
                 )
             })?;
-            receive::check_remote(remote).map_err(|e| invalid("receive", e))?;
+            inbox::check_remote(remote).map_err(|e| invalid("receive", e))?;
         }
         Ok(())
     }
@@ -155,25 +136,16 @@ impl Stage for Bridge {
         let session = p.link.open().map_err(|e| invalid("link", e))?;
         let key = |topic: &str| wire::key(&p.prefix, &p.uav, topic);
         for spec in Self::INPUTS {
-            let (priority, express) = match spec.name {
-                "estimate" | "fix" => (Priority::InteractiveHigh, true),
-                "gps_only" => (Priority::Data, true),
-                _ => (Priority::DataLow, false),
+            let urgency = match spec.name {
+                "estimate" | "fix" => Urgency::Control,
+                "gps_only" => Urgency::Data,
+                _ => Urgency::Bulk,
             };
-            let publisher = session
-                .declare_publisher(key(spec.name))
-                .congestion_control(CongestionControl::Drop)
-                .priority(priority)
-                .express(express)
-                .wait()
-                .map_err(|e| invalid("link", format!("publisher {}: {e}", key(spec.name))))?;
-            bridge.outgoing.push(Some(Outgoing {
-                publisher,
-                encoding: Encoding::APPLICATION_CDR.with_schema(wire_type(spec.kind).schema()),
-                sent: Sent::default(),
-            }));
+            let outlet = Outlet::declare(&session, key(spec.name), wire_type(spec.kind), urgency)
+                .map_err(|e| invalid("link", e))?;
+            bridge.outgoing.push(Some(outlet));
         }
-        receive::serve_status(&session, &key("status"), p.status_hz)
+        pylonloc_common::remote::status::serve_status(&session, &key("status"), p.status_hz)
             .map_err(|e| invalid("link", e))?;
         bridge.inbox =
             Some(Inbox::open(&session, &p.prefix, &p.receive).map_err(|e| invalid("receive", e))?);
@@ -215,24 +187,9 @@ impl Stage for Bridge {
         let (Some(payload), Some(Some(out))) = (payload, self.outgoing.get_mut(input.port)) else {
             return Ok(());
         };
-        let attachment = WireHeader::of(h, monotonic_ns()).encode();
-        let len = payload.len() as u64;
-        match out
-            .publisher
-            .put(payload)
-            .encoding(out.encoding.clone())
-            .attachment(attachment.to_vec())
-            .wait()
-        {
-            Ok(()) => {
-                out.sent.messages += 1;
-                out.sent.bytes += len;
-            }
-            Err(e) => {
-                out.sent.dropped += 1;
-                if !std::mem::replace(&mut self.warned_drop, true) {
-                    tracing::warn!("bridge: the link refused a message ({e}); counted from now on");
-                }
+        if let Err(e) = out.put(payload, &WireHeader::of(h, monotonic_ns())) {
+            if !std::mem::replace(&mut self.warned_drop, true) {
+                tracing::warn!("bridge: the link refused a message ({e}); counted from now on");
             }
         }
         Ok(())
@@ -243,10 +200,14 @@ impl Stage for Bridge {
     }
 
     fn on_readable(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        match &mut self.inbox {
-            Some(inbox) => inbox.publish(out),
-            None => Ok(()),
+        let Some(inbox) = &mut self.inbox else {
+            return Ok(());
+        };
+        while let Some((port, header, estimate)) = inbox.pop() {
+            *out.header_mut() = header;
+            out.send(port, estimate)?;
         }
+        Ok(())
     }
 
     fn stop(&mut self) {

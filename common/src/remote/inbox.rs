@@ -1,23 +1,19 @@
-//! What comes in over the link: other pipelines' topics (handed from zenoh's
-//! threads to the stage loop through a [`Handoff`], which drops when full), and
-//! the status queries this UAV answers.
+//! What comes in over the link: other pipelines' estimates, handed from zenoh's
+//! threads to the stage loop through a [`Handoff`], which drops when full.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
 
-use pylonloc_common::control::{self, Request};
-use pylonloc_common::domain::{Domain, DEFAULT_DOMAIN};
-use pylonloc_common::msg::FrameId;
-use pylonloc_common::remote::session::Received;
-use pylonloc_common::remote::wire::{self, WireHeader, WireType, ATTACHMENT_LEN};
-use pylonloc_common::runtime::{Handoff, Outputs, StageError};
-use zenoh::bytes::Encoding;
 use zenoh::{Session, Wait};
 
-/// The bridge's outputs, in `Bridge::OUTPUTS` order, and whether each carries a
-/// GPS-only estimate.
+use super::session::Received;
+use super::wire::{self, WireHeader, WireType, ATTACHMENT_LEN};
+use crate::msg::{Estimate, FrameId, Header};
+use crate::runtime::Handoff;
+
+/// The ports a received estimate goes out on, in the bridge stage's output order;
+/// the second carries GPS-only estimates.
 pub const PORTS: [&str; 2] = ["remote_estimate", "remote_gps_only"];
 
 pub fn port_of(name: &str) -> Option<usize> {
@@ -101,9 +97,11 @@ impl Inbox {
         self.samples.fd()
     }
 
-    /// Publishes every sample waiting, as the estimate it carries, with the seq and
-    /// stamp its sender gave it (or a count of our own for a sender without them).
-    pub fn publish(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+    /// The next sample waiting, as the port it goes out on and the estimate it
+    /// carries with the seq and stamp its sender gave it (or a count of our own for
+    /// a sender without them). Samples that are not estimates are counted and
+    /// skipped.
+    pub fn pop(&mut self) -> Option<(usize, Header, Estimate)> {
         while let Some(item) = self.samples.pop() {
             let Some((&port, rest)) = item.split_first() else {
                 continue;
@@ -125,17 +123,15 @@ impl Inbox {
                 }
             };
             self.own_seq[port] += 1;
-            let header = out.header_mut();
-            header.seq = if wire.stamp_ns > 0 {
+            let seq = if wire.stamp_ns > 0 {
                 wire.seq
             } else {
                 self.own_seq[port]
             };
-            header.stamp_ns = ros_header.stamp_ns;
-            header.frame_id = FrameId::new(&ros_header.frame_id);
-            out.send(port, est)?;
+            let header = Header::new(seq, ros_header.stamp_ns, FrameId::new(&ros_header.frame_id));
+            return Some((port, header, est));
         }
-        Ok(())
+        None
     }
 
     pub fn log_counts(&self) {
@@ -147,53 +143,4 @@ impl Inbox {
             c.undecodable.load(Ordering::Relaxed)
         );
     }
-}
-
-/// The launcher's status report (as `pylonloc status --json` prints it), put on
-/// `key` at `hz` and given to every query on it.
-pub fn serve_status(session: &Session, key: &str, hz: f64) -> Result<(), String> {
-    let domain = Domain::from_env_or(DEFAULT_DOMAIN).map_err(|e| e.to_string())?;
-    let report = move |domain: &Domain| -> Result<Vec<u8>, String> {
-        match control::request(domain.name(), &Request::Status)? {
-            control::Response::Status(r) => serde_json::to_vec(&r).map_err(|e| e.to_string()),
-            control::Response::Error(e) => Err(e),
-            other => Err(format!("unexpected reply {other:?}")),
-        }
-    };
-    let encoding = Encoding::APPLICATION_JSON.with_schema(WireType::Status.schema());
-    let queried = domain.clone();
-    let reply_encoding = encoding.clone();
-    session
-        .declare_queryable(key)
-        .callback(move |query| {
-            let _ = match report(&queried) {
-                Ok(json) => query
-                    .reply(query.key_expr().clone(), json)
-                    .encoding(reply_encoding.clone())
-                    .wait(),
-                Err(e) => query.reply_err(e).wait(),
-            };
-        })
-        .background()
-        .wait()
-        .map_err(|e| format!("queryable {key}: {e}"))?;
-    if hz > 0.0 {
-        let publisher = session
-            .declare_publisher(key.to_owned())
-            .congestion_control(zenoh::qos::CongestionControl::Drop)
-            .priority(zenoh::qos::Priority::Background)
-            .wait()
-            .map_err(|e| format!("publisher {key}: {e}"))?;
-        let period = Duration::from_secs_f64(1.0 / hz);
-        std::thread::Builder::new()
-            .name("bridge-status".into())
-            .spawn(move || loop {
-                std::thread::sleep(period);
-                if let Ok(json) = report(&domain) {
-                    let _ = publisher.put(json).encoding(encoding.clone()).wait();
-                }
-            })
-            .map_err(|e| e.to_string())?;
-    }
-    Ok(())
 }
