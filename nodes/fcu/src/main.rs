@@ -5,20 +5,17 @@
 //! external-vision input. Sending never blocks: a full socket or serial buffer drops
 //! the estimate (counted).
 
-mod link;
-
-use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::os::fd::RawFd;
 use std::process::ExitCode;
 
-use link::Link;
-use mavlink::{MavHeader, MavlinkVersion};
 use pylonloc_common::clock::realtime_ns;
+use pylonloc_common::fcu::frames::{Framer, SequenceGaps};
+use pylonloc_common::fcu::link::Link;
 use pylonloc_common::fcu::{
     vision_message, FcuLink, FcuParams, MavMessage, Telemetry, VisionMessage,
 };
-use pylonloc_common::msg::{FrameId, MsgKind};
+use pylonloc_common::msg::{FrameId, Header, MsgKind};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
@@ -92,14 +89,12 @@ struct Fcu {
 struct State {
     params: Params,
     telemetry: FcuLink,
-    out_buf: Vec<u8>,
-    sequence: u8,
+    framer: Framer,
+    gaps: SequenceGaps,
     seq: [u64; 2],
     counts: Counts,
     warned_undecodable: bool,
     warned_lost: bool,
-    /// Last sequence number per sender (system, component).
-    last_sequence: HashMap<(u32, u8), u8>,
 }
 
 const GPS: usize = 0;
@@ -149,14 +144,13 @@ impl Stage for Fcu {
             link,
             state: State {
                 telemetry: FcuLink::new(params.link),
+                framer: Framer::new(params.system_id, params.component_id),
+                gaps: SequenceGaps::default(),
                 params,
-                out_buf: Vec::with_capacity(512),
-                sequence: 0,
                 seq: [0; 2],
                 counts: Counts::default(),
                 warned_undecodable: false,
                 warned_lost: false,
-                last_sequence: HashMap::new(),
             },
         })
     }
@@ -174,7 +168,7 @@ impl Stage for Fcu {
         let state = &mut self.state;
         let lost_before = state.counts.lost;
         let got = self.link.receive(256, |header, msg| {
-            state.count_sequence(header);
+            state.counts.lost += state.gaps.missing_before(header);
             state.publish(msg, out)
         })?;
         state.counts.messages += got.messages as u64;
@@ -205,17 +199,12 @@ impl Stage for Fcu {
             Send::VisionPositionEstimate => VisionMessage::VisionPositionEstimate,
         };
         let msg = vision_message(est, input.header.stamp_ns / 1000, kind);
-        let header = MavHeader {
-            system_id: state.params.system_id.into(),
-            component_id: state.params.component_id,
-            sequence: state.sequence,
-        };
-        state.sequence = state.sequence.wrapping_add(1);
-        state.out_buf.clear();
-        mavlink::write_versioned_msg(&mut state.out_buf, MavlinkVersion::V2, header, &msg)
+        let frame = state
+            .framer
+            .frame(&msg)
             .map_err(|e| StageError::BadInput(format!("encoding {kind:?}: {e}")))?;
         // A slow or gone link must not hold the pipeline: drop and count.
-        if self.link.send(&state.out_buf) {
+        if self.link.send(frame) {
             state.counts.sent += 1;
         } else {
             state.counts.not_sent += 1;
@@ -235,18 +224,6 @@ impl Stage for Fcu {
 }
 
 impl State {
-    /// Counts the frames missing between this one and the sender's previous one; a
-    /// jump backwards (a restarted sender, reordering) counts nothing.
-    fn count_sequence(&mut self, header: &MavHeader) {
-        let key = (header.system_id, header.component_id);
-        if let Some(last) = self.last_sequence.insert(key, header.sequence) {
-            let gap = header.sequence.wrapping_sub(last).wrapping_sub(1);
-            if gap < 128 {
-                self.counts.lost += u64::from(gap);
-            }
-        }
-    }
-
     fn publish(&mut self, msg: &MavMessage, out: &mut Outputs<'_>) -> Result<(), StageError> {
         let (port, odometry, period_ns) = match self.telemetry.ingest(msg) {
             Some(Telemetry::Gps(o)) => (GPS, o, 100_000_000),
@@ -257,10 +234,7 @@ impl State {
         // Continues after a restart (from the pipeline clock), one step per message.
         let from_clock = now.saturating_sub(out.epoch_ns()) / period_ns;
         self.seq[port] = (self.seq[port] + 1).max(from_clock);
-        let header = out.header_mut();
-        header.seq = self.seq[port];
-        header.stamp_ns = now;
-        header.frame_id = FrameId::new(&self.params.frame_id);
+        *out.header_mut() = Header::new(self.seq[port], now, FrameId::new(&self.params.frame_id));
         out.send(port, odometry)
     }
 }

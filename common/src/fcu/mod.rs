@@ -1,7 +1,12 @@
 //! The flight controller's MAVLink telemetry (PX4, ArduPilot: NED world, FRD body)
 //! as pylonloc's GPS and flight-controller odometry in the local ENU frame, and the
 //! fused estimate as the flight controller's external-vision input. Plain functions
-//! and state; the `fcu` stage owns the link.
+//! and state; `frames.rs` the MAVLink framing state, `link.rs` (feature `fcu-link`)
+//! the byte transport; the `fcu` stage wires them to its ports.
+
+pub mod frames;
+#[cfg(feature = "fcu-link")]
+pub mod link;
 
 pub use mavlink::dialects::common::MavMessage;
 use mavlink::dialects::common::{

@@ -15,10 +15,10 @@ use std::os::fd::{AsRawFd, RawFd};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use super::MavMessage;
+use crate::runtime::{Handoff, HandoffSender};
 use mavlink::error::MessageReadError;
 use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader};
-use pylonloc_common::fcu::MavMessage;
-use pylonloc_common::runtime::{Handoff, HandoffSender};
 use serialport::{SerialPort, TTYPort};
 
 /// What one read of the link gave.
