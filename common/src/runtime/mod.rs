@@ -15,6 +15,7 @@ mod reader;
 mod run;
 mod seq;
 mod services;
+mod source_clock;
 mod stage;
 mod stale;
 mod stats;

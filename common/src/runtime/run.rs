@@ -6,14 +6,16 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2::waitset::{WaitSetGuard, WaitSetRunError, WaitSetRunResult};
 
 use super::gate::GateListener;
 use super::outputs::Outputs;
 use super::ports::{FixedMessage, InPort, OutPort};
 use super::seq::SeqTracker;
 use super::services::{listener, notifier, open_event, Ipc};
+use super::source_clock::SourceClock;
 use super::stage::{Input, Stage, Tick};
 use super::stats::Percentiles;
 use super::usage;
@@ -75,86 +77,28 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         println!("{CHECK_OK_MARKER}");
         return Ok(());
     }
-
-    let config = env.domain.iceoryx2_config();
-    let node_name: NodeName = env
-        .name
-        .as_str()
-        .try_into()
-        .map_err(|e| RuntimeError::ipc("node name", e))?;
-    let node = NodeBuilder::new()
-        .name(&node_name)
-        .config(&config)
-        .create::<Ipc>()
-        .map_err(|e| RuntimeError::ipc("create node", e))?;
-    // A crashed predecessor may still hold publisher slots until it is cleaned up.
-    node.try_cleanup_dead_nodes();
+    let node = open_node(&env)?;
     // Before any port, so the launcher cannot see this stage connected and open the
     // gate before it listens.
     let gate = env
         .start_gate
         .then(|| GateListener::open(&node))
         .transpose()?;
-
-    let mut inputs = Vec::new();
-    let mut listeners: Vec<Listener<Ipc>> = Vec::new();
-    for (spec, service) in S::INPUTS.iter().zip(&wiring.inputs) {
-        inputs.push(with_cleanup(&node, || {
-            InPort::open(&node, service, spec.kind)
-        })?);
-        listeners.push(listener(&open_event(&node, service)?, service)?);
-    }
-    let mut ports = Vec::new();
-    let mut notifiers = Vec::new();
-    for ((spec, service), capacity) in S::OUTPUTS
-        .iter()
-        .zip(&wiring.outputs)
-        .zip(&wiring.capacities)
-    {
-        let Some(service) = service else {
-            ports.push(None);
-            notifiers.push(None);
-            continue;
-        };
-        ports.push(Some(with_cleanup(&node, || {
-            OutPort::open(&node, service, spec.kind, *capacity)
-        })?));
-        notifiers.push(Some(notifier(&open_event(&node, service)?, service)?));
-    }
-    let stats_port = with_cleanup(&node, || {
-        OutPort::open(&node, &env.stats_topic, MsgKind::StageStats, 1)
-    })?;
-
+    let ports = Ports::open::<S>(&node, &env, &wiring)?;
+    let device = device_of(&stage)?;
     let waitset = WaitSetBuilder::new()
         .create::<Ipc>()
         .map_err(|e| RuntimeError::ipc("create waitset", e))?;
-    let guards = listeners
-        .iter()
-        .enumerate()
-        .map(|(i, l)| waitset.attach_deadline(l, stage.deadline(i).unwrap_or(env.deadline)))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| RuntimeError::ipc("attach input", e))?;
-    let device = stage
-        .device()
-        .map(|fd| FileDescriptor::non_owning_new(fd).map(Device).ok_or(fd))
-        .transpose()
-        .map_err(|fd| RuntimeError::ipc("device", format!("descriptor {fd} is not open")))?;
-    let device_guard = device
-        .as_ref()
-        .map(|d| waitset.attach_notification(d))
-        .transpose()
-        .map_err(|e| RuntimeError::ipc("attach device", e))?;
-    let stats_guard = waitset
-        .attach_interval(STATS_PERIOD)
-        .map_err(|e| RuntimeError::ipc("attach interval", e))?;
-
+    let wakeups = Wakeups::attach(&waitset, &ports.listeners, device.as_ref(), |i| {
+        stage.deadline(i).unwrap_or(env.deadline)
+    })?;
     let mut state = LoopState {
         env: &env,
         wiring: &wiring,
-        trackers: vec![SeqTracker::default(); inputs.len()],
-        silent: vec![false; inputs.len()],
-        ports: &ports,
-        notifiers: &notifiers,
+        trackers: vec![SeqTracker::default(); ports.inputs.len()],
+        silent: vec![false; ports.inputs.len()],
+        ports: &ports.outputs,
+        notifiers: &ports.notifiers,
         stats: StatsState::default(),
         ready: false,
         finished: false,
@@ -169,126 +113,138 @@ pub fn run<S: Stage>(default_name: &str) -> Result<(), RuntimeError> {
         wiring.inputs,
         wiring.outputs
     );
-
     if let Some(gate) = gate {
         if !gate.wait(&node, &env.name) {
             stage.stop();
             return Ok(());
         }
     }
-    if device_guard.is_some() {
+    if device.is_some() {
         // A device source is ready once it listens; its sensor may not be sending yet.
         state.mark_ready();
     }
-    let period = stage.period();
-    let mut clock = period.map(|p| SourceClock::new(env.epoch_ns, p));
-    // What the WaitSet reported for each input in one wake-up. The inputs are handled
-    // after it, all of them in port order, not in the order the WaitSet lists them:
-    // messages published in one order then reach the stage in that order in every
-    // run, as long as each input's come in stamp order (a lockstep flight repeats
-    // bit for bit).
-    let mut fired = vec![Fired::Nothing; guards.len()];
-    loop {
-        if !env.spin.is_zero() {
-            state.spin(&mut stage, &inputs, clock.as_ref());
-        }
-        let timeout = clock.as_ref().map_or(STATS_PERIOD, |c| c.until_next());
-        let result = waitset.wait_and_process_once_with_timeout(
-            |id| {
-                for (i, guard) in guards.iter().enumerate() {
-                    if id.has_event_from(guard) {
-                        fired[i] = Fired::Event;
-                    } else if id.has_missed_deadline(guard) && fired[i] == Fired::Nothing {
-                        fired[i] = Fired::Deadline;
-                    }
-                }
-                if device_guard.as_ref().is_some_and(|g| id.has_event_from(g)) {
-                    state.readable(&mut stage);
-                }
-                if id.has_event_from(&stats_guard) {
-                    state.publish_stats(&stats_port, false);
-                    // A restarted consumer gets the latest message within a second
-                    // even when this stage has nothing new to send (it may be
-                    // waiting for that very consumer, as the lockstep simulator is).
-                    for port in ports.iter().flatten() {
-                        port.update_connections();
-                    }
-                }
-                CallbackProgression::Continue
-            },
-            timeout,
-        );
-        if fired.iter().any(|f| *f != Fired::Nothing) {
-            // Notifications first: a message notified after this is seen next time.
-            for listener in &listeners {
-                let _ = listener.try_wait(|_| {});
-            }
-            // One message at a time, always from the first input that has one, every
-            // input and not only those that fired: of two messages published one
-            // after the other to inputs 0 and 1, the one on input 0 comes first,
-            // however the wake-ups fall. (fuse: GPS, FCU, then tower fixes.)
-            'next: loop {
-                for (i, input) in inputs.iter().enumerate() {
-                    if state.drain(&mut stage, i, input, 1) > 0 {
-                        // Something arrived: no missed deadline on this input.
-                        fired[i] = Fired::Event;
-                        continue 'next;
-                    }
-                }
-                break;
-            }
-            for (i, fired) in fired.iter_mut().enumerate() {
-                // A restarted publisher's history comes without a notification (and
-                // was taken above).
-                if std::mem::replace(fired, Fired::Nothing) == Fired::Deadline {
-                    state.missed_deadline(&mut stage, i, &node);
-                }
-            }
-        }
-        match result {
-            Ok(WaitSetRunResult::TerminationRequest) => break,
-            // Any signal that interrupts the wait, SIGCONT after a SIGSTOP among
-            // them (a debugger, Ctrl-Z and `fg`, a stalled link in a test). A real
-            // SIGINT or SIGTERM is reported by the next wait as a termination
-            // request, before it sleeps.
-            Ok(WaitSetRunResult::Interrupt) => {}
-            Ok(_) => {}
-            Err(e) => {
-                tracing::error!("waitset: {e:?}");
-                break;
-            }
-        }
-        if let Some(clock) = clock.as_mut() {
-            if let Some(tick) = clock.due() {
-                state.tick(&mut stage, tick);
-            }
-        }
-        if state.finished {
-            tracing::info!("stage `{}` finished its work", env.name);
-            println!("{FINISHED_MARKER}");
-            break;
-        }
-    }
-    if !state.finished {
-        // Asked to stop: what already arrived is still handled (a recorder's last
-        // messages), nothing that comes later.
-        for (i, input) in inputs.iter().enumerate() {
-            state.drain(&mut stage, i, input, usize::MAX);
-        }
-    }
-    stage.stop();
-    state.publish_stats(&stats_port, true);
-    tracing::info!(
-        "stage `{}` stopping: {} received, {} published, {} not sent again, {} gaps, {} duplicates, {} errors",
-        env.name,
-        state.stats.received,
-        state.stats.published,
-        state.repeats.get(),
-        state.gaps(),
-        state.duplicates(),
-        state.stats.errors
-    );
+    state.serve(&mut stage, &ports, &waitset, &wakeups, &node);
+    state.shut_down(&mut stage, &ports);
     Ok(())
+}
+
+/// This stage's iceoryx2 node in the launch's domain, after cleaning up what a
+/// crashed predecessor left.
+fn open_node(env: &StageEnv) -> Result<Node<Ipc>, RuntimeError> {
+    let config = env.domain.iceoryx2_config();
+    let node_name: NodeName = env
+        .name
+        .as_str()
+        .try_into()
+        .map_err(|e| RuntimeError::ipc("node name", e))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .config(&config)
+        .create::<Ipc>()
+        .map_err(|e| RuntimeError::ipc("create node", e))?;
+    // A crashed predecessor may still hold publisher slots until it is cleaned up.
+    node.try_cleanup_dead_nodes();
+    Ok(node)
+}
+
+/// The stage's ports: each input with the listener of its event service, each
+/// connected output with its notifier (`None` where the launch file leaves an
+/// optional output unconnected), and the statistics topic.
+struct Ports {
+    inputs: Vec<InPort>,
+    listeners: Vec<Listener<Ipc>>,
+    outputs: Vec<Option<OutPort>>,
+    notifiers: Vec<Option<Notifier<Ipc>>>,
+    stats: OutPort,
+}
+
+impl Ports {
+    fn open<S: Stage>(
+        node: &Node<Ipc>,
+        env: &StageEnv,
+        wiring: &StagePorts,
+    ) -> Result<Self, RuntimeError> {
+        let mut inputs = Vec::new();
+        let mut listeners = Vec::new();
+        for (spec, service) in S::INPUTS.iter().zip(&wiring.inputs) {
+            inputs.push(with_cleanup(node, || {
+                InPort::open(node, service, spec.kind)
+            })?);
+            listeners.push(listener(&open_event(node, service)?, service)?);
+        }
+        let mut outputs = Vec::new();
+        let mut notifiers = Vec::new();
+        for ((spec, service), capacity) in S::OUTPUTS
+            .iter()
+            .zip(&wiring.outputs)
+            .zip(&wiring.capacities)
+        {
+            let Some(service) = service else {
+                outputs.push(None);
+                notifiers.push(None);
+                continue;
+            };
+            outputs.push(Some(with_cleanup(node, || {
+                OutPort::open(node, service, spec.kind, *capacity)
+            })?));
+            notifiers.push(Some(notifier(&open_event(node, service)?, service)?));
+        }
+        let stats = with_cleanup(node, || {
+            OutPort::open(node, &env.stats_topic, MsgKind::StageStats, 1)
+        })?;
+        Ok(Self {
+            inputs,
+            listeners,
+            outputs,
+            notifiers,
+            stats,
+        })
+    }
+}
+
+/// The stage's device descriptor (a socket, a serial port), if it has one.
+fn device_of<S: Stage>(stage: &S) -> Result<Option<Device>, RuntimeError> {
+    stage
+        .device()
+        .map(|fd| FileDescriptor::non_owning_new(fd).map(Device).ok_or(fd))
+        .transpose()
+        .map_err(|fd| RuntimeError::ipc("device", format!("descriptor {fd} is not open")))
+}
+
+/// What wakes the stage, attached to one WaitSet: each input's listener (with its
+/// deadline), the device, and the statistics interval.
+struct Wakeups<'w, 'a> {
+    inputs: Vec<WaitSetGuard<'w, 'a, Ipc>>,
+    device: Option<WaitSetGuard<'w, 'a, Ipc>>,
+    stats: WaitSetGuard<'w, 'static, Ipc>,
+}
+
+impl<'w, 'a> Wakeups<'w, 'a> {
+    fn attach(
+        waitset: &'w WaitSet<Ipc>,
+        listeners: &'a [Listener<Ipc>],
+        device: Option<&'a Device>,
+        deadline: impl Fn(usize) -> Duration,
+    ) -> Result<Self, RuntimeError> {
+        let inputs = listeners
+            .iter()
+            .enumerate()
+            .map(|(i, l)| waitset.attach_deadline(l, deadline(i)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| RuntimeError::ipc("attach input", e))?;
+        let device = device
+            .map(|d| waitset.attach_notification(d))
+            .transpose()
+            .map_err(|e| RuntimeError::ipc("attach device", e))?;
+        let stats = waitset
+            .attach_interval(STATS_PERIOD)
+            .map_err(|e| RuntimeError::ipc("attach interval", e))?;
+        Ok(Self {
+            inputs,
+            device,
+            stats,
+        })
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -331,51 +287,6 @@ impl FileDescriptorBased for Device {
 
 impl SynchronousMultiplexing for Device {}
 
-/// The clock of a source: period k starts at epoch + k * period.
-struct SourceClock {
-    epoch_ns: u64,
-    period_ns: u64,
-    last: Option<u64>,
-}
-
-impl SourceClock {
-    fn new(epoch_ns: u64, period: Duration) -> Self {
-        Self {
-            epoch_ns,
-            period_ns: period.as_nanos().max(1) as u64,
-            last: None,
-        }
-    }
-
-    fn current(&self) -> u64 {
-        realtime_ns().saturating_sub(self.epoch_ns) / self.period_ns
-    }
-
-    fn until_next(&self) -> Duration {
-        let now = realtime_ns().saturating_sub(self.epoch_ns);
-        let next = match self.last {
-            // Not yet ticked: start with the period now running.
-            None => now,
-            Some(last) => (last + 1) * self.period_ns,
-        };
-        Duration::from_nanos(next.saturating_sub(now))
-    }
-
-    fn due(&mut self) -> Option<Tick> {
-        let seq = self.current();
-        if self.last.is_some_and(|last| seq <= last) {
-            return None;
-        }
-        let skipped = self.last.map_or(0, |last| seq - last - 1);
-        self.last = Some(seq);
-        Some(Tick {
-            seq,
-            stamp_ns: self.epoch_ns + seq * self.period_ns,
-            skipped,
-        })
-    }
-}
-
 #[derive(Default)]
 struct StatsState {
     received: u64,
@@ -402,7 +313,7 @@ struct LoopState<'a> {
     trackers: Vec<SeqTracker>,
     silent: Vec<bool>,
     ports: &'a [Option<OutPort>],
-    notifiers: &'a [Option<iceoryx2::port::notifier::Notifier<Ipc>>],
+    notifiers: &'a [Option<Notifier<Ipc>>],
     stats: StatsState,
     ready: bool,
     finished: bool,
@@ -412,6 +323,158 @@ struct LoopState<'a> {
 }
 
 impl LoopState<'_> {
+    /// The event loop: until a termination request, a waitset error, or the stage
+    /// saying its work is done.
+    fn serve<S: Stage>(
+        &mut self,
+        stage: &mut S,
+        ports: &Ports,
+        waitset: &WaitSet<Ipc>,
+        wakeups: &Wakeups,
+        node: &Node<Ipc>,
+    ) {
+        let mut clock = stage
+            .period()
+            .map(|p| SourceClock::new(self.env.epoch_ns, p));
+        // What the WaitSet reported for each input in one wake-up. The inputs are
+        // handled after it, all of them in port order, not in the order the WaitSet
+        // lists them: messages published in one order then reach the stage in that
+        // order in every run, as long as each input's come in stamp order (a
+        // lockstep flight repeats bit for bit).
+        let mut fired = vec![Fired::Nothing; wakeups.inputs.len()];
+        loop {
+            if !self.env.spin.is_zero() {
+                self.spin(stage, &ports.inputs, clock.as_ref());
+            }
+            let timeout = clock.as_ref().map_or(STATS_PERIOD, |c| c.until_next());
+            let result = self.wait(stage, ports, waitset, wakeups, &mut fired, timeout);
+            if fired.iter().any(|f| *f != Fired::Nothing) {
+                self.take_inputs(stage, ports, &mut fired, node);
+            }
+            match result {
+                Ok(WaitSetRunResult::TerminationRequest) => break,
+                // Any signal that interrupts the wait, SIGCONT after a SIGSTOP among
+                // them (a debugger, Ctrl-Z and `fg`, a stalled link in a test). A real
+                // SIGINT or SIGTERM is reported by the next wait as a termination
+                // request, before it sleeps.
+                Ok(WaitSetRunResult::Interrupt) => {}
+                Ok(_) => {}
+                Err(e) => {
+                    tracing::error!("waitset: {e:?}");
+                    break;
+                }
+            }
+            if let Some(tick) = clock.as_mut().and_then(SourceClock::due) {
+                self.tick(stage, tick);
+            }
+            if self.finished {
+                tracing::info!("stage `{}` finished its work", self.env.name);
+                println!("{FINISHED_MARKER}");
+                break;
+            }
+        }
+    }
+
+    /// One wait of the WaitSet: marks in `fired` the inputs that were notified or
+    /// missed their deadline, and serves the device and the statistics interval.
+    fn wait<S: Stage>(
+        &mut self,
+        stage: &mut S,
+        ports: &Ports,
+        waitset: &WaitSet<Ipc>,
+        wakeups: &Wakeups,
+        fired: &mut [Fired],
+        timeout: Duration,
+    ) -> Result<WaitSetRunResult, WaitSetRunError> {
+        waitset.wait_and_process_once_with_timeout(
+            |id| {
+                for (i, guard) in wakeups.inputs.iter().enumerate() {
+                    if id.has_event_from(guard) {
+                        fired[i] = Fired::Event;
+                    } else if id.has_missed_deadline(guard) && fired[i] == Fired::Nothing {
+                        fired[i] = Fired::Deadline;
+                    }
+                }
+                if wakeups
+                    .device
+                    .as_ref()
+                    .is_some_and(|g| id.has_event_from(g))
+                {
+                    self.readable(stage);
+                }
+                if id.has_event_from(&wakeups.stats) {
+                    self.publish_stats(&ports.stats, false);
+                    // A restarted consumer gets the latest message within a second
+                    // even when this stage has nothing new to send (it may be
+                    // waiting for that very consumer, as the lockstep simulator is).
+                    for port in ports.outputs.iter().flatten() {
+                        port.update_connections();
+                    }
+                }
+                CallbackProgression::Continue
+            },
+            timeout,
+        )
+    }
+
+    /// After a wake-up on inputs: every message waiting, then the deadlines missed.
+    fn take_inputs<S: Stage>(
+        &mut self,
+        stage: &mut S,
+        ports: &Ports,
+        fired: &mut [Fired],
+        node: &Node<Ipc>,
+    ) {
+        // Notifications first: a message notified after this is seen next time.
+        for listener in &ports.listeners {
+            let _ = listener.try_wait(|_| {});
+        }
+        // One message at a time, always from the first input that has one, every
+        // input and not only those that fired: of two messages published one after
+        // the other to inputs 0 and 1, the one on input 0 comes first, however the
+        // wake-ups fall. (fuse: GPS, FCU, then tower fixes.)
+        'next: loop {
+            for (i, input) in ports.inputs.iter().enumerate() {
+                if self.drain(stage, i, input, 1) > 0 {
+                    // Something arrived: no missed deadline on this input.
+                    fired[i] = Fired::Event;
+                    continue 'next;
+                }
+            }
+            break;
+        }
+        for (i, fired) in fired.iter_mut().enumerate() {
+            // A restarted publisher's history comes without a notification (and was
+            // taken above).
+            if std::mem::replace(fired, Fired::Nothing) == Fired::Deadline {
+                self.missed_deadline(stage, i, node);
+            }
+        }
+    }
+
+    /// The stage stops: what already arrived is still handled when it was asked to
+    /// stop (a recorder's last messages), nothing that comes later; the final
+    /// statistics go out.
+    fn shut_down<S: Stage>(&mut self, stage: &mut S, ports: &Ports) {
+        if !self.finished {
+            for (i, input) in ports.inputs.iter().enumerate() {
+                self.drain(stage, i, input, usize::MAX);
+            }
+        }
+        stage.stop();
+        self.publish_stats(&ports.stats, true);
+        tracing::info!(
+            "stage `{}` stopping: {} received, {} published, {} not sent again, {} gaps, {} duplicates, {} errors",
+            self.env.name,
+            self.stats.received,
+            self.stats.published,
+            self.repeats.get(),
+            self.gaps(),
+            self.duplicates(),
+            self.stats.errors
+        );
+    }
+
     fn outputs(
         &self,
         header: Header,
