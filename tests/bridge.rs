@@ -9,27 +9,37 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use pylonloc_common::eval::tum::{self, Stamped};
-use support::{main_launch_file, Echo, JsonClient, Pipeline, PYLONLOC};
+use support::{Echo, JsonClient, LaunchFile, Pipeline, PYLONLOC};
 
 /// The main job with a bridge on the estimate, baseline, fixes and scan, as
 /// `uav7`, listening on `listen` and connecting to `connect` (HOST:PORT, "":
-/// nowhere), with `replace` applied.
-fn uav(listen: &str, connect: &str, replace: &[(&str, &str)]) -> String {
+/// nowhere).
+fn uav(listen: &str, connect: &str) -> LaunchFile {
     let connect = if connect.is_empty() {
         String::new()
     } else {
         format!("\"tcp/{connect}\"")
     };
-    let block = format!(
-        "\n[stages.bridge]\nexecutable = \"bridge\"\n\
-         inputs = {{ estimate = \"estimate\", gps_only = \"gps_only\", fix = \"fix\", scan = \"scan\" }}\n\
-         [stages.bridge.params]\nuav = \"uav7\"\n\
-         link = {{ mode = \"peer\", listen = [\"tcp/{listen}\"], connect = [{connect}] }}\n\
-         \n[stages.eval]"
-    );
-    let mut all = vec![("\n[stages.eval]", block.as_str())];
-    all.extend_from_slice(replace);
-    main_launch_file(&all)
+    let inputs = ["estimate", "gps_only", "fix", "scan"].map(|t| (t, t));
+    LaunchFile::main()
+        .stage("bridge", "bridge", &inputs, &[])
+        .params(
+            "bridge",
+            &format!(
+                "uav = \"uav7\"\nlink = {{ mode = \"peer\", listen = [\"tcp/{listen}\"], connect = [{connect}] }}"
+            ),
+        )
+}
+
+/// `uav`'s flight in real time, shortened to `duration_s` with a quarter of the
+/// scan's columns.
+fn in_real_time(file: LaunchFile, duration_s: u32) -> String {
+    file.set("stages.sim.params.pacing", "realtime")
+        .set(
+            "stages.sim.params.set",
+            support::array(&[&format!("duration_s={duration_s}"), "lidar.columns=512"]),
+        )
+        .text()
 }
 
 /// A ground station whose bridge listens on `listen` (HOST:PORT) and publishes
@@ -144,17 +154,7 @@ fn a_ground_station_gets_the_estimate_live_and_the_link_comes_back_by_itself() {
     let echo_a = Echo::start(&ground_a, "uav7_estimate");
     let mut flight = Pipeline::spawn(
         "bridge-uav",
-        &uav(
-            &lo(uav_port),
-            &lo(ground_port),
-            &[
-                ("pacing = \"lockstep\"", "pacing = \"realtime\""),
-                (
-                    "set = []",
-                    "set = [\"duration_s=30\", \"lidar.columns=512\"]",
-                ),
-            ],
-        ),
+        &in_real_time(uav(&lo(uav_port), &lo(ground_port)), 30),
         &[],
     );
     // At the published rate: after the first ones, every estimate, in order.
@@ -254,17 +254,7 @@ fn eclipse_zenoh_from_python_receives_and_decodes_the_estimate() {
     // In real time, at the rate the estimate is published; a lockstep flight
     // publishes faster than a Python callback takes samples, and a best-effort link
     // rightly drops what its reader cannot keep up with.
-    let toml = uav(
-        &lo(port),
-        "",
-        &[
-            ("pacing = \"lockstep\"", "pacing = \"realtime\""),
-            (
-                "set = []",
-                "set = [\"duration_s=8\", \"lidar.columns=512\"]",
-            ),
-        ],
-    );
+    let toml = in_real_time(uav(&lo(port), ""), 8);
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut p = Pipeline::spawn("bridge-python", &toml, &[]);
     // The UAV listens; the client may only connect once the bridge runs.
@@ -310,26 +300,31 @@ fn eclipse_zenoh_from_python_receives_and_decodes_the_estimate() {
 
 #[test]
 fn a_bad_bridge_parameter_is_refused_with_its_line_before_anything_starts() {
-    for (from, to, expect) in [
-        ("uav = \"uav7\"", "uav = \"uav*\"", "uav `uav*` must be"),
+    let receive: toml_edit::InlineTable = [("remote_fix", "uav2/fix")].into_iter().collect();
+    for (key, value, needle, expect) in [
+        ("uav", "uav*".into(), "uav*", "uav `uav*` must be"),
         (
-            "listen = [\"tcp/127.0.0.1:1\"]",
-            "listen = [\"tcp/127.0.0.1\"]",
+            "link.listen",
+            support::array(&["tcp/127.0.0.1"]),
+            "\"tcp/127.0.0.1\"",
             "`tcp/127.0.0.1` is not a zenoh endpoint",
         ),
         (
-            "mode = \"peer\"",
-            "mode = \"server\"",
+            "link.mode",
+            "server".into(),
+            "\"server\"",
             "mode `server` is not one of peer, client, router",
         ),
         (
-            "uav = \"uav7\"",
-            "uav = \"uav7\"\nreceive = { remote_fix = \"uav2/fix\" }",
+            "receive",
+            toml_edit::Value::InlineTable(receive),
+            "remote_fix",
             "`remote_fix` is not an output of the bridge",
         ),
     ] {
-        let toml = uav(&lo(1), "", &[(from, to)]);
-        let needle = to.lines().last().unwrap();
+        let toml = uav(&lo(1), "")
+            .set(&format!("stages.bridge.params.{key}"), value)
+            .text();
         support::assert_launch_refused(
             "bridge-bad",
             &toml,
@@ -443,16 +438,9 @@ fn across_network_namespaces_a_cut_link_passes_nothing_and_comes_back_by_itself(
     let mut flight = Pipeline::spawn_in(
         Some(&hosts.uav),
         "bridge-ns-uav",
-        &uav(
-            &format!("{UAV_IP}:7447"),
-            &format!("{GROUND_IP}:7447"),
-            &[
-                ("pacing = \"lockstep\"", "pacing = \"realtime\""),
-                (
-                    "set = []",
-                    "set = [\"duration_s=50\", \"lidar.columns=512\"]",
-                ),
-            ],
+        &in_real_time(
+            uav(&format!("{UAV_IP}:7447"), &format!("{GROUND_IP}:7447")),
+            50,
         ),
         &[],
     );

@@ -20,10 +20,9 @@ fn received(status: &serde_json::Value, stage: &str) -> u64 {
 
 #[test]
 fn a_stopped_stage_is_noticed_by_its_silence_killed_and_restarted() {
-    let toml = chain(20.0, "").replace(
-        "[stages.relay.params]",
-        "liveness_ms = 1000\n[stages.relay.params]",
-    );
+    let toml = support::chain_file(20.0, "")
+        .set("stages.relay.liveness_ms", 1000)
+        .text();
     let mut p = Pipeline::start("hang", &toml, &[]);
     let before = p.wait_for("scans flowing", Duration::from_secs(20), |s| {
         received(s, "sink") >= 10

@@ -14,37 +14,41 @@ use std::time::Duration;
 const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fake_fcu.py");
 const ORIGIN: [f64; 3] = [50.08, 14.42, 300.0];
 
-/// fcu (with `link`, its transport parameters) and fuse.
+/// fcu (with `link`, its transport parameters as TOML) and fuse.
 fn launch(link: &str) -> String {
     let [lat, lon, alt] = ORIGIN;
-    format!(
-        r#"
-[pipeline]
-namespace = "uav1"
-stop_timeout_ms = 3000
-
-[topics]
-gps = "odometry"
-fcu = "odometry"
-fix = "tower_fix"
-estimate = "estimate"
-gps_only = "estimate"
-scan_done = "estimate"
-
-[stages.fcu]
-executable = "fcu"
-inputs = {{ estimate = "estimate" }}
-outputs = {{ gps = "gps", fcu = "fcu" }}
-[stages.fcu.params]
-{link}
-origin = [{lat}, {lon}, {alt}]
-
-[stages.fuse]
-executable = "fuse"
-inputs = {{ gps = "gps", fcu = "fcu", fix = "fix" }}
-outputs = {{ estimate = "estimate", gps_only = "gps_only", scan_done = "scan_done" }}
-"#
+    let mut file = support::LaunchFile::new();
+    for (topic, kind) in [
+        ("gps", "odometry"),
+        ("fcu", "odometry"),
+        ("fix", "tower_fix"),
+        ("estimate", "estimate"),
+        ("gps_only", "estimate"),
+        ("scan_done", "estimate"),
+    ] {
+        file = file.topic(topic, kind);
+    }
+    file.stage(
+        "fcu",
+        "fcu",
+        &[("estimate", "estimate")],
+        &[("gps", "gps"), ("fcu", "fcu")],
     )
+    .params(
+        "fcu",
+        &format!("{link}\norigin = [{lat:?}, {lon:?}, {alt:?}]"),
+    )
+    .stage(
+        "fuse",
+        "fuse",
+        &[("gps", "gps"), ("fcu", "fcu"), ("fix", "fix")],
+        &[
+            ("estimate", "estimate"),
+            ("gps_only", "gps_only"),
+            ("scan_done", "scan_done"),
+        ],
+    )
+    .text()
 }
 
 fn wait_for_fcu(p: &mut support::Pipeline) {

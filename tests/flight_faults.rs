@@ -7,7 +7,7 @@ mod support;
 
 use std::time::{Duration, Instant};
 
-use support::{main_launch_file, signal, Echo, Pipeline};
+use support::{signal, Echo, LaunchFile, Pipeline};
 
 fn have_data() -> bool {
     support::emi_data()
@@ -115,10 +115,10 @@ fn each_stage_killed_in_turn_during_a_lockstep_flight_loses_only_its_downtime() 
     if !have_data() {
         return;
     }
-    let toml = main_launch_file(&[
-        ("set = []", "set = [\"duration_s=120\"]"),
-        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 100"),
-    ]);
+    let toml = LaunchFile::main()
+        .set("stages.sim.params.set", support::array(&["duration_s=120"]))
+        .set("stages.sim.params.lockstep_timeout_ms", 100)
+        .text();
     let mut p = Pipeline::start("flight-kills", &toml, &[]);
     let scans = Echo::start(&p, "scan");
     let fixes = Echo::start(&p, "fix");
@@ -203,14 +203,11 @@ fn a_hung_icp_stage_leaves_the_estimate_on_gps_with_a_growing_covariance() {
     if !have_data() {
         return;
     }
-    let toml = main_launch_file(&[
-        ("set = []", "set = [\"duration_s=120\"]"),
-        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 100"),
-        (
-            "outputs = { fix = \"fix\" }\n",
-            "outputs = { fix = \"fix\" }\nliveness_ms = 5000\n",
-        ),
-    ]);
+    let toml = LaunchFile::main()
+        .set("stages.sim.params.set", support::array(&["duration_s=120"]))
+        .set("stages.sim.params.lockstep_timeout_ms", 100)
+        .set("stages.icp.liveness_ms", 5000)
+        .text();
     let mut p = Pipeline::start("flight-hang", &toml, &[]);
     let fixes = Echo::start(&p, "fix");
     let estimates = Echo::start(&p, "estimate");
@@ -309,13 +306,13 @@ fn random_stages_killed_repeatedly_during_a_real_time_flight() {
     }
     // A quarter of the full scan, so that the 10 Hz of real time holds while other
     // tests share the machine; the faults are the same.
-    let toml = main_launch_file(&[
-        (
-            "set = []",
-            "set = [\"duration_s=120\", \"lidar.columns=512\"]",
-        ),
-        ("pacing = \"lockstep\"", "pacing = \"realtime\""),
-    ]);
+    let toml = LaunchFile::main()
+        .set(
+            "stages.sim.params.set",
+            support::array(&["duration_s=120", "lidar.columns=512"]),
+        )
+        .set("stages.sim.params.pacing", "realtime")
+        .text();
     let mut p = Pipeline::start("flight-random-kills", &toml, &[]);
     let scans = Echo::start(&p, "scan");
     let fixes = Echo::start(&p, "fix");
@@ -454,15 +451,11 @@ offset_deg = 90.0
 "#;
     let emi = std::fs::read_to_string(root.join("scenarios/emi.toml")).unwrap();
     std::fs::write(&scenario, format!("{emi}\n{faults}")).unwrap();
-    let scenario = scenario.display().to_string();
-    let toml = main_launch_file(&[
-        ("set = []", "set = [\"duration_s=30\"]"),
-        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 100"),
-    ])
-    .replace(
-        &format!("{:?}", root.join("scenarios/emi.toml")),
-        &format!("{scenario:?}"),
-    );
+    let toml = LaunchFile::main()
+        .scenario(&scenario)
+        .set("stages.sim.params.set", support::array(&["duration_s=30"]))
+        .set("stages.sim.params.lockstep_timeout_ms", 100)
+        .text();
     let mut p = Pipeline::spawn("flight-sensor-faults", &toml, &[]);
     assert!(p.wait_exit(Duration::from_secs(300)).success());
     let out = p.path("out");

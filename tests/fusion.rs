@@ -14,7 +14,9 @@ fn a_short_lockstep_flight_through_every_stage_beats_gps_only() {
         return;
     }
     // The main job's own launch file, shortened to 12 s.
-    let toml = support::main_launch_file(&[("set = []", "set = [\"duration_s=12\"]")]);
+    let toml = support::LaunchFile::main()
+        .set("stages.sim.params.set", support::array(&["duration_s=12"]))
+        .text();
     let mut p = support::Pipeline::spawn("fusion-flight", &toml, &[]);
     assert!(p.wait_exit(std::time::Duration::from_secs(300)).success());
     let out = p.path("out");
@@ -154,14 +156,12 @@ fn without_the_icp_stage_the_estimate_keeps_coming_from_gps_alone() {
     if !support::emi_data() {
         return;
     }
-    let mut toml = support::main_launch_file(&[
-        ("set = []", "set = [\"duration_s=4\"]"),
-        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 40"),
-    ]);
-    // No icp stage at all: nobody publishes on `fix`.
-    let start = toml.find("[stages.icp]").unwrap();
-    let end = toml.find("[stages.fuse]").unwrap();
-    toml.replace_range(start..end, "");
+    let toml = support::LaunchFile::main()
+        .set("stages.sim.params.set", support::array(&["duration_s=4"]))
+        .set("stages.sim.params.lockstep_timeout_ms", 40)
+        // No icp stage at all: nobody publishes on `fix`.
+        .remove("stages.icp")
+        .text();
     let mut p = support::Pipeline::spawn("fusion-no-icp", &toml, &[]);
     assert!(p.wait_exit(std::time::Duration::from_secs(300)).success());
     let out = p.path("out");

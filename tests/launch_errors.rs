@@ -138,10 +138,9 @@ fn a_bad_value_deep_in_a_stages_library_parameters_names_its_own_key() {
     // The icp stage flattens the library's parameters into its own, and toml then
     // places every error there at the table's first key (`map`): the key must
     // still be the one that is wrong, at its own line and column.
-    let toml = support::main_launch_file(&[(
-        "metric = \"point_to_plane\"",
-        "metric = \"point_to_lines\"",
-    )]);
+    let toml = support::LaunchFile::main()
+        .set("stages.icp.params.fit.icp.metric", "point_to_lines")
+        .text();
     let column = toml
         .lines()
         .find(|l| l.contains("point_to_lines"))

@@ -11,7 +11,7 @@ use std::time::Duration;
 use pylonloc_common::io::log;
 use pylonloc_common::io::native::{self, NativeRecord};
 use pylonloc_common::msg::Trace;
-use support::{main_launch_file, Pipeline, PACED_BY_RECORDER, RECORD_STAGE};
+use support::{paced_by_recorder, with_recorder, LaunchFile, Pipeline};
 
 /// The native records of `topic` in an MCAP file, in file order.
 fn native_records(path: &Path, topic: &str) -> Vec<NativeRecord> {
@@ -40,18 +40,13 @@ fn a_recorded_flight_replayed_in_lockstep_repeats_the_live_estimates_bit_for_bit
     // last one would change the order fuse sees, on a loaded machine. Paced by the
     // recorder's `recorded`, so that a recorder starved of CPU (the suite's load)
     // slows the flight instead of losing estimates.
-    let [recorded_topic, paced] = PACED_BY_RECORDER;
-    let live = main_launch_file(&[
-        recorded_topic,
-        paced,
-        (
-            "set = []",
-            "set = [\"duration_s=6\", \"lidar.columns=512\"]",
-        ),
-        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 3000"),
-        ("\n[stages.eval]", &format!("{RECORD_STAGE}\n[stages.eval]")),
-    ]);
-    let mut p = Pipeline::spawn("lockstep-live", &live, &[]);
+    let live = paced_by_recorder(with_recorder(LaunchFile::main()))
+        .set(
+            "stages.sim.params.set",
+            support::array(&["duration_s=6", "lidar.columns=512"]),
+        )
+        .set("stages.sim.params.lockstep_timeout_ms", 3000);
+    let mut p = Pipeline::spawn("lockstep-live", &live.text(), &[]);
     let status = p.wait_exit(Duration::from_secs(300));
     let out = p.stop_exited();
     assert!(status.success(), "{}", out.stderr);
@@ -59,28 +54,30 @@ fn a_recorded_flight_replayed_in_lockstep_repeats_the_live_estimates_bit_for_bit
 
     // The same pipeline with the replay in the simulator's place; no ground truth,
     // so no eval.
-    let sim = live.find("[stages.sim]").unwrap();
-    let filter = live.find("[stages.filter]").unwrap();
-    let eval = live.find("[stages.eval]").unwrap();
-    let replay = format!(
-        r#"[stages.replay]
-executable = "replay"
-inputs = {{ done = "recorded" }}
-outputs = {{ scan = "scan", gps = "gps", fcu = "fcu" }}
-ends_run = true
-[stages.replay.params]
-file = {recording:?}
+    let replayed = live
+        .remove("stages.sim")
+        .remove("stages.eval")
+        .remove("stages.viz")
+        .stage(
+            "replay",
+            "replay",
+            &[("done", "recorded")],
+            &[("scan", "scan"), ("gps", "gps"), ("fcu", "fcu")],
+        )
+        .set("stages.replay.ends_run", true)
+        .params(
+            "replay",
+            &format!(
+                r#"file = {recording:?}
 cloud_topic = "/uav1/pylonloc/scan"
 odometry_topic = "/uav1/pylonloc/fcu"
 gps_odometry_topic = "/uav1/pylonloc/gps"
 navsat_topic = ""
 pacing = "lockstep"
-lockstep_timeout_ms = 3000
-
-"#
-    );
-    let replayed = format!("{}{replay}{}", &live[..sim], &live[filter..eval]);
-    let mut r = Pipeline::spawn("lockstep-replay", &replayed, &[]);
+lockstep_timeout_ms = 3000"#
+            ),
+        );
+    let mut r = Pipeline::spawn("lockstep-replay", &replayed.text(), &[]);
     let status = r.wait_exit(Duration::from_secs(300));
     let out = r.stop_exited();
     assert!(status.success(), "{}", out.stderr);

@@ -317,33 +317,20 @@ fn same(a: &[f32; 3], b: &pylonloc_common::msg::PointXYZI) -> bool {
     eq(a[0], b.x) && eq(a[1], b.y) && eq(a[2], b.z)
 }
 
+/// The ouster stage (`params`, TOML) into a sink that dumps every cloud.
 fn ouster_launch(params: &str) -> String {
-    format!(
-        r#"
-[pipeline]
-namespace = "uav1"
-stop_timeout_ms = 3000
-
-[topics]
-scan = "cloud"
-fcu = "odometry"
-
-[stages.ouster]
-executable = "ouster"
-inputs = {{ fcu = "fcu" }}
-outputs = {{ scan = "scan" }}
-ends_run = true
-[stages.ouster.params]
-{params}
-
-[stages.sink]
-executable = "sink"
-inputs = {{ in = "scan" }}
-[stages.sink.params]
-seq_log = "{{dir}}/seq.log"
-dump_dir = "{{dir}}/clouds"
-"#
-    )
+    support::LaunchFile::new()
+        .topic("scan", "cloud")
+        .topic("fcu", "odometry")
+        .stage("ouster", "ouster", &[("fcu", "fcu")], &[("scan", "scan")])
+        .set("stages.ouster.ends_run", true)
+        .params("ouster", params)
+        .stage("sink", "sink", &[("in", "scan")], &[])
+        .params(
+            "sink",
+            "seq_log = \"{dir}/seq.log\"\ndump_dir = \"{dir}/clouds\"",
+        )
+        .text()
 }
 
 /// The three-frame OS-1-128 recording and its metadata.

@@ -116,10 +116,9 @@ fn a_stage_keeps_its_cpus_and_policy_across_a_kill_and_a_swap() {
 
 #[test]
 fn a_cpu_the_machine_lacks_is_refused_naming_the_stage_and_line() {
-    let toml = chain(20.0, "").replace(
-        "[stages.relay.params]",
-        "cpus = [1000]\n[stages.relay.params]",
-    );
+    let toml = support::chain_file(20.0, "")
+        .set("stages.relay.cpus", support::ints(&[1000]))
+        .text();
     assert_launch_refused(
         "placement-missing-cpu",
         &toml,
@@ -131,10 +130,9 @@ fn a_cpu_the_machine_lacks_is_refused_naming_the_stage_and_line() {
         ],
     );
     // A malformed set is refused as it is read.
-    let toml = chain(20.0, "").replace(
-        "[stages.relay.params]",
-        "cpus = \"3-1\"\n[stages.relay.params]",
-    );
+    let toml = support::chain_file(20.0, "")
+        .set("stages.relay.cpus", "3-1")
+        .text();
     assert_launch_refused(
         "placement-bad-cpus",
         &toml,
@@ -145,10 +143,10 @@ fn a_cpu_the_machine_lacks_is_refused_naming_the_stage_and_line() {
 
 #[test]
 fn a_refused_placement_that_is_not_required_is_a_warning_and_the_stage_runs() {
-    let toml = chain(20.0, "").replace(
-        "[stages.relay.params]",
-        "cpus = [1000]\nsched_required = false\n[stages.relay.params]",
-    );
+    let toml = support::chain_file(20.0, "")
+        .set("stages.relay.cpus", support::ints(&[1000]))
+        .set("stages.relay.sched_required", false)
+        .text();
     let (out, _domain, dir) = launch_file("placement-fallback", &toml, &[]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");

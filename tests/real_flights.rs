@@ -10,12 +10,10 @@ use std::time::Duration;
 fn fly(scenario: &str) -> Option<serde_json::Value> {
     support::data("real_towers")?;
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let (emi, real) = (
-        format!("{:?}", root.join("scenarios/emi.toml")),
-        format!("{:?}", root.join(format!("scenarios/{scenario}.toml"))),
-    );
     // One scenario is the flight and the map of both icp and segment.
-    let toml = support::main_launch_file(&[]).replace(&emi, &real);
+    let toml = support::LaunchFile::main()
+        .scenario(&root.join(format!("scenarios/{scenario}.toml")))
+        .text();
     assert!(!toml.contains("emi.toml"), "{toml}");
     let mut p = support::Pipeline::spawn(scenario, &toml, &[]);
     assert!(p.wait_exit(Duration::from_secs(400)).success());

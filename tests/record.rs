@@ -9,27 +9,22 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use support::{main_launch_file, Pipeline, PACED_BY_RECORDER, RECORD_STAGE};
+use support::{paced_by_recorder, with_recorder, LaunchFile, Pipeline};
 
 #[test]
 fn a_recorded_flight_reads_back_in_mcap_and_rosbags_with_the_estimates_of_the_run() {
     let Some(python) = support::python_with(&["mcap", "mcap_ros2", "rosbags"]) else {
         return;
     };
-    let record = format!("{RECORD_STAGE}\n[stages.eval]");
-    let [recorded_topic, paced] = PACED_BY_RECORDER;
-    let toml = main_launch_file(&[
-        recorded_topic,
-        paced,
-        (
-            "set = []",
-            "set = [\"duration_s=5\", \"lidar.columns=512\"]",
-        ),
+    let toml = paced_by_recorder(with_recorder(LaunchFile::main()))
+        .set(
+            "stages.sim.params.set",
+            support::array(&["duration_s=5", "lidar.columns=512"]),
+        )
         // The sim waits for the last answer, so every estimate is out before the
         // run ends, on a loaded machine too.
-        ("lockstep_timeout_ms = 500", "lockstep_timeout_ms = 3000"),
-        ("\n[stages.eval]", &record),
-    ]);
+        .set("stages.sim.params.lockstep_timeout_ms", 3000)
+        .text();
     let mut p = Pipeline::spawn("record", &toml, &[]);
     let status = p.wait_exit(Duration::from_secs(300));
     let out = p.stop_exited();

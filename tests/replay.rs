@@ -14,7 +14,7 @@ use pylonloc_common::msg::{OdometrySource, PointXYZI};
 use pylonloc_common::ros::convert;
 use pylonloc_common::ros::msgs::{NavSatFix, Odometry, PointCloud2};
 use pylonloc_common::ros::pointcloud2::decode_points;
-use support::Pipeline;
+use support::{LaunchFile, Pipeline};
 
 const KINDS: [&str; 4] = ["ros1", "ros1-bz2", "ros1-lz4", "mcap"];
 const CLOUD: &str = "/uav1/os_cloud_nodelet/points";
@@ -182,38 +182,30 @@ fn garbage_and_unsupported_files_are_refused_by_name() {
     assert!(e.contains("without an .mcap file"), "{e}");
 }
 
-fn replay_launch(file: &Path, pacing: &str, extra: &str) -> String {
-    format!(
-        r#"
-[pipeline]
-namespace = "uav1"
-stop_timeout_ms = 3000
-
-[topics]
-scan = "cloud"
-gps = "odometry"
-fcu = "odometry"
-scan_done = "estimate"
-
-[stages.replay]
-executable = "replay"
-inputs = {{ done = "scan_done" }}
-outputs = {{ scan = "scan", gps = "gps", fcu = "fcu" }}
-ends_run = true
-[stages.replay.params]
-file = {file:?}
-origin = [50.0, 14.0, 300.0]
-pacing = "{pacing}"
-lockstep_timeout_ms = 100
-{extra}
-
-[stages.sink]
-executable = "sink"
-inputs = {{ in = "scan" }}
-[stages.sink.params]
-seq_log = "{{dir}}/seq.log"
-"#
-    )
+/// A replay of `file` at `pacing` into a sink; `extra` is TOML added to the
+/// replay's parameters.
+fn replay_launch(file: &Path, pacing: &str, extra: &str) -> LaunchFile {
+    LaunchFile::new()
+        .topic("scan", "cloud")
+        .topic("gps", "odometry")
+        .topic("fcu", "odometry")
+        .topic("scan_done", "estimate")
+        .stage(
+            "replay",
+            "replay",
+            &[("done", "scan_done")],
+            &[("scan", "scan"), ("gps", "gps"), ("fcu", "fcu")],
+        )
+        .set("stages.replay.ends_run", true)
+        .params(
+            "replay",
+            &format!(
+                "file = {file:?}\norigin = [50.0, 14.0, 300.0]\npacing = \"{pacing}\"\n\
+                 lockstep_timeout_ms = 100\n{extra}"
+            ),
+        )
+        .stage("sink", "sink", &[("in", "scan")], &[])
+        .params("sink", "seq_log = \"{dir}/seq.log\"")
 }
 
 #[test]
@@ -229,7 +221,7 @@ fn the_replay_stage_publishes_every_scan_with_the_flight_controller_pose() {
         };
         let mut p = Pipeline::spawn(
             &format!("replay-{kind}"),
-            &replay_launch(&path, pacing, sweep),
+            &replay_launch(&path, pacing, sweep).text(),
             &[],
         );
         let status = p.wait_exit(Duration::from_secs(60));
@@ -277,10 +269,10 @@ fn a_topic_of_the_wrong_type_is_skipped_with_its_name_and_a_bad_sweep_or_missing
         return;
     };
     // The odometry topic named as the cloud topic: every one is skipped, by name.
-    let launch = replay_launch(&path, "lockstep", "").replace(
-        "lockstep_timeout_ms = 100",
-        &format!("cloud_topic = {ODOM:?}\nodometry_topic = \"\"\nlockstep_timeout_ms = 100"),
-    );
+    let launch = replay_launch(&path, "lockstep", "")
+        .set("stages.replay.params.cloud_topic", ODOM)
+        .set("stages.replay.params.odometry_topic", "")
+        .text();
     let mut p = Pipeline::spawn("replay-wrong-type", &launch, &[]);
     let status = p.wait_exit(Duration::from_secs(60));
     let out = p.stop_exited();
@@ -299,7 +291,7 @@ fn a_topic_of_the_wrong_type_is_skipped_with_its_name_and_a_bad_sweep_or_missing
     // A sweep time that is no lidar's rotation stops the start, by name.
     let e = failed_start(
         "replay-bad-sweep",
-        &replay_launch(&path, "lockstep", "sweep_s = 1.5"),
+        &replay_launch(&path, "lockstep", "sweep_s = 1.5").text(),
     );
     assert!(
         e.contains("sweep_s") && e.contains("1.5 is not a lidar's rotation"),
@@ -307,7 +299,10 @@ fn a_topic_of_the_wrong_type_is_skipped_with_its_name_and_a_bad_sweep_or_missing
     );
 
     let missing = dir.path().join("nowhere.bag");
-    let e = failed_start("replay-missing", &replay_launch(&missing, "lockstep", ""));
+    let e = failed_start(
+        "replay-missing",
+        &replay_launch(&missing, "lockstep", "").text(),
+    );
     assert!(e.contains(&missing.display().to_string()), "{e}");
 }
 

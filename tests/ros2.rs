@@ -8,7 +8,7 @@ mod support;
 use std::time::Duration;
 
 use pylonloc_common::eval::tum::{self, Stamped};
-use support::{main_launch_file, JsonClient, Pipeline};
+use support::{JsonClient, LaunchFile, Pipeline};
 
 #[test]
 fn cyclone_dds_receives_the_fused_estimate_of_a_flight_as_nav_msgs_odometry() {
@@ -17,16 +17,15 @@ fn cyclone_dds_receives_the_fused_estimate_of_a_flight_as_nav_msgs_odometry() {
     };
     // A DDS domain of this test's own, as the iceoryx2 domain is.
     let dds_domain = 1 + std::process::id() % 200;
-    let toml = with_ros2(
-        &format!(
-            "topic = \"/uav7/pylonloc/odom\"\nframe_id = \"uav7/pylonloc_origin\"\n\
+    let toml = with_ros2(&format!(
+        "topic = \"/uav7/pylonloc/odom\"\nframe_id = \"uav7/pylonloc_origin\"\n\
              child_frame_id = \"uav7/fcu\"\ndomain_id = {dds_domain}"
-        ),
-        &[(
-            "set = []",
-            "set = [\"duration_s=5\", \"lidar.columns=512\"]",
-        )],
-    );
+    ))
+    .set(
+        "stages.sim.params.set",
+        support::array(&["duration_s=5", "lidar.columns=512"]),
+    )
+    .text();
     let subscriber = JsonClient::spawn(
         &python,
         "dds_odom.py",
@@ -76,19 +75,15 @@ fn a_bad_ros2_parameter_is_refused_with_its_line_before_anything_starts() {
         ("domain_id = 999", "999 is not a DDS domain (0..=232)"),
         ("topic = \"odom\"", "`odom` is not an absolute topic name"),
     ] {
-        let toml = with_ros2(params, &[]);
+        let toml = with_ros2(params).text();
         support::assert_launch_refused("ros2-bad", &toml, params, &["stages.ros2.params", expect]);
     }
 }
 
-/// The main job's launch file with a `ros2` stage of these parameters on the
-/// fused estimate, and `replace` applied.
-fn with_ros2(params: &str, replace: &[(&str, &str)]) -> String {
-    let block = format!(
-        "\n[stages.ros2]\nexecutable = \"ros2-out\"\ninputs = {{ estimate = \"estimate\" }}\n\
-         [stages.ros2.params]\n{params}\n\n[stages.eval]"
-    );
-    let mut all = vec![("\n[stages.eval]", block.as_str())];
-    all.extend_from_slice(replace);
-    main_launch_file(&all)
+/// The main job's launch file with a `ros2` stage of these parameters (TOML) on the
+/// fused estimate.
+fn with_ros2(params: &str) -> LaunchFile {
+    LaunchFile::main()
+        .stage("ros2", "ros2-out", &[("estimate", "estimate")], &[])
+        .params("ros2", params)
 }

@@ -221,7 +221,9 @@ fn a_restarted_source_continues_the_sequence_instead_of_restarting_it() {
 
 #[test]
 fn a_stage_past_its_restart_limit_fails_for_good_and_the_launcher_says_so() {
-    let toml = chain(20.0, "").replace("max_restarts = 5", "max_restarts = 1");
+    let toml = support::chain_file(20.0, "")
+        .set("stages.relay.restart.max_restarts", 1)
+        .text();
     let mut p = Pipeline::start("give-up", &toml, &[]);
     for round in 0..2 {
         let status = p.status().unwrap();
@@ -336,10 +338,9 @@ fn a_spinning_stage_receives_every_scan_in_order() {
     // starved for 100 ms overflowed its two-scan buffer (safe overflow, a gap) and
     // failed CI once. At 5 Hz the buffer covers 400 ms, and the sink still spins
     // through each whole period.
-    let launch = chain(5.0, "").replace(
-        "[stages.sink.params]",
-        "spin_us = 200000\n[stages.sink.params]",
-    );
+    let launch = support::chain_file(5.0, "")
+        .set("stages.sink.spin_us", 200_000)
+        .text();
     let mut p = Pipeline::start("spin", &launch, &[]);
     p.wait_for(
         "scans through the spinning sink",

@@ -11,10 +11,7 @@ use support::{Echo, JsonClient, Pipeline};
 /// The main job with its viz stage started on `port`, flown in real time so a
 /// client has time to watch.
 fn flight_with_viz(test: &str, port: u16) -> Pipeline {
-    let toml = support::main_launch_file(&[
-        ("enabled = false", "enabled = true"),
-        ("port = 8765", &format!("port = {port}")),
-    ]);
+    let toml = viz_launch(port);
     Pipeline::start(
         test,
         &toml,
@@ -58,6 +55,14 @@ fn yaw_of(q: &serde_json::Value) -> f64 {
     let f = |k: &str| q[k].as_f64().unwrap_or(0.0);
     let (x, y, z, w) = (f("x"), f("y"), f("z"), f("w"));
     (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+/// The main job's launch file with the viz stage on, serving on `port`.
+fn viz_launch(port: u16) -> String {
+    support::LaunchFile::main()
+        .set("stages.viz.enabled", true)
+        .set("stages.viz.params.port", i64::from(port))
+        .text()
 }
 
 #[test]
@@ -289,10 +294,7 @@ fn a_viewer_that_stops_reading_never_holds_the_flight() {
     let port = support::free_tcp_port();
     // Lockstep, as fast as the pipeline goes: a stage waiting for the viewer
     // would show as the flight not ending, or as gaps.
-    let toml = support::main_launch_file(&[
-        ("enabled = false", "enabled = true"),
-        ("port = 8765", &format!("port = {port}")),
-    ]);
+    let toml = viz_launch(port);
     let mut p = Pipeline::start(
         "viz-stalled",
         &toml,

@@ -9,7 +9,7 @@ use std::time::Duration;
 #[test]
 fn the_main_job_flies_the_repository_default_without_the_data_folder() {
     let empty = tempfile::tempdir().unwrap();
-    let toml = support::main_launch_file(&[]);
+    let toml = support::LaunchFile::main().text();
     let mut p = support::Pipeline::spawn_env(
         "without_data",
         &toml,

@@ -1,89 +1,215 @@
-//! Launch files for tests: the main job's, the runtime's test chain, and one that
-//! must be refused before anything starts.
+//! Launch files for tests, built and edited by key (`LaunchFile`): the main job's,
+//! the runtime's test chain, and one that must be refused before anything starts.
 
 use std::path::Path;
 use std::process::Command;
 
 use super::*;
 
-/// The main job's launch file (`launch.toml`), runnable from a test's folder, with
-/// `replace` applied as (from, to) pairs.
-pub fn main_launch_file(replace: &[(&str, &str)]) -> String {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut toml = std::fs::read_to_string(root.join("launch.toml"))
-        .unwrap()
-        .replace(
-            "\"scenarios/emi.toml\"",
-            &format!("{:?}", root.join("scenarios/emi.toml")),
-        );
-    for (from, to) in replace {
-        assert!(toml.contains(from), "launch.toml has no `{from}`");
-        toml = toml.replace(from, to);
-    }
-    toml
+/// A launch file for a test, edited by key rather than by text: a key that is not
+/// where the test expects it fails the test instead of leaving the file unchanged.
+/// Comments and layout of what is not edited stay as they were.
+#[derive(Clone)]
+pub struct LaunchFile {
+    doc: toml_edit::DocumentMut,
 }
 
-/// A `record` stage writing the simulated flight's topics to `{dir}/flight.mcap`,
-/// passing fuse's `scan_done` on as `recorded`.
-pub const RECORD_STAGE: &str = r#"
-[stages.record]
-executable = "record"
-inputs = { scan = "scan", gps = "gps", fcu = "fcu", estimate = "estimate", gps_only = "gps_only", clusters = "clusters", fix = "fix", scan_done = "scan_done" }
-outputs = { recorded = "recorded" }
-[stages.record.params]
-file = "{dir}/flight.mcap"
-"#;
+impl Default for LaunchFile {
+    fn default() -> Self {
+        Self::new()
+    }
+}
 
-/// `main_launch_file` replacements that pace the lockstep simulator by the
-/// recorder's `recorded` (with `RECORD_STAGE`): a recorder starved of CPU under the
-/// suite's load then slows the flight instead of losing messages from its full
-/// input buffers, so the file holds every one.
-pub const PACED_BY_RECORDER: [(&str, &str); 2] = [
-    (
-        "scan_done = \"estimate\"",
-        "scan_done = \"estimate\"\nrecorded = \"estimate\"",
-    ),
-    (
-        "inputs = { done = \"scan_done\" }",
-        "inputs = { done = \"recorded\" }",
-    ),
-];
+impl LaunchFile {
+    /// The pipeline table the tests' own chains share, and nothing else.
+    pub fn new() -> Self {
+        let doc = "[pipeline]\nnamespace = \"uav1\"\nstop_timeout_ms = 3000\n\n[topics]\n"
+            .parse()
+            .unwrap();
+        Self { doc }
+    }
 
-/// source -> relay -> sink, full-size clouds at `rate_hz`.
+    /// The main job's launch file (`launch.toml`), runnable from a test's folder:
+    /// its maps and scenario given by absolute path.
+    pub fn main() -> Self {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let doc = std::fs::read_to_string(root.join("launch.toml"))
+            .unwrap()
+            .parse()
+            .unwrap();
+        Self { doc }.scenario(&root.join("scenarios/emi.toml"))
+    }
+
+    /// Flies `scenario` and gives its map to every stage that reads one.
+    pub fn scenario(self, scenario: &Path) -> Self {
+        let path = scenario.display().to_string();
+        let mut file = self.set("stages.sim.params.scenario", path.as_str());
+        for stage in ["segment", "icp", "viz"] {
+            if file.has(&format!("stages.{stage}.params.map")) {
+                file = file.set(&format!("stages.{stage}.params.map"), path.as_str());
+            }
+        }
+        file
+    }
+
+    /// A topic of message kind `kind`.
+    pub fn topic(self, name: &str, kind: &str) -> Self {
+        self.set(&format!("topics.{name}"), kind)
+    }
+
+    /// A stage running `executable`, its ports as (port, topic) pairs.
+    pub fn stage(
+        mut self,
+        name: &str,
+        executable: &str,
+        inputs: &[(&str, &str)],
+        outputs: &[(&str, &str)],
+    ) -> Self {
+        let stages = self.doc["stages"].or_insert(toml_edit::table());
+        stages.as_table_mut().unwrap().set_implicit(true);
+        let mut stage = toml_edit::Table::new();
+        stage.insert("executable", toml_edit::value(executable));
+        for (key, ports) in [("inputs", inputs), ("outputs", outputs)] {
+            if !ports.is_empty() {
+                let table: toml_edit::InlineTable = ports.iter().copied().collect();
+                stage.insert(key, toml_edit::value(table));
+            }
+        }
+        stages[name] = toml_edit::Item::Table(stage);
+        self
+    }
+
+    /// Adds the TOML `text` (keys and values, as a launch file writes them) to
+    /// `stages.<stage>.params`.
+    pub fn params(mut self, stage: &str, text: &str) -> Self {
+        let given: toml_edit::DocumentMut = text
+            .parse()
+            .unwrap_or_else(|e| panic!("params of `{stage}`: {e}"));
+        let params = self.doc["stages"][stage]["params"].or_insert(toml_edit::table());
+        let params = params.as_table_mut().unwrap();
+        for (key, item) in given.iter() {
+            params.insert(key, item.clone());
+        }
+        self
+    }
+
+    /// Sets the dotted `key` (every table above it must exist; inline tables too).
+    pub fn set(mut self, key: &str, value: impl Into<toml_edit::Value>) -> Self {
+        let (parent, leaf) = key.rsplit_once('.').unwrap_or(("", key));
+        let table = self.table_mut(parent, key);
+        table.insert(leaf, toml_edit::Item::Value(value.into()));
+        self
+    }
+
+    /// Removes the dotted `key`, a value or a whole table; it must exist.
+    pub fn remove(mut self, key: &str) -> Self {
+        let (parent, leaf) = key.rsplit_once('.').unwrap_or(("", key));
+        let table = self.table_mut(parent, key);
+        assert!(
+            table.remove(leaf).is_some(),
+            "the launch file has no `{key}`"
+        );
+        self
+    }
+
+    /// Whether the dotted `key` exists.
+    pub fn has(&self, key: &str) -> bool {
+        let mut item = self.doc.as_item();
+        for part in key.split('.') {
+            match item.as_table_like().and_then(|t| t.get(part)) {
+                Some(next) => item = next,
+                None => return false,
+            }
+        }
+        true
+    }
+
+    /// The file's text.
+    pub fn text(&self) -> String {
+        self.doc.to_string()
+    }
+
+    fn table_mut(&mut self, path: &str, key: &str) -> &mut dyn toml_edit::TableLike {
+        let mut table: &mut dyn toml_edit::TableLike = self.doc.as_table_mut();
+        for part in path.split('.').filter(|p| !p.is_empty()) {
+            table = table
+                .get_mut(part)
+                .and_then(toml_edit::Item::as_table_like_mut)
+                .unwrap_or_else(|| panic!("the launch file has no table `{path}` for `{key}`"));
+        }
+        table
+    }
+}
+
+/// A TOML array of integers (a stage's `cpus`, say).
+pub fn ints(items: &[i64]) -> toml_edit::Value {
+    toml_edit::Value::Array(items.iter().copied().collect())
+}
+
+/// A TOML array of strings (a stage's `set`, say).
+pub fn array(items: &[&str]) -> toml_edit::Value {
+    toml_edit::Value::Array(items.iter().copied().collect())
+}
+
+/// Adds a `record` stage writing the simulated flight's topics to
+/// `{dir}/flight.mcap`, passing fuse's `scan_done` on as `recorded`.
+pub fn with_recorder(file: LaunchFile) -> LaunchFile {
+    let topics = [
+        "scan",
+        "gps",
+        "fcu",
+        "estimate",
+        "gps_only",
+        "clusters",
+        "fix",
+        "scan_done",
+    ];
+    let inputs: Vec<(&str, &str)> = topics.iter().map(|t| (*t, *t)).collect();
+    file.stage("record", "record", &inputs, &[("recorded", "recorded")])
+        .params("record", "file = \"{dir}/flight.mcap\"")
+}
+
+/// The main job's launch file with the lockstep simulator paced by the recorder's
+/// `recorded` (with [`with_recorder`]): a recorder starved of CPU under the suite's load
+/// then slows the flight instead of losing messages from its full input buffers, so
+/// the file holds every one.
+pub fn paced_by_recorder(file: LaunchFile) -> LaunchFile {
+    file.topic("recorded", "estimate")
+        .set("stages.sim.inputs.done", "recorded")
+}
+
+/// source -> relay -> sink, full-size clouds at `rate_hz`; `extra_source_params` is
+/// TOML added to the source's parameters.
 pub fn chain(rate_hz: f64, extra_source_params: &str) -> String {
-    format!(
-        r#"
-[pipeline]
-namespace = "uav1"
-stop_timeout_ms = 3000
+    chain_file(rate_hz, extra_source_params).text()
+}
 
-[topics]
-scan = "cloud"
-relayed = "cloud"
-
-[stages.source]
-executable = "synth-source"
-outputs = {{ out = "scan" }}
-[stages.source.params]
-points = 262144
-rate_hz = {rate_hz}
-{extra_source_params}
-
-[stages.relay]
-executable = "relay"
-inputs = {{ in = "scan" }}
-outputs = {{ out = "relayed" }}
-restart = {{ policy = "on-failure", max_restarts = 5, backoff_ms = 100 }}
-[stages.relay.params]
-tag = "v1"
-
-[stages.sink]
-executable = "sink"
-inputs = {{ in = "relayed" }}
-[stages.sink.params]
-seq_log = "{{dir}}/seq.log"
-"#
-    )
+/// [`chain`] as a [`LaunchFile`], to edit by key.
+pub fn chain_file(rate_hz: f64, extra_source_params: &str) -> LaunchFile {
+    LaunchFile::new()
+        .topic("scan", "cloud")
+        .topic("relayed", "cloud")
+        .stage("source", "synth-source", &[], &[("out", "scan")])
+        .params(
+            "source",
+            &format!("points = 262144\nrate_hz = {rate_hz}\n{extra_source_params}"),
+        )
+        .stage("relay", "relay", &[("in", "scan")], &[("out", "relayed")])
+        .set(
+            "stages.relay.restart",
+            toml_edit::Value::InlineTable(
+                [
+                    ("policy", toml_edit::Value::from("on-failure")),
+                    ("max_restarts", 5.into()),
+                    ("backoff_ms", 100.into()),
+                ]
+                .into_iter()
+                .collect(),
+            ),
+        )
+        .params("relay", "tag = \"v1\"")
+        .stage("sink", "sink", &[("in", "relayed")], &[])
+        .params("sink", "seq_log = \"{dir}/seq.log\"")
 }
 
 /// Launches `toml` (as `broken.toml` in a new temporary folder, `{dir}` replaced by
