@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use pylonloc_common::eval::timing::{simulated_scans, time_stages, TimedScan};
-use pylonloc_common::io::cloud_file;
+use pylonloc_common::io::cloud;
 use pylonloc_common::msg::Pose;
 use pylonloc_common::perception::model::to_points;
 use pylonloc_common::perception::tower_map::TowerMap;
@@ -36,7 +36,7 @@ fn main() {
                 .iter()
                 .enumerate()
                 .map(|(i, f)| {
-                    let file = cloud_file::read(f).expect("a scan file");
+                    let file = cloud::read(f).expect("a scan file");
                     // Far apart in time: every scan is an acquisition, as for PCL.
                     TimedScan {
                         points: to_points(&file.points),

@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::Isometry3;
-use pylonloc_common::io::cloud_file;
-use pylonloc_common::io::mesh::read_triangles;
-use pylonloc_common::io::pcd::{write_xyzi, Viewpoint};
+use pylonloc_common::io::cloud;
+use pylonloc_common::io::cloud::mesh::read_triangles;
+use pylonloc_common::io::cloud::pcd::{write_xyzi, Viewpoint};
 use pylonloc_common::msg::PointXYZI;
 use pylonloc_common::perception::bounds;
 use pylonloc_common::perception::icp::IcpTarget;
@@ -60,7 +60,7 @@ fn read_points(
     class: Option<u32>,
     origin: &mut Option<[f64; 3]>,
 ) -> Result<(Vec<PointXYZI>, Isometry3<f64>), String> {
-    let mut file = cloud_file::read(path).map_err(|e| e.to_string())?;
+    let mut file = cloud::read(path).map_err(|e| e.to_string())?;
     if let Some(c) = class {
         file.retain_class(c, path).map_err(|e| e.to_string())?;
     }

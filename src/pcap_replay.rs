@@ -7,7 +7,7 @@ use std::net::{ToSocketAddrs, UdpSocket};
 use std::path::Path;
 use std::time::Instant;
 
-use pylonloc_common::io::pcap::{wait_until_due, UdpPcap};
+use pylonloc_common::io::log::pcap::{wait_until_due, UdpPcap};
 
 pub struct Faults {
     /// Indices (0-based, among the selected datagrams) not to send.

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use pylonloc_common::io::cloud_file;
+use pylonloc_common::io::cloud;
 use pylonloc_common::msg::Pose;
 use pylonloc_common::perception::model::to_points;
 use pylonloc_common::perception::perceive::{perceive, PerceiveParams};
@@ -72,7 +72,7 @@ pub fn run(args: Args<'_>) -> Result<String, String> {
             ))
         }
     };
-    let file = cloud_file::read(args.scan).map_err(|e| e.to_string())?;
+    let file = cloud::read(args.scan).map_err(|e| e.to_string())?;
     let pose = file.viewpoint.map_or(Pose::default(), |vp| vp.pose());
     let points = to_points(&file.points);
     let mut localizer = TowerLocalizer::new(map, params.icp);

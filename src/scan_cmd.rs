@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use pylonloc_common::io::pcd::{write_xyzi, Viewpoint};
+use pylonloc_common::io::cloud::pcd::{write_xyzi, Viewpoint};
 use pylonloc_common::msg::PointXYZI;
 use pylonloc_common::sim::load_with_overrides;
 

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use pylonloc_common::io::log;
-use pylonloc_common::io::native::{self, NativeRecord};
+use pylonloc_common::io::log::native::{self, NativeRecord};
 use pylonloc_common::msg::Trace;
 use support::{paced_by_recorder, with_recorder, LaunchFile, Pipeline};
 

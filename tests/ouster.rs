@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use md5::{Digest, Md5};
-use pylonloc_common::io::pcap::UdpPcap;
+use pylonloc_common::io::log::pcap::UdpPcap;
 use pylonloc_common::ouster::{Field, Frame, FrameAssembler, SensorInfo};
 use support::data;
 
@@ -302,7 +302,10 @@ fn dumped(dir: &Path) -> Vec<(u64, Vec<[f32; 3]>)> {
                 .filter_map(|e| {
                     let path = e.ok()?.path();
                     let seq = path.file_stem()?.to_str()?.parse().ok()?;
-                    Some((seq, pylonloc_common::io::pcd::read_xyz(&path).unwrap()))
+                    Some((
+                        seq,
+                        pylonloc_common::io::cloud::pcd::read_xyz(&path).unwrap(),
+                    ))
                 })
                 .collect()
         })

@@ -15,7 +15,7 @@ use support::data;
 
 fn pcd(rel: &str) -> Option<Vec<PointXYZI>> {
     let path = data(rel)?;
-    let xyz = pylonloc_common::io::pcd::read_xyz(&path).unwrap();
+    let xyz = pylonloc_common::io::cloud::pcd::read_xyz(&path).unwrap();
     Some(
         xyz.into_iter()
             .map(|[x, y, z]| PointXYZI::new(x, y, z, 0.0))
@@ -181,7 +181,7 @@ fn the_real_lamp_post_is_one_vertical_cluster() {
 
 fn cloud(rel: &str) -> Option<Vec<PointXYZI>> {
     let path = data(rel)?;
-    let file = pylonloc_common::io::cloud_file::read(&path).unwrap();
+    let file = pylonloc_common::io::cloud::read(&path).unwrap();
     Some(
         file.points
             .into_iter()
@@ -319,7 +319,7 @@ fn a_surveyed_line_in_latitude_longitude_becomes_map_towers_along_their_spans() 
     )
     .unwrap();
     let map = TowerMap::load(&map).unwrap();
-    let pylons = pylonloc_common::io::pylons::read(&line).unwrap();
+    let pylons = pylonloc_common::io::cloud::pylons::read(&line).unwrap();
     assert_eq!(map.towers.len(), pylons.len());
     assert_eq!(pylons[0].name, "TUS2");
     let first = map.towers[0].position;

@@ -289,7 +289,7 @@ fn pylonloc_scan_writes_a_pcd_that_reads_back_and_a_png() {
     let dir = tempfile::tempdir().unwrap();
     let pcd = dir.path().join("scan.pcd");
     run_scan(&["--set", "lidar.columns=1024"], &pcd);
-    let points = pylonloc_common::io::pcd::read_xyz(&pcd).unwrap();
+    let points = pylonloc_common::io::cloud::pcd::read_xyz(&pcd).unwrap();
     assert_eq!(points.len(), 1024 * 128);
     assert!(points.iter().filter(|p| p[0].is_finite()).count() > 20_000);
     let header = String::from_utf8_lossy(&std::fs::read(&pcd).unwrap()[..300]).to_string();

@@ -482,7 +482,7 @@ fn a_las_model_written_by_laspy_reads_as_its_points_and_a_cut_one_is_named() {
             String::from_utf8_lossy(&out.stderr)
         );
         let read = |f: &str| {
-            pylonloc_common::io::cloud_file::read(Path::new(f))
+            pylonloc_common::io::cloud::read(Path::new(f))
                 .unwrap()
                 .points
         };

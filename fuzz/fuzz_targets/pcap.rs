@@ -5,7 +5,7 @@
 mod file;
 
 use libfuzzer_sys::fuzz_target;
-use pylonloc_common::io::pcap::UdpPcap;
+use pylonloc_common::io::log::pcap::UdpPcap;
 
 fuzz_target!(|data: &[u8]| {
     let input = file::write(data, "pcap");

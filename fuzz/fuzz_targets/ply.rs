@@ -4,11 +4,11 @@
 mod file;
 
 use libfuzzer_sys::fuzz_target;
-use pylonloc_common::io::cloud_file;
+use pylonloc_common::io::cloud;
 
 fuzz_target!(|data: &[u8]| {
     let input = file::write(data, "ply");
-    if let Err(e) = cloud_file::read(&input.path) {
+    if let Err(e) = cloud::read(&input.path) {
         assert!(e.to_string().contains("input.ply"), "{e}");
     }
 });

@@ -11,7 +11,7 @@
 use std::path::Path;
 
 use crate::angle::wrap;
-use crate::io::cloud_file;
+use crate::io::cloud;
 use crate::io::FileError;
 use crate::msg::{PointXYZI, Pose};
 use crate::perception::model::{base_centre, dedup_exact};
@@ -47,8 +47,8 @@ impl RealTower {
 /// frame, duplicates dropped (the survey lists every tower point twice), moved to
 /// the tower's base centre.
 pub fn load_real_tower(dir: &Path, name: &str) -> Result<RealTower, FileError> {
-    let tower_file = cloud_file::read(&dir.join(format!("{name}Tower.txt")))?;
-    let lines_file = cloud_file::read(&dir.join(format!("{name}Line.txt")))?;
+    let tower_file = cloud::read(&dir.join(format!("{name}Tower.txt")))?;
+    let lines_file = cloud::read(&dir.join(format!("{name}Line.txt")))?;
     let mut tower = tower_file.points.clone();
     dedup_exact(&mut tower);
     let mut lines = lines_file.points_at(tower_file.origin);
@@ -200,7 +200,7 @@ pub const TS40K_SUPPORT: u32 = 15;
 pub const TS40K_CONDUCTOR: u32 = 16;
 
 pub fn load_ts40k(path: &Path) -> Result<LabelledCrop, FileError> {
-    let file = cloud_file::read(path)?;
+    let file = cloud::read(path)?;
     let classes = file
         .classes
         .clone()

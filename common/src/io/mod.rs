@@ -1,20 +1,9 @@
-//! Point-cloud and mesh files. Every error names the file.
+//! Files: point clouds, meshes and pylon surveys (`cloud/`), sensor logs and
+//! captures (`log/`), PNG images. Every error names the file.
 
-pub mod bag;
-pub mod cloud_file;
+pub mod cloud;
 pub mod image;
 pub mod log;
-pub mod mcap_file;
-pub mod mesh;
-pub mod native;
-pub mod pcap;
-pub mod pcd;
-pub mod playback;
-pub mod ply;
-pub mod pylons;
-pub mod record_queue;
-pub mod recorded;
-pub mod replay;
 
 use std::path::Path;
 

@@ -8,7 +8,7 @@ use std::os::unix::net::UnixDatagram;
 use std::path::Path;
 use std::time::Instant;
 
-use crate::io::pcap::{wait_until_due, UdpPcap};
+use crate::io::log::pcap::{wait_until_due, UdpPcap};
 use crate::io::FileError;
 
 /// What one read gave.

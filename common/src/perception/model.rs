@@ -9,7 +9,7 @@ use super::icp::{align, xy_yaw, yaw_of, IcpParams, IcpTarget};
 use super::pca::pca;
 use super::voxel::{voxel_downsample, VoxelParams};
 use crate::angle::wrap;
-use crate::io::mesh::Triangle;
+use crate::io::cloud::mesh::Triangle;
 use crate::msg::PointXYZI;
 use crate::noise::Rng;
 
@@ -131,7 +131,7 @@ impl Half {
     }
 }
 
-/// Where a model's points come from: a cloud file in any format `cloud_file`
+/// Where a model's points come from: a cloud file in any format `io::cloud`
 /// reads, cropped (file frame, after a georeferenced file's local origin), moved
 /// by `origin` or onto its base centre, one half or all of it; and optionally the
 /// conductors the survey labelled beside it, moved with it.
@@ -155,7 +155,7 @@ pub struct SourcePoints {
 }
 
 pub fn read_model_source(src: &ModelSource<'_>) -> Result<SourcePoints, String> {
-    let file = crate::io::cloud_file::read(src.path).map_err(|e| e.to_string())?;
+    let file = crate::io::cloud::read(src.path).map_err(|e| e.to_string())?;
     let inside = |p: &[f32; 3]| {
         src.crop
             .is_none_or(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]))
@@ -182,7 +182,7 @@ pub fn read_model_source(src: &ModelSource<'_>) -> Result<SourcePoints, String> 
     let lines = match src.lines {
         None => Vec::new(),
         Some(path) => {
-            let lines = crate::io::cloud_file::read(path).map_err(|e| e.to_string())?;
+            let lines = crate::io::cloud::read(path).map_err(|e| e.to_string())?;
             let mut xyz = lines.points_at(file.origin);
             xyz.retain(|p| p.iter().all(|v| v.is_finite()));
             dedup_exact(&mut xyz);

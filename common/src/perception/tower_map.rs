@@ -227,7 +227,7 @@ impl TowerModel {
 
 /// Pylons in the local frame, each turned along its line.
 fn surveyed_towers(
-    pylons: &[crate::io::pylons::Pylon],
+    pylons: &[crate::io::cloud::pylons::Pylon],
     [lat, lon, alt]: [f64; 3],
     first_id: u32,
     model: usize,
@@ -358,12 +358,10 @@ impl TowerMap {
                     message: format!("survey.model: unknown model `{}`", survey.model.get_ref()),
                 });
             };
-            let pylons =
-                crate::io::pylons::read(&resolve_path(&survey.file, base)).map_err(|e| {
-                    MapError::Semantic {
-                        file: file.clone(),
-                        message: format!("survey: {e}"),
-                    }
+            let pylons = crate::io::cloud::pylons::read(&resolve_path(&survey.file, base))
+                .map_err(|e| MapError::Semantic {
+                    file: file.clone(),
+                    message: format!("survey: {e}"),
                 })?;
             towers.extend(surveyed_towers(
                 &pylons,

@@ -4,16 +4,16 @@
 //! Foxglove opens the file, `ros2 bag play` plays it, and the `replay` stage reads it
 //! back. Topic names in the file are `<prefix>/<port>`; beside each, unless `native =
 //! false`, `<prefix>/<port>/native` has every message in pylonloc's exact form
-//! (`io::native`), from which a replay publishes what the live run published, bit
+//! (`io::log::native`), from which a replay publishes what the live run published, bit
 //! for bit.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use pylonloc_common::io::mcap_file::{McapRecorder, RosType};
-use pylonloc_common::io::native::{self, NativeRecord};
-use pylonloc_common::io::record_queue::RecordQueue;
-use pylonloc_common::io::recorded::{forms, Forms};
+use pylonloc_common::io::log::mcap_file::{McapRecorder, RosType};
+use pylonloc_common::io::log::native::{self, NativeRecord};
+use pylonloc_common::io::log::record_queue::RecordQueue;
+use pylonloc_common::io::log::recorded::{forms, Forms};
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
@@ -130,8 +130,9 @@ impl Stage for Record {
         }
         let h = input.header;
         let queue = self.queue.as_mut().expect("until stop");
-        let dropped =
-            |e: pylonloc_common::io::record_queue::Dropped| StageError::BadInput(e.to_string());
+        let dropped = |e: pylonloc_common::io::log::record_queue::Dropped| {
+            StageError::BadInput(e.to_string())
+        };
         let Forms {
             native: payload,
             ros,

@@ -17,8 +17,8 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use pylonloc_common::geo::LocalFrame;
-use pylonloc_common::io::playback::{Due, Pending, Playback};
-use pylonloc_common::io::replay::{Recorded, ReplaySource, ReplayTopics, Replayed};
+use pylonloc_common::io::log::playback::{Due, Pending, Playback};
+use pylonloc_common::io::log::replay::{Recorded, ReplaySource, ReplayTopics, Replayed};
 use pylonloc_common::msg::{CloudLayout, FrameId, Header, MsgKind};
 use pylonloc_common::pose_history::PoseHistory;
 use pylonloc_common::runtime::{

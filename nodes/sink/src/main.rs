@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use pylonloc_common::clock::monotonic_ns;
-use pylonloc_common::io::pcd::{write_xyzi, Viewpoint};
+use pylonloc_common::io::cloud::pcd::{write_xyzi, Viewpoint};
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError};
 

@@ -9,8 +9,8 @@ use std::sync::mpsc;
 use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
 
-use super::log::LogError;
 use super::mcap_file::{McapRecorder, RosType};
+use super::LogError;
 
 struct Message {
     topic: usize,

@@ -8,10 +8,15 @@
 //! farther than [`LOCAL_LIMIT_M`] from the origin, moved to a local origin (a round
 //! point near their centre) that the file reports in `origin`.
 
+pub mod mesh;
+pub mod pcd;
+pub mod ply;
+pub mod pylons;
+
 use std::path::Path;
 
-use super::pcd::Viewpoint;
 use super::{extension, FileError};
+use pcd::Viewpoint;
 
 /// Coordinates beyond this are moved to a local origin on reading, m: an f32
 /// there still resolves a tenth of a millimetre.
@@ -64,14 +69,14 @@ pub fn read(path: &Path) -> Result<CloudFile, FileError> {
     };
     match extension(path).as_str() {
         "pcd" => {
-            let (points, viewpoint) = super::pcd::read_xyz_with_viewpoint(path)?;
+            let (points, viewpoint) = pcd::read_xyz_with_viewpoint(path)?;
             Ok(CloudFile {
                 points,
                 viewpoint,
                 ..Default::default()
             })
         }
-        "ply" => Ok(plain(super::ply::read(path)?.vertices)),
+        "ply" => Ok(plain(ply::read(path)?.vertices)),
         "las" => Ok(plain(read_las(path)?)),
         "xyz" | "txt" | "asc" | "csv" => Ok(localized(read_xyz_text(path)?, None)),
         "npy" => {

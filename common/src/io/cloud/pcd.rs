@@ -7,7 +7,7 @@ use pcd_rs::{DataKind, DynReader, DynRecord, DynWriter, Field, ValueKind, ViewPo
 
 use crate::msg::PointXYZI;
 
-use super::FileError;
+use crate::io::FileError;
 
 fn invalid(path: &Path, reason: impl ToString) -> FileError {
     FileError::new(path, reason)

@@ -10,7 +10,7 @@ use std::io::{BufReader, Read};
 use std::path::Path;
 use std::sync::Arc;
 
-use super::log::{LogError, LogMessage};
+use super::{LogError, LogMessage};
 use crate::ros::{msgs::normalize_type, Encoding};
 
 pub const MAGIC: &[u8] = b"#ROSBAG V2.0\n";

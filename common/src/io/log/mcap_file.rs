@@ -11,7 +11,7 @@ use std::sync::Arc;
 use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
-use super::log::{LogError, LogMessage};
+use super::{LogError, LogMessage};
 use crate::ros::{msgs::normalize_type, Encoding};
 
 /// Larger records than this are refused as corrupt rather than allocated (a full
@@ -204,7 +204,7 @@ pub enum RosType {
     PointCloud2,
     Odometry,
     PoseWithCovarianceStamped,
-    /// std_msgs/UInt8MultiArray: pylonloc's native form of a message (`io::native`).
+    /// std_msgs/UInt8MultiArray: pylonloc's native form of a message (`io::log::native`).
     UInt8MultiArray,
 }
 

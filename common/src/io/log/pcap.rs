@@ -15,7 +15,7 @@ use etherparse::{NetSlice, SlicedPacket, TransportSlice, UdpHeader};
 use pcap_file::pcap::PcapReader;
 use pcap_file::DataLink;
 
-use super::FileError;
+use crate::io::FileError;
 
 /// One UDP datagram as captured.
 #[derive(Debug, Clone, PartialEq, Eq)]

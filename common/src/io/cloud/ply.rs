@@ -6,7 +6,7 @@ use std::path::Path;
 use ply_rs_bw::parser::Parser;
 use ply_rs_bw::ply::{DefaultElement, Property};
 
-use super::FileError;
+use crate::io::FileError;
 
 /// Vertices and polygons (vertex indices) of a PLY file; `faces` is empty for a point cloud.
 #[derive(Debug, Clone, Default)]

@@ -4,7 +4,7 @@
 //! pipeline), bounded so a long log is never held in memory.
 //!
 //! A log that pylonloc recorded also has every message's exact form beside its ROS
-//! form (`io::native`): then a message comes with the header it had in the live run,
+//! form (`io::log::native`): then a message comes with the header it had in the live run,
 //! and odometry as it was, not as ROS conventions round it.
 
 use std::collections::HashMap;
@@ -12,8 +12,8 @@ use std::path::Path;
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::thread::JoinHandle;
 
-use super::log::{self, LogError, LogMessage};
 use super::native::{self, NativePayload, NativeRecord};
+use super::{self as log, LogError, LogMessage};
 use crate::geo::LocalFrame;
 use crate::msg::{Header, Odometry, OdometrySource, PointXYZI};
 use crate::ros::convert;

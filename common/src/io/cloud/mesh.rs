@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use super::{extension, FileError};
+use crate::io::{extension, FileError};
 
 pub type Triangle = [[f32; 3]; 3];
 

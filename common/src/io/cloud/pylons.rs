@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use super::FileError;
+use crate::io::FileError;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pylon {

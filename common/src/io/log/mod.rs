@@ -1,34 +1,24 @@
 //! Recorded sensor logs (ROS 1 bags and MCAP files), read as one stream of messages
 //! in file order. A damaged record ends the stream with an error naming the file and
-//! byte offset, after every intact message before it.
+//! byte offset, after every intact message before it. Beside the readers: what a
+//! replay publishes from a log and when (`replay.rs`, `playback.rs`), what the record
+//! stage writes (`record_queue.rs`, `recorded.rs`, `native.rs`), and pcap captures.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
-use super::{bag::Ros1Bag, mcap_file::McapLog};
-use crate::ros::Encoding;
+pub mod bag;
+pub mod mcap_file;
+mod message;
+pub mod native;
+pub mod pcap;
+pub mod playback;
+pub mod record_queue;
+pub mod recorded;
+pub mod replay;
 
-/// One recorded message.
-#[derive(Debug, Clone)]
-pub struct LogMessage {
-    pub topic: Arc<str>,
-    /// The message type in ROS 2 spelling (`sensor_msgs/msg/PointCloud2`).
-    pub datatype: Arc<str>,
-    pub encoding: Option<Encoding>,
-    /// When the recorder received it, ns since the Unix epoch.
-    pub log_time_ns: u64,
-    pub data: Vec<u8>,
-    /// Where its record starts in the file.
-    pub offset: u64,
-}
-
-#[derive(Debug, Clone, thiserror::Error)]
-#[error("{file}: at byte {offset}: {reason}")]
-pub struct LogError {
-    pub file: String,
-    pub offset: u64,
-    pub reason: String,
-}
+use bag::Ros1Bag;
+use mcap_file::McapLog;
+pub use message::{LogError, LogMessage};
 
 /// Every message of a log in file order; after an error, nothing more.
 pub struct LogReader {
@@ -55,7 +45,7 @@ pub fn open(path: &Path) -> Result<LogReader, LogError> {
         .and_then(|mut f| std::io::Read::read(&mut f, &mut magic))
         .map_err(|e| err(e.to_string()))?;
     let magic = &magic[..n];
-    if magic.starts_with(super::bag::MAGIC) {
+    if magic.starts_with(bag::MAGIC) {
         Ok(LogReader::new(Format::Bag(Ros1Bag::open(&file)?)))
     } else if magic.starts_with(mcap::MAGIC) {
         Ok(LogReader::new(Format::Mcap(McapLog::open(&file)?)))
