@@ -126,23 +126,7 @@ fn offending_key(params: &str, message: &str) -> Option<String> {
 /// tables (`[stages.S.params.fit]`, inline, dotted keys); the deepest part of the
 /// path the file has, when it lacks the rest.
 fn locate_param(text: &str, stage: &str, key: &str) -> Option<(usize, usize)> {
-    let doc = toml_edit::ImDocument::parse(text).ok()?;
-    let mut table: &dyn toml_edit::TableLike = doc.as_table();
-    let mut found = None;
-    for part in ["stages", stage, "params"]
-        .into_iter()
-        .chain(key.split('.'))
-    {
-        let Some((k, item)) = table.get_key_value(part) else {
-            break;
-        };
-        found = k.span().or(found);
-        match item.as_table_like() {
-            Some(t) => table = t,
-            None => break,
-        }
-    }
-    found.map(|span| pylonloc_common::text_position::line_column(text, span.start))
+    pylonloc_common::text_position::locate_key(text, &format!("stages.{stage}.params.{key}"))
 }
 
 #[cfg(test)]

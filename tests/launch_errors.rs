@@ -157,3 +157,39 @@ fn a_bad_value_deep_in_a_stages_library_parameters_names_its_own_key() {
         ],
     );
 }
+
+#[test]
+fn a_value_a_library_rule_refuses_is_reported_at_its_own_key_with_the_value() {
+    // Deserialized fine, refused by the library's validation (`invalid.rs`): the
+    // launcher still points at the value's own line and column, and says the value
+    // and the rule.
+    for (key, value, needle, expect) in [
+        (
+            "stages.icp.params.fit.icp.max_iterations",
+            toml_edit::Value::from(0),
+            "max_iterations = 0",
+            "stages.icp.params.fit.icp.max_iterations: 0 must be at least 1",
+        ),
+        (
+            "stages.segment.params.cluster.tolerance_m",
+            toml_edit::Value::from(-0.5),
+            "tolerance_m = -0.5",
+            "stages.segment.params.cluster.tolerance_m: -0.5 must be above 0",
+        ),
+    ] {
+        let toml = support::LaunchFile::main().set(key, value).text();
+        let leaf = key.rsplit('.').next().unwrap();
+        let column = toml
+            .lines()
+            .find(|l| l.contains(needle))
+            .and_then(|l| l.find(leaf))
+            .unwrap()
+            + 1;
+        support::assert_launch_refused(
+            "library_rule",
+            &toml,
+            needle,
+            &[&format!(":{column}: {expect}")],
+        );
+    }
+}

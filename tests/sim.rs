@@ -238,6 +238,12 @@ fn a_bad_scenario_names_file_line_and_field() {
             "roughness_m",
             "invalid type",
         ),
+        // Parsed, then refused by the sensor's own rule: at the value's line too.
+        (
+            text.replace("emi_range_m = 12.0", "emi_range_m = -12.0"),
+            "emi_range_m",
+            "gps.emi_range_m = -12 must be above 0",
+        ),
     ];
     for (bad, needle, expect) in cases {
         assert_ne!(bad, text, "{needle}: replacement did not apply");

@@ -10,6 +10,7 @@ pub mod eval;
 pub mod fcu;
 pub mod fusion;
 pub mod geo;
+pub mod invalid;
 pub mod io;
 pub mod map_file;
 pub mod msg;

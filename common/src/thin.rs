@@ -2,6 +2,7 @@
 //! so many points. What a radio link carries (the bridge stage) and what a viewer
 //! draws without falling behind (the viz stage); never what the localiser uses.
 
+use crate::invalid::{self, Invalid, Rule};
 use crate::msg::PointXYZI;
 use crate::perception::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
 
@@ -27,20 +28,17 @@ impl Default for ThinParams {
 }
 
 impl ThinParams {
-    pub fn validate(&self) -> Result<(), String> {
-        let valid = self.leaf_m > 0.0
-            && self.leaf_m.is_finite()
-            && self.max_hz > 0.0
-            && self.max_hz.is_finite()
-            && self.max_points > 0;
-        if valid {
-            Ok(())
-        } else {
-            Err(format!(
-                "leaf_m ({}), max_hz ({}) and max_points ({}) must be above 0",
-                self.leaf_m, self.max_hz, self.max_points
-            ))
+    pub fn validate(&self) -> Result<(), Invalid> {
+        // Infinite is no leaf and no rate either.
+        invalid::positive("leaf_m", self.leaf_m)?;
+        if !self.leaf_m.is_finite() {
+            return Err(Invalid::new("leaf_m", self.leaf_m, Rule::Positive));
         }
+        invalid::positive("max_hz", self.max_hz)?;
+        if !self.max_hz.is_finite() {
+            return Err(Invalid::new("max_hz", self.max_hz, Rule::Positive));
+        }
+        invalid::at_least("max_points", self.max_points, 1)
     }
 }
 
@@ -130,6 +128,9 @@ mod tests {
             max_hz: 0.0,
             ..ThinParams::default()
         };
-        assert!(p.validate().unwrap_err().contains("max_hz (0)"));
+        assert_eq!(
+            p.validate().unwrap_err().to_string(),
+            "max_hz = 0 must be above 0"
+        );
     }
 }

@@ -12,6 +12,7 @@ use nalgebra::{
 };
 
 use super::nearest::{Lookup, NearestGrid};
+use crate::invalid::{self, Invalid};
 use crate::msg::PointXYZI;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
@@ -60,24 +61,11 @@ impl Default for IcpParams {
 }
 
 impl IcpParams {
-    pub fn validate(&self) -> Result<(), String> {
-        if self.max_correspondence_m.is_nan() || self.max_correspondence_m <= 0.0 {
-            return Err(format!(
-                "max_correspondence_m = {} must be > 0",
-                self.max_correspondence_m
-            ));
-        }
-        if self.max_iterations == 0 {
-            return Err("max_iterations must be >= 1".into());
-        }
-        if self.translation_epsilon_m.is_nan()
-            || self.rotation_epsilon_rad.is_nan()
-            || self.translation_epsilon_m < 0.0
-            || self.rotation_epsilon_rad < 0.0
-        {
-            return Err("translation_epsilon_m and rotation_epsilon_rad must be >= 0".into());
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), Invalid> {
+        invalid::positive("max_correspondence_m", self.max_correspondence_m)?;
+        invalid::at_least("max_iterations", self.max_iterations, 1)?;
+        invalid::non_negative("translation_epsilon_m", self.translation_epsilon_m)?;
+        invalid::non_negative("rotation_epsilon_rad", self.rotation_epsilon_rad)
     }
 }
 

@@ -13,6 +13,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use super::icp::{align_with, xy_yaw, yaw_of, IcpParams, IcpResult, IcpScratch, Metric};
 use super::tower_map::{MapTower, TowerModel};
 use crate::angle::wrap;
+use crate::invalid::{self, Invalid};
 use crate::msg::{FixStatus, PointXYZI, Pose};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -103,27 +104,14 @@ impl Default for LocalizeParams {
 }
 
 impl LocalizeParams {
-    pub fn validate(&self) -> Result<(), String> {
-        self.icp.validate().map_err(|e| format!("icp: {e}"))?;
-        if self.yaw_starts == 0 || self.coarse_points < 3 || self.max_points < 3 {
-            return Err("yaw_starts >= 1, coarse_points >= 3 and max_points >= 3".into());
-        }
-        if self.coarse_correspondence_m.is_nan() || self.coarse_correspondence_m <= 0.0 {
-            return Err("coarse_correspondence_m must be > 0".into());
-        }
-        if self.refine_correspondence_m.is_nan() || self.refine_correspondence_m < 0.0 {
-            return Err(format!(
-                "refine_correspondence_m = {} must be >= 0",
-                self.refine_correspondence_m
-            ));
-        }
-        if self.profile_margin_m.is_nan() || self.profile_margin_m < 0.0 {
-            return Err(format!(
-                "profile_margin_m = {} must be >= 0",
-                self.profile_margin_m
-            ));
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.icp.validate().map_err(|e| e.under("icp"))?;
+        invalid::at_least("yaw_starts", self.yaw_starts, 1)?;
+        invalid::at_least("coarse_points", self.coarse_points, 3)?;
+        invalid::at_least("max_points", self.max_points, 3)?;
+        invalid::positive("coarse_correspondence_m", self.coarse_correspondence_m)?;
+        invalid::non_negative("refine_correspondence_m", self.refine_correspondence_m)?;
+        invalid::non_negative("profile_margin_m", self.profile_margin_m)
     }
 }
 

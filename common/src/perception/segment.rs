@@ -13,6 +13,7 @@ use super::axis::{balanced_centre, tower_axis, AxisScratch};
 use super::cluster::{euclidean_clusters_into, ClusterParams, ClusterScratch, Clusters};
 use super::pca::pca;
 use super::tower_map::TowerEnvelope;
+use crate::invalid::{self, Invalid, Rule};
 use crate::msg::{Candidate, Candidates, PointXYZI, Verdict, MAX_CANDIDATES};
 
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -65,31 +66,27 @@ impl SegmentParams {
         self.envelope.max_height_m * (1.0 + self.height_margin) + 1.0
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         let c = &self.cluster;
-        if c.tolerance_m.is_nan() || c.tolerance_m <= 0.0 {
-            return Err(format!(
-                "cluster.tolerance_m = {} must be > 0",
-                c.tolerance_m
+        invalid::positive("cluster.tolerance_m", c.tolerance_m)?;
+        if c.min_points > c.max_points {
+            return Err(Invalid::new(
+                "cluster.min_points",
+                c.min_points,
+                Rule::AtMost(format!("cluster.max_points ({})", c.max_points)),
             ));
         }
-        if c.min_points > c.max_points {
-            return Err("cluster.min_points must be <= cluster.max_points".into());
-        }
-        if self.min_height_m.is_nan() || self.min_height_m < 0.0 {
-            return Err(format!("min_height_m = {} must be >= 0", self.min_height_m));
-        }
-        let non_negative = |v: f32| v >= 0.0;
-        if ![self.height_margin, self.reach_margin, self.reach_margin_m]
-            .into_iter()
-            .all(non_negative)
-        {
-            return Err("height_margin, reach_margin and reach_margin_m must be >= 0".into());
-        }
+        invalid::non_negative("min_height_m", self.min_height_m)?;
+        invalid::non_negative("height_margin", self.height_margin)?;
+        invalid::non_negative("reach_margin", self.reach_margin)?;
+        invalid::non_negative("reach_margin_m", self.reach_margin_m)?;
         if self.envelope.max_height_m.is_nan() || self.envelope.max_height_m <= 0.0 {
-            return Err(
-                "no tower model to take the shape of a tower from (the map sets it)".into(),
-            );
+            // Not a key of the file: the map's models set the envelope.
+            return Err(Invalid::new(
+                "map",
+                "",
+                Rule::Other("has no tower model to take the shape of a tower from".into()),
+            ));
         }
         Ok(())
     }

@@ -9,6 +9,7 @@ use super::densify::Densifier;
 use super::localize::{localize, Fix, LocalizeParams, LocalizeScratch, Rejection, Track};
 use super::tower_map::TowerMap;
 use super::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
+use crate::invalid::{self, Invalid};
 use crate::msg::{Candidate, PointXYZI, Pose, Verdict};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -47,21 +48,11 @@ impl Default for LocalizerParams {
 }
 
 impl LocalizerParams {
-    pub fn validate(&self) -> Result<(), String> {
-        self.fit.validate().map_err(|e| format!("fit: {e}"))?;
-        if self.association_gate_m.is_nan() || self.association_gate_m <= 0.0 {
-            return Err("association_gate_m must be > 0".into());
-        }
-        if self.merge_leaf_m.is_nan() || self.merge_leaf_m <= 0.0 {
-            return Err("merge_leaf_m must be > 0".into());
-        }
-        if !(1..=32).contains(&self.densify_scans) {
-            return Err(format!(
-                "densify_scans = {} must be within 1..=32",
-                self.densify_scans
-            ));
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.fit.validate().map_err(|e| e.under("fit"))?;
+        invalid::positive("association_gate_m", self.association_gate_m)?;
+        invalid::positive("merge_leaf_m", self.merge_leaf_m)?;
+        invalid::within("densify_scans", self.densify_scans, 1..=32)
     }
 }
 

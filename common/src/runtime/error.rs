@@ -22,6 +22,9 @@ pub enum StageError {
     NotConnected(&'static str),
     #[error("invalid parameter `{key}`: {reason}")]
     InvalidParam { key: &'static str, reason: String },
+    /// A value that breaks a rule of its library, named by its dotted key.
+    #[error("invalid parameter `{}`: {}", .0.key, .0.reason())]
+    Invalid(#[from] crate::invalid::Invalid),
     #[error("bad input: {0}")]
     BadInput(String),
     #[error("publishing on `{port}` failed: {reason}")]

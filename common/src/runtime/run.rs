@@ -55,7 +55,7 @@ pub fn run_main<S: Stage>(default_name: &str) -> ExitCode {
                 | RuntimeError::Params { .. }
                 | RuntimeError::Domain(_) => ExitCode::from(super::env::EXIT_CONFIG),
                 RuntimeError::Stage {
-                    source: StageError::InvalidParam { .. },
+                    source: StageError::InvalidParam { .. } | StageError::Invalid(_),
                     ..
                 } => ExitCode::from(super::env::EXIT_CONFIG),
                 _ => ExitCode::FAILURE,

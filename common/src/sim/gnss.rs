@@ -5,6 +5,7 @@
 
 use super::noise::Rng;
 use super::trajectory::V3d;
+use crate::invalid::{Invalid, Rule};
 
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
@@ -57,7 +58,7 @@ pub struct GpsError {
 }
 
 impl GpsConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         let positive = [
             ("rate_hz", self.rate_hz),
             ("bias_tau_s", self.bias_tau_s),
@@ -66,7 +67,7 @@ impl GpsConfig {
         ];
         for (name, v) in positive {
             if !(v > 0.0 && v.is_finite()) {
-                return Err(format!("{name} = {v} must be positive"));
+                return Err(Invalid::new(name, v, Rule::Positive));
             }
         }
         Ok(())

@@ -11,6 +11,7 @@ use super::beams::BeamTable;
 use super::geometry::{Material, Primitive, Ray, Shape, V3};
 use super::noise::{normal_at, uniform_at};
 use super::scene::Scene;
+use crate::invalid::{self, Invalid, Rule};
 use crate::msg::PointXYZI;
 
 /// Sensor settings; defaults are an OS0-128 in 2048x10 mode.
@@ -47,24 +48,23 @@ impl Default for LidarConfig {
 }
 
 impl LidarConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if ![512, 1024, 2048].contains(&self.columns) {
-            return Err(format!(
-                "columns = {} (must be 512, 1024 or 2048)",
-                self.columns
-            ));
+            let rule = Rule::Other("must be 512, 1024 or 2048".into());
+            return Err(Invalid::new("columns", self.columns, rule));
         }
         if !(self.rate_hz > 0.0 && self.rate_hz <= 20.0) {
-            return Err(format!("rate_hz = {} (must be in (0, 20])", self.rate_hz));
+            let rule = Rule::Within("(0, 20]".into());
+            return Err(Invalid::new("rate_hz", self.rate_hz, rule));
         }
-        if !(self.min_range_m >= 0.0 && self.max_range_m > self.min_range_m) {
-            return Err(format!(
-                "range limits {}..{} m are not increasing",
-                self.min_range_m, self.max_range_m
-            ));
+        invalid::non_negative("min_range_m", self.min_range_m)?;
+        if self.max_range_m.is_nan() || self.max_range_m <= self.min_range_m {
+            let rule = Rule::Other(format!("must be above min_range_m ({})", self.min_range_m));
+            return Err(Invalid::new("max_range_m", self.max_range_m, rule));
         }
         if !(0.0..1.0).contains(&self.dropout) {
-            return Err(format!("dropout = {} (must be in [0, 1))", self.dropout));
+            let rule = Rule::Within("[0, 1)".into());
+            return Err(Invalid::new("dropout", self.dropout, rule));
         }
         Ok(())
     }

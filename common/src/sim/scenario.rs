@@ -11,6 +11,7 @@ use super::gnss::GpsConfig;
 use super::lidar::LidarConfig;
 use super::scene::{Distractor, Ground};
 use super::trajectory::TrajectorySpec;
+use crate::invalid::Invalid;
 pub use crate::map_file::{data_dir, resolve_path, without_data, TowerSpec};
 
 #[derive(Debug, thiserror::Error)]
@@ -158,12 +159,20 @@ impl Scenario {
             file: file.to_owned(),
             message,
         };
+        // At the line of the value refused.
+        let refused = |e: Invalid| match crate::text_position::locate_key(text, &e.key) {
+            Some((line, column)) => ScenarioError::Invalid {
+                file: file.to_owned(),
+                line,
+                column,
+                message: e.to_string(),
+            },
+            None => semantic(e.to_string()),
+        };
         self.lidar
             .validate()
-            .map_err(|m| semantic(format!("[lidar] {m}")))?;
-        self.gps
-            .validate()
-            .map_err(|m| semantic(format!("[gps] {m}")))?;
+            .map_err(|e| refused(e.under("lidar")))?;
+        self.gps.validate().map_err(|e| refused(e.under("gps")))?;
         if self.towers.is_empty() {
             return Err(semantic("no [[towers]]".into()));
         }

@@ -16,6 +16,7 @@ use foxglove::{Channel, Context, RawChannel, WebSocketServer, WebSocketServerHan
 
 use crate::control::StatusReport;
 use crate::geo::LocalFrame;
+use crate::invalid::{self, Invalid, Rule};
 use crate::msg::{Candidates, Estimate, GroundTruth, Header, PointXYZI, TowerFix};
 use crate::perception::tower_map::TowerMap;
 use crate::thin::{ThinParams, Thinner};
@@ -71,31 +72,39 @@ impl Default for VizParams {
 }
 
 impl VizParams {
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        self.cloud.validate().map_err(|e| ("cloud", e))?;
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.cloud.validate().map_err(|e| e.under("cloud"))?;
         if !(self.view_hz > 0.0 && self.view_hz <= 100.0) {
-            return Err(("view_hz", format!("{} is not in (0, 100]", self.view_hz)));
-        }
-        if self.path_poses == 0 || !(self.path_spacing_m.is_finite() && self.path_spacing_m >= 0.0)
-        {
-            return Err((
-                "path_poses",
-                "path_poses must be above 0 and path_spacing_m at least 0".into(),
+            return Err(Invalid::new(
+                "view_hz",
+                self.view_hz,
+                Rule::Within("(0, 100]".into()),
             ));
         }
-        if self.backlog == 0 {
-            return Err(("backlog", "must be above 0".into()));
+        invalid::at_least("path_poses", self.path_poses, 1)?;
+        if !(self.path_spacing_m.is_finite() && self.path_spacing_m >= 0.0) {
+            return Err(Invalid::new(
+                "path_spacing_m",
+                self.path_spacing_m,
+                Rule::NonNegative,
+            ));
         }
+        invalid::at_least("backlog", self.backlog, 1)?;
         if let Some([lat, lon, _]) = self.origin {
             if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
-                return Err((
+                return Err(Invalid::new(
                     "origin",
-                    format!("[{lat}, {lon}] is not a latitude, longitude"),
+                    format!("[{lat}, {lon}]"),
+                    Rule::Other("is not a latitude, longitude".into()),
                 ));
             }
         }
         if !self.sensor_offset_m.iter().all(|v| v.is_finite()) {
-            return Err(("sensor_offset_m", "must be finite".into()));
+            return Err(Invalid::new(
+                "sensor_offset_m",
+                format!("{:?}", self.sensor_offset_m),
+                Rule::Other("must be finite".into()),
+            ));
         }
         Ok(())
     }

@@ -88,7 +88,7 @@ impl Params {
         if !(self.status_hz >= 0.0 && self.status_hz <= 100.0) {
             return Err(invalid("status_hz", "must be 0 (only on query) to 100"));
         }
-        self.cloud.validate().map_err(|e| invalid("cloud", e))?;
+        self.cloud.validate().map_err(|e| e.under("cloud"))?;
         for (port, remote) in &self.receive {
             inbox::port_of(port).ok_or_else(|| {
                 invalid(

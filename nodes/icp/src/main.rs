@@ -43,10 +43,7 @@ impl Stage for Icp {
     const OUTPUTS: &'static [PortSpec] = &[PortSpec::new("fix", MsgKind::TowerFix)];
 
     fn new(params: Params) -> Result<Self, StageError> {
-        params
-            .localizer
-            .validate()
-            .map_err(|reason| StageError::InvalidParam { key: "icp", reason })?;
+        params.localizer.validate()?;
         let map = TowerMap::load_param(&params.map)
             .map_err(|reason| StageError::InvalidParam { key: "map", reason })?;
         Ok(Self {

@@ -42,12 +42,7 @@ impl Stage for Segment {
         let map = TowerMap::load_param(&params.map)
             .map_err(|reason| StageError::InvalidParam { key: "map", reason })?;
         let params = params.segment.for_map(map.envelope());
-        params
-            .validate()
-            .map_err(|reason| StageError::InvalidParam {
-                key: "segment",
-                reason,
-            })?;
+        params.validate()?;
         Ok(Self {
             params,
             scratch: SegmentScratch::default(),

@@ -48,7 +48,7 @@ impl Stage for Viz {
 
     fn new(params: Params) -> Result<Self, StageError> {
         let invalid = |key, reason| StageError::InvalidParam { key, reason };
-        params.viz.validate().map_err(|(k, e)| invalid(k, e))?;
+        params.viz.validate()?;
         if !(0.0..=10.0).contains(&params.status_hz) {
             return Err(invalid(
                 "status_hz",
