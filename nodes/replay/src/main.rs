@@ -17,10 +17,10 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use pylonloc_common::geo::LocalFrame;
-use pylonloc_common::io::log::playback::{Due, Pending, Playback};
-use pylonloc_common::io::log::replay::{Recorded, ReplaySource, ReplayTopics, Replayed};
-use pylonloc_common::msg::{CloudLayout, FrameId, Header, MsgKind};
-use pylonloc_common::pose_history::PoseHistory;
+use pylonloc_common::io::log::headers::Headers;
+use pylonloc_common::io::log::playback::{Due, Pending, Playback, Stream};
+use pylonloc_common::io::log::replay::{ReplaySource, ReplayTopics, Replayed};
+use pylonloc_common::msg::{FrameId, MsgKind};
 use pylonloc_common::runtime::{
     run_main, Input, Next, Outputs, Pacer, Pacing, PortSpec, Stage, StageError, Tick,
 };
@@ -80,11 +80,7 @@ const PERIOD: Duration = Duration::from_millis(5);
 struct Replay {
     playback: Playback,
     pacer: Pacer,
-    frame_id: Option<FrameId>,
-    /// A ROS cloud's sweep time, on the log's clock.
-    sweep_ns: u64,
-    poses: PoseHistory,
-    seq: [u64; 3],
+    headers: Headers,
     /// Header seq of the last scan published: the answer that releases the next.
     released: Option<u64>,
     ended: bool,
@@ -157,10 +153,10 @@ impl Stage for Replay {
             playback: Playback::new(source, rate),
             // A replay starts from the log's beginning whenever it starts.
             pacer: Pacer::new(p.pacing, p.lockstep_timeout_ms, PERIOD, false),
-            sweep_ns: (p.sweep_s * 1e9).round() as u64,
-            frame_id: (!p.frame_id.is_empty()).then(|| FrameId::new(&p.frame_id)),
-            poses: PoseHistory::new(400, 200_000_000),
-            seq: [0; 3],
+            headers: Headers::new(
+                (!p.frame_id.is_empty()).then(|| FrameId::new(&p.frame_id)),
+                (p.sweep_s * 1e9).round() as u64,
+            ),
             released: None,
             ended: false,
         })
@@ -213,9 +209,9 @@ impl Stage for Replay {
     fn stop(&mut self) {
         tracing::info!(
             "replay: {} scans, {} GPS, {} FCU messages published; {} messages skipped",
-            self.seq[SCAN],
-            self.seq[GPS],
-            self.seq[FCU],
+            self.headers.count(Stream::Scan),
+            self.headers.count(Stream::Gps),
+            self.headers.count(Stream::Fcu),
             self.playback.skipped()
         );
     }
@@ -246,72 +242,15 @@ impl Replay {
     }
 
     fn publish(&mut self, out: &mut Outputs<'_>, p: Pending) -> Result<(), StageError> {
-        let stamp_ns = p.stamp_ns;
+        *out.header_mut() = self.headers.next(&self.playback, &p);
         match p.item.message {
-            Replayed::Scan {
-                frame_id,
-                points,
-                shape,
-                native,
-                ..
-            } => {
-                let frame = self.frame_id.unwrap_or_else(|| FrameId::new(&frame_id));
-                let header = match native {
-                    Some(n) => self.playback.recorded_header(stamp_ns, &n, Some(frame)),
-                    None => {
-                        let pose = self.poses.at(stamp_ns).unwrap_or_default();
-                        Header {
-                            layout: CloudLayout {
-                                width: shape.width,
-                                height: shape.height,
-                                sweep_ns: self.playback.on_pipeline_clock(self.sweep_ns),
-                            },
-                            pose,
-                            ..Header::new(self.seq[SCAN], stamp_ns, frame)
-                        }
-                    }
-                };
-                self.header(out, SCAN, header);
-                self.released = Some(out.header_mut().seq);
-                out.send_cloud(SCAN, &points)?;
+            Replayed::Scan { points, .. } => {
+                self.released = Some(out.header().seq);
+                out.send_cloud(SCAN, &points)
             }
-            Replayed::Fcu {
-                odometry, native, ..
-            } => {
-                self.poses.push(stamp_ns, &odometry);
-                let header = self.odometry_header(FCU, stamp_ns, native.as_deref(), "fcu");
-                self.header(out, FCU, header);
-                out.send(FCU, odometry)?;
-            }
-            Replayed::Gps {
-                odometry, native, ..
-            } => {
-                let header = self.odometry_header(GPS, stamp_ns, native.as_deref(), "gps");
-                self.header(out, GPS, header);
-                out.send(GPS, odometry)?;
-            }
+            Replayed::Fcu { odometry, .. } => out.send(FCU, odometry),
+            Replayed::Gps { odometry, .. } => out.send(GPS, odometry),
         }
-        Ok(())
-    }
-
-    /// An odometry message's header: the live run's, or the next of its stream.
-    fn odometry_header(
-        &self,
-        port: usize,
-        stamp_ns: u64,
-        native: Option<&Recorded>,
-        frame: &str,
-    ) -> Header {
-        match native {
-            Some(n) => self.playback.recorded_header(stamp_ns, n, None),
-            None => Header::new(self.seq[port], stamp_ns, FrameId::new(frame)),
-        }
-    }
-
-    /// The next header of `port`'s stream, as a live run's or a foreign log's.
-    fn header(&mut self, out: &mut Outputs<'_>, port: usize, header: Header) {
-        *out.header_mut() = header;
-        self.seq[port] += 1;
     }
 }
 

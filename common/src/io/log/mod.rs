@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 
 pub mod bag;
+pub mod headers;
 pub mod mcap_file;
 mod message;
 pub mod native;

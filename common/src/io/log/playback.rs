@@ -1,8 +1,8 @@
 //! A log played back as the pipeline's source: its messages moved to the
 //! pipeline clock and released in the order a live run would have published
 //! them, in real time (by log time, times a rate) or in lockstep (a scan with the
-//! samples stamped before the scan after it). What to publish and under which
-//! header is the replay stage's; this is the clock and the order.
+//! samples stamped before the scan after it). This is the clock and the order;
+//! `headers.rs` gives each message its header, and the replay stage publishes.
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
