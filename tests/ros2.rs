@@ -72,8 +72,8 @@ fn cyclone_dds_receives_the_fused_estimate_of_a_flight_as_nav_msgs_odometry() {
 #[test]
 fn a_bad_ros2_parameter_is_refused_with_its_line_before_anything_starts() {
     for (params, expect) in [
-        ("domain_id = 999", "999 is not a DDS domain (0..=232)"),
-        ("topic = \"odom\"", "`odom` is not an absolute topic name"),
+        ("domain_id = 999", "999 must be within 0..=232"),
+        ("topic = \"odom\"", "odom is not an absolute topic name"),
     ] {
         let toml = with_ros2(params).text();
         support::assert_launch_refused("ros2-bad", &toml, params, &["stages.ros2.params", expect]);

@@ -2,6 +2,8 @@
 //! pylonloc exchanges, and PointCloud2 decoding.
 
 pub mod convert;
+#[cfg(feature = "dds")]
+pub mod dds;
 pub mod msgs;
 pub mod pointcloud2;
 pub mod schemas;
