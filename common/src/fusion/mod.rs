@@ -1,6 +1,7 @@
 //! Fusion of GPS, the flight controller and tower fixes: linear Kalman filters on
 //! faer, plain code without IPC. The fuse stage wires them to topics.
 
+pub mod baseline;
 pub mod fix;
 pub mod fuser;
 pub mod kalman;

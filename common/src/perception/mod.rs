@@ -16,6 +16,7 @@ pub mod nearest;
 pub mod pca;
 pub mod perceive;
 pub mod profile;
+pub mod scan_fix;
 pub mod segment;
 pub mod tower_localizer;
 pub mod tower_map;

@@ -10,7 +10,7 @@ use super::localize::{localize, Fix, LocalizeParams, LocalizeScratch, Rejection,
 use super::tower_map::TowerMap;
 use super::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
 use crate::invalid::{self, Invalid};
-use crate::msg::{Candidate, PointXYZI, Pose, Verdict};
+use crate::msg::{Candidate, PointXYZI, Pose, TowerFix, Verdict};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
@@ -137,6 +137,11 @@ pub struct TowerLocalizer {
 }
 
 impl TowerLocalizer {
+    /// The message the last [`update`](Self::update) publishes (`scan_fix`).
+    pub fn scan_fix(&self) -> (TowerFix, Option<usize>) {
+        super::scan_fix::scan_fix(&self.map, &self.outcomes)
+    }
+
     pub fn new(map: TowerMap, params: LocalizerParams) -> Self {
         Self {
             densifier: Densifier::new(params.densify_scans, map.towers.len()),
@@ -303,10 +308,15 @@ impl TowerLocalizer {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn outcome(index: usize, tower_id: Option<u32>, fitness: f64, var_xy: f64) -> CandidateOutcome {
+    pub(crate) fn outcome(
+        index: usize,
+        tower_id: Option<u32>,
+        fitness: f64,
+        var_xy: f64,
+    ) -> CandidateOutcome {
         CandidateOutcome {
             index,
             tower_id,

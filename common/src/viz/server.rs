@@ -7,6 +7,7 @@
 //! the cloud rate, poses between path points) is counted here.
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use foxglove::messages::{
     log::Level, FrameTransforms, LocationFix, Log, PointCloud, PoseInFrame, PosesInFrame,
@@ -14,7 +15,9 @@ use foxglove::messages::{
 };
 use foxglove::{Channel, Context, RawChannel, WebSocketServer, WebSocketServerHandle};
 
-use crate::control::StatusReport;
+use crate::clock::realtime_ns;
+use crate::control::{self, Request, Response, StatusReport};
+use crate::domain::Domain;
 use crate::geo::LocalFrame;
 use crate::invalid::{self, Invalid, Rule};
 use crate::msg::{Candidates, Estimate, GroundTruth, Header, PointXYZI, TowerFix};
@@ -420,5 +423,30 @@ impl StatusFeed {
     pub fn say(&self, level: Level, message: String, stamp_ns: u64) {
         self.log
             .log(&scene::log_entry(level, "viz", message, stamp_ns));
+    }
+
+    /// Asks the launcher's control socket of `domain` for its status every
+    /// `period`, forever (run it on a thread of its own): a launcher that does not
+    /// answer is said once, not every period.
+    pub fn follow_launcher(mut self, domain: &Domain, period: Duration) {
+        let mut failing = false;
+        loop {
+            match control::request(domain.name(), &Request::Status) {
+                Ok(Response::Status(report)) => {
+                    failing = false;
+                    self.send(&report, realtime_ns());
+                }
+                Ok(_) | Err(_) if failing => {}
+                Ok(other) => {
+                    failing = true;
+                    tracing::warn!("viz: the launcher answered {other:?}");
+                }
+                Err(e) => {
+                    failing = true;
+                    tracing::warn!("viz: no status from the launcher ({e})");
+                }
+            }
+            std::thread::sleep(period);
+        }
     }
 }

@@ -4,10 +4,10 @@
 
 use std::process::ExitCode;
 
-use pylonloc_common::fusion::fuser::{Fuser, Measurement, State};
-use pylonloc_common::fusion::messages;
+use pylonloc_common::fusion::baseline::WithBaseline;
 use pylonloc_common::fusion::models::FusionParams;
-use pylonloc_common::msg::{Estimate, FrameId, Header, MsgKind};
+use pylonloc_common::invalid;
+use pylonloc_common::msg::{FrameId, Header, MsgKind};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
 #[derive(Debug, serde::Deserialize)]
@@ -40,9 +40,7 @@ impl Default for Params {
 
 struct Fuse {
     params: Params,
-    fused: Fuser,
-    gps_only: Fuser,
-    z: f64,
+    filters: WithBaseline,
 }
 
 // Ports, in the order of INPUTS and OUTPUTS.
@@ -60,32 +58,6 @@ fn seconds(h: &Header, epoch_ns: u64) -> f64 {
     h.stamp_ns.wrapping_sub(epoch_ns) as i64 as f64 * 1e-9
 }
 
-impl Fuse {
-    fn both(&mut self, t: f64, m: Measurement) {
-        self.fused.add(t, m);
-        self.gps_only.add(t, m);
-    }
-
-    fn estimate(&self, s: &State, fuser: &Fuser, gps_only: bool) -> Estimate {
-        let child = FrameId::new(&self.params.child_frame_id);
-        messages::estimate(s, self.z, &fuser.counts, child, gps_only)
-    }
-
-    /// Both estimates at `t` on their ports, in the estimate frame.
-    fn publish(&self, t: f64, out: &mut Outputs<'_>, ports: [usize; 2]) -> Result<(), StageError> {
-        out.header_mut().frame_id = FrameId::new(&self.params.frame_id);
-        if let Some(s) = self.fused.state_at(t) {
-            out.send(ports[0], self.estimate(&s, &self.fused, false))?;
-        }
-        if ports[1] != ports[0] {
-            if let Some(s) = self.gps_only.state_at(t) {
-                out.send(ports[1], self.estimate(&s, &self.gps_only, true))?;
-            }
-        }
-        Ok(())
-    }
-}
-
 impl Stage for Fuse {
     type Params = Params;
     const INPUTS: &'static [PortSpec] = &[
@@ -100,17 +72,10 @@ impl Stage for Fuse {
     ];
 
     fn new(params: Params) -> Result<Self, StageError> {
-        if params.history_s.is_nan() || params.history_s <= 0.0 {
-            return Err(StageError::InvalidParam {
-                key: "history_s",
-                reason: "must be > 0".into(),
-            });
-        }
+        invalid::positive("history_s", params.history_s)?;
         Ok(Self {
-            fused: Fuser::new(params.filter, params.history_s),
-            gps_only: Fuser::new(params.filter, params.history_s),
+            filters: WithBaseline::new(params.filter, params.history_s),
             params,
-            z: 0.0,
         })
     }
 
@@ -121,26 +86,27 @@ impl Stage for Fuse {
 
     fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
         let t = seconds(input.header, out.epoch_ns());
+        out.header_mut().frame_id = FrameId::new(&self.params.frame_id);
+        let child = FrameId::new(&self.params.child_frame_id);
         match (input.port, input.payload) {
-            (GPS, Payload::Odometry(g)) => {
-                if let Some(m) = messages::gps(g) {
-                    self.both(t, m);
-                }
-            }
+            (GPS, Payload::Odometry(g)) => self.filters.gps(t, g),
             (FCU, Payload::Odometry(f)) => {
-                self.z = f.z;
-                for m in messages::flight_controller(f) {
-                    self.both(t, m);
-                }
+                self.filters.flight_controller(t, f);
                 // The control loop's input: every flight-controller sample.
-                self.publish(t, out, [ESTIMATE, GPS_ONLY])?;
+                if let Some(e) = self.filters.fused_at(t, child) {
+                    out.send(ESTIMATE, e)?;
+                }
+                if let Some(e) = self.filters.gps_only_at(t, child) {
+                    out.send(GPS_ONLY, e)?;
+                }
             }
             (FIX, Payload::TowerFix(fix)) => {
-                if let Some(m) = messages::tower_fix(fix) {
-                    self.fused.add(t + self.params.fix_time_offset_s, m);
-                }
+                let seen = t + self.params.fix_time_offset_s;
+                self.filters.tower_fix(seen, fix);
                 // This scan is done: the estimate at its capture, for lockstep pacing.
-                self.publish(self.fused.time(), out, [SCAN_DONE, SCAN_DONE])?;
+                if let Some(e) = self.filters.fused_at(self.filters.time(), child) {
+                    out.send(SCAN_DONE, e)?;
+                }
             }
             _ => return Err(StageError::BadInput("unexpected message kind".into())),
         }

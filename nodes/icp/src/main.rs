@@ -5,10 +5,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use pylonloc_common::msg::{Candidates, FixStatus, MsgKind, PointXYZI, TowerFix};
-use pylonloc_common::perception::tower_localizer::{
-    best_fix, LocalizerParams, NoFix, TowerLocalizer,
-};
+use pylonloc_common::msg::{Candidates, MsgKind, PointXYZI};
+use pylonloc_common::perception::tower_localizer::{LocalizerParams, NoFix, TowerLocalizer};
 use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::runtime::{
     run_main, Input, Outputs, Payload, PortSpec, SeqJoin, Stage, StageError,
@@ -78,50 +76,15 @@ impl Stage for Icp {
                 o.rejected.map(NoFix::as_str)
             );
         }
-        // One message per scan (downstream stages de-duplicate by seq): the best
-        // fix if any tower gave one, else why there is none.
-        let best = best_fix(outcomes).map(|(o, fix, id)| (*o, fix, id));
-        let message = match best {
-            Some((o, fix, tower_id)) => {
-                // The fix is where the sensor was when its sweep passed the tower, not
-                // at the scan's stamp (its first column): at 2.5 m/s the difference is
-                // up to 0.25 m. The stamp says when, so fusion and evaluation use it.
-                let [x, y, _] = candidates.as_slice()[o.index].centroid;
-                let seen = input.header.layout.direction_time_ns(x, y);
-                out.header_mut().stamp_ns = input.header.stamp_ns.saturating_add(seen);
-                TowerFix {
-                    status: FixStatus::Valid,
-                    tower_id,
-                    tower_position: self
-                        .localizer
-                        .map
-                        .towers
-                        .iter()
-                        .find(|t| t.id == tower_id)
-                        .map_or([f64::NAN; 3], |t| t.position),
-                    converged: o.converged.unwrap_or(false),
-                    iterations: o.iterations.unwrap_or(0),
-                    num_inliers: (o.inlier_fraction.unwrap_or(0.0) * o.densified_points as f64)
-                        as u32,
-                    x: fix.position[0],
-                    y: fix.position[1],
-                    z: fix.position[2],
-                    yaw: fix.heading,
-                    covariance: fix.covariance,
-                    fitness: o.fitness_m2.unwrap_or(f64::MAX),
-                    inlier_fraction: o.inlier_fraction.unwrap_or(0.0),
-                    heading_ambiguity: fix.heading_ambiguity,
-                }
-            }
-            // Candidates are largest first: the first a gate rejected says why.
-            None => TowerFix {
-                status: outcomes
-                    .iter()
-                    .find_map(|o| o.rejected.and_then(NoFix::gate))
-                    .map_or(FixStatus::NoTower, FixStatus::from),
-                ..Default::default()
-            },
-        };
+        let (message, from) = self.localizer.scan_fix();
+        if let Some(index) = from {
+            // The fix is where the sensor was when its sweep passed the tower, not at
+            // the scan's stamp (its first column): at 2.5 m/s the difference is up to
+            // 0.25 m. The stamp says when, so fusion and evaluation use it.
+            let [x, y, _] = candidates.as_slice()[index].centroid;
+            let seen = input.header.layout.direction_time_ns(x, y);
+            out.header_mut().stamp_ns = input.header.stamp_ns.saturating_add(seen);
+        }
         out.send(0, message)?;
         Ok(())
     }

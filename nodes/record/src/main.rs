@@ -10,10 +10,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use pylonloc_common::io::log::mcap_file::{McapRecorder, RosType};
-use pylonloc_common::io::log::native::{self, NativeRecord};
-use pylonloc_common::io::log::record_queue::RecordQueue;
-use pylonloc_common::io::log::recorded::{forms, Forms};
+use pylonloc_common::invalid;
+use pylonloc_common::io::log::mcap_file::McapRecorder;
+use pylonloc_common::io::log::recording::Recording;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
@@ -46,21 +45,13 @@ impl Default for Params {
 }
 
 struct Record {
-    queue: Option<RecordQueue>,
-    world_frame: String,
-    native: bool,
-    bytes: Vec<u8>,
+    recording: Option<Recording>,
 }
 
 /// The last input, after the recorded ones (see `INPUTS`), and the output that
 /// passes it on.
 const SCAN_DONE: usize = <Record as Stage>::INPUTS.len() - 1;
 const RECORDED: usize = 0;
-
-/// Topic index of a port's native form: after every port's ROS topic.
-const fn native_topic(port: usize) -> usize {
-    SCAN_DONE + port
-}
 
 impl Stage for Record {
     type Params = Params;
@@ -90,30 +81,24 @@ impl Stage for Record {
                 reason: "no file to record to".into(),
             });
         }
+        invalid::at_least("queue_mb", p.queue_mb, 1)?;
         let recorder = McapRecorder::create(&PathBuf::from(&p.file)).map_err(|e| {
             StageError::InvalidParam {
                 key: "file",
                 reason: e.to_string(),
             }
         })?;
-        if p.queue_mb == 0 {
-            return Err(StageError::InvalidParam {
-                key: "queue_mb",
-                reason: "must be at least 1".into(),
-            });
-        }
-        let prefix = p.prefix.trim_end_matches('/');
-        let ros: Vec<String> = Self::INPUTS[..SCAN_DONE]
-            .iter()
-            .map(|s| format!("{prefix}/{}", s.name))
-            .collect();
-        let natives = ros.iter().map(|t| format!("{t}{}", native::TOPIC_SUFFIX));
-        let topics = ros.iter().cloned().chain(natives).collect();
+        let ports: Vec<&str> = Self::INPUTS[..SCAN_DONE].iter().map(|s| s.name).collect();
+        let recording = Recording::start(
+            recorder,
+            &p.prefix,
+            &ports,
+            p.world_frame,
+            p.native,
+            p.queue_mb << 20,
+        );
         Ok(Self {
-            queue: Some(RecordQueue::start(recorder, topics, p.queue_mb << 20)),
-            world_frame: p.world_frame,
-            native: p.native,
-            bytes: Vec::new(),
+            recording: Some(recording),
         })
     }
 
@@ -128,42 +113,14 @@ impl Stage for Record {
                 _ => Ok(()),
             };
         }
-        let h = input.header;
-        let queue = self.queue.as_mut().expect("until stop");
-        let dropped = |e: pylonloc_common::io::log::record_queue::Dropped| {
-            StageError::BadInput(e.to_string())
-        };
-        let Forms {
-            native: payload,
-            ros,
-        } = forms(input.payload, h, &self.world_frame, &mut self.bytes)
-            .map_err(StageError::BadInput)?;
-        if let Some(payload) = payload.filter(|_| self.native) {
-            // First, so that a replay has it when the ROS form arrives.
-            let cdr = NativeRecord {
-                epoch_ns: out.epoch_ns(),
-                header: *h,
-                payload,
-            }
-            .to_cdr()
-            .map_err(|e| StageError::BadInput(e.to_string()))?;
-            queue
-                .push(
-                    native_topic(input.port),
-                    RosType::UInt8MultiArray,
-                    h.stamp_ns,
-                    cdr,
-                )
-                .map_err(dropped)?;
-        }
-        match ros {
-            Some((ty, cdr)) => queue.push(input.port, ty, h.stamp_ns, cdr).map_err(dropped),
-            None => Ok(()),
-        }
+        let recording = self.recording.as_mut().expect("until stop");
+        recording
+            .record(input.port, input.payload, input.header, out.epoch_ns())
+            .map_err(|e| StageError::BadInput(e.to_string()))
     }
 
     fn stop(&mut self) {
-        match self.queue.take().map(RecordQueue::finish) {
+        match self.recording.take().map(Recording::finish) {
             Some(Ok(s)) => tracing::info!(
                 "record: {} messages written, {} dropped",
                 s.written,

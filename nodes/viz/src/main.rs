@@ -10,13 +10,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use pylonloc_common::clock::realtime_ns;
-use pylonloc_common::control::{self, Request, Response};
 use pylonloc_common::domain::{Domain, DEFAULT_DOMAIN};
+use pylonloc_common::invalid;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::perception::tower_map::TowerMap;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
-use pylonloc_common::viz::server::{StatusFeed, Viewer, VizParams};
+use pylonloc_common::viz::server::{Viewer, VizParams};
 
 #[derive(Debug, Default, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -49,12 +48,7 @@ impl Stage for Viz {
     fn new(params: Params) -> Result<Self, StageError> {
         let invalid = |key, reason| StageError::InvalidParam { key, reason };
         params.viz.validate()?;
-        if !(0.0..=10.0).contains(&params.status_hz) {
-            return Err(invalid(
-                "status_hz",
-                format!("{} is not in [0, 10]", params.status_hz),
-            ));
-        }
+        invalid::within("status_hz", params.status_hz, 0.0..=10.0)?;
         let map = match &params.map {
             Some(path) => Some(TowerMap::load_param(path).map_err(|e| invalid("map", e))?),
             None => None,
@@ -65,9 +59,14 @@ impl Stage for Viz {
         let viewer = Viewer::start(params.viz, map).map_err(|e| invalid("port", e))?;
         tracing::info!("viz: Foxglove WebSocket on port {}", viewer.port());
         if params.status_hz > 0.0 {
-            let feed = viewer.status_feed();
-            let period = Duration::from_secs_f64(1.0 / params.status_hz);
-            std::thread::spawn(move || report_status(feed, period));
+            match Domain::from_env_or(DEFAULT_DOMAIN) {
+                Ok(domain) => {
+                    let feed = viewer.status_feed();
+                    let period = Duration::from_secs_f64(1.0 / params.status_hz);
+                    std::thread::spawn(move || feed.follow_launcher(&domain, period));
+                }
+                Err(e) => tracing::warn!("viz: no status ({e})"),
+            }
         }
         Ok(Self {
             viewer: Some(viewer),
@@ -113,34 +112,6 @@ impl Stage for Viz {
                 c.updates_sent
             );
         }
-    }
-}
-
-/// Asks the launcher's control socket for its status, forever: a launcher that
-/// does not answer is said once, not every period.
-fn report_status(mut feed: StatusFeed, period: Duration) {
-    let domain = match Domain::from_env_or(DEFAULT_DOMAIN) {
-        Ok(d) => d,
-        Err(e) => return tracing::warn!("viz: no status ({e})"),
-    };
-    let mut failing = false;
-    loop {
-        match control::request(domain.name(), &Request::Status) {
-            Ok(Response::Status(report)) => {
-                failing = false;
-                feed.send(&report, realtime_ns());
-            }
-            Ok(_) | Err(_) if failing => {}
-            Ok(other) => {
-                failing = true;
-                tracing::warn!("viz: the launcher answered {other:?}");
-            }
-            Err(e) => {
-                failing = true;
-                tracing::warn!("viz: no status from the launcher ({e})");
-            }
-        }
-        std::thread::sleep(period);
     }
 }
 

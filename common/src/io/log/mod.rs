@@ -15,6 +15,7 @@ pub mod pcap;
 pub mod playback;
 pub mod record_queue;
 pub mod recorded;
+pub mod recording;
 pub mod replay;
 
 use bag::Ros1Bag;
