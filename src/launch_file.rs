@@ -406,6 +406,7 @@ impl LaunchFile {
                 nice: stage.nice.as_ref().map(|n| *n.get_ref()),
                 required: stage.sched_required,
             };
+            // Where `pylonloc status` says the placement was asked for.
             let placement_span = [
                 stage.cpus.as_ref().map(|c| c.span()),
                 stage.priority.as_ref().map(|p| p.span()),
@@ -415,9 +416,18 @@ impl LaunchFile {
             .flatten()
             .next()
             .unwrap_or(span.clone());
-            placement
-                .validate()
-                .map_err(|e| at(placement_span.clone(), format!("stages.{name}: {e}")))?;
+            placement.validate().map_err(|e| {
+                // At the value refused: `nice` or the priority table.
+                let refused = if e.key.starts_with("nice") {
+                    stage.nice.as_ref().map(|n| n.span())
+                } else {
+                    stage.priority.as_ref().map(|p| p.span())
+                };
+                at(
+                    refused.unwrap_or(span.clone()),
+                    format!("stages.{name}.{e}"),
+                )
+            })?;
             stages.push((
                 stage.order.unwrap_or(i64::MAX),
                 index,
@@ -561,7 +571,7 @@ fn set_placement(p: &mut Placement, key: &str, value: &str) -> Result<(), String
         }
         _ => p.required = parse_bool(value)?,
     }
-    p.validate()
+    p.validate().map_err(|e| e.to_string())
 }
 
 fn parse_bool(value: &str) -> Result<bool, String> {

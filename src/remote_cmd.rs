@@ -25,8 +25,8 @@ pub struct RemoteArg {
 
 impl RemoteArg {
     fn session(&self, endpoint: &str) -> Result<zenoh::Session, String> {
-        wire::check_name("--uav", &self.uav, false)?;
-        wire::check_name("--prefix", &self.prefix, true)?;
+        wire::check_name("--uav", &self.uav, false).map_err(|e| e.to_string())?;
+        wire::check_name("--prefix", &self.prefix, true).map_err(|e| e.to_string())?;
         LinkParams {
             mode: "client".into(),
             connect: vec![endpoint.to_owned()],

@@ -12,6 +12,8 @@
 use std::fmt;
 use std::str::FromStr;
 
+use pylonloc_common::invalid::{self, Invalid, Rule};
+
 /// Highest CPU number accepted (the kernel's `cpu_set_t` holds 1024).
 pub const MAX_CPU: usize = 1023;
 
@@ -144,14 +146,8 @@ pub struct Priority {
 }
 
 impl Priority {
-    pub fn validate(&self) -> Result<(), String> {
-        if !(1..=99).contains(&self.level) {
-            return Err(format!(
-                "priority.level = {} must be within 1..=99",
-                self.level
-            ));
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), Invalid> {
+        invalid::within("level", self.level, 1..=99).map_err(|e| e.under("priority"))
     }
 }
 
@@ -175,19 +171,20 @@ pub enum Part {
 }
 
 impl Placement {
-    pub fn validate(&self) -> Result<(), String> {
+    /// The refusal's key is the part the launch file spells (`priority.level`, `nice`).
+    pub fn validate(&self) -> Result<(), Invalid> {
         if let Some(p) = &self.priority {
             p.validate()?;
         }
         if let Some(n) = self.nice {
-            if !(-20..=19).contains(&n) {
-                return Err(format!("nice = {n} must be within -20..=19"));
+            invalid::within("nice", n, -20..=19)?;
+            if self.priority.is_some() {
+                return Err(Invalid::new(
+                    "nice",
+                    "",
+                    Rule::Other("excludes a priority (nice is for the normal policy)".into()),
+                ));
             }
-        }
-        if self.priority.is_some() && self.nice.is_some() {
-            return Err(
-                "priority and nice exclude each other (nice is for the normal policy)".into(),
-            );
         }
         Ok(())
     }
@@ -423,7 +420,10 @@ mod tests {
             }),
             ..Placement::default()
         };
-        assert!(p.validate().unwrap_err().contains("1..=99"));
+        assert_eq!(
+            p.validate().unwrap_err().to_string(),
+            "priority.level = 100 must be within 1..=99"
+        );
         let both = Placement {
             priority: Some(Priority {
                 policy: Policy::Rr,
@@ -432,7 +432,9 @@ mod tests {
             nice: Some(-5),
             ..Placement::default()
         };
-        assert!(both.validate().unwrap_err().contains("exclude"));
+        let e = both.validate().unwrap_err();
+        assert_eq!(e.key, "nice");
+        assert!(e.to_string().contains("excludes a priority"), "{e}");
         assert_eq!(both.without(Part::Nice).to_string(), "rr 5");
     }
 }

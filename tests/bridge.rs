@@ -302,7 +302,12 @@ fn eclipse_zenoh_from_python_receives_and_decodes_the_estimate() {
 fn a_bad_bridge_parameter_is_refused_with_its_line_before_anything_starts() {
     let receive: toml_edit::InlineTable = [("remote_fix", "uav2/fix")].into_iter().collect();
     for (key, value, needle, expect) in [
-        ("uav", "uav*".into(), "uav*", "uav `uav*` must be"),
+        (
+            "uav",
+            "uav*".into(),
+            "uav*",
+            "uav: `uav*` must be a non-empty run",
+        ),
         (
             "link.listen",
             support::array(&["tcp/127.0.0.1"]),
@@ -319,7 +324,7 @@ fn a_bad_bridge_parameter_is_refused_with_its_line_before_anything_starts() {
             "receive",
             toml_edit::Value::InlineTable(receive),
             "remote_fix",
-            "`remote_fix` is not an output of the bridge",
+            "receive.remote_fix: is not an output of the bridge",
         ),
     ] {
         let toml = uav(&lo(1), "")

@@ -22,6 +22,8 @@ pub enum Rule {
     Positive,
     #[error("must be 0 or more")]
     NonNegative,
+    #[error("must be a finite number")]
+    Finite,
     #[error("must be within {0}")]
     Within(String),
     #[error("must be at least {0}")]
@@ -64,6 +66,15 @@ pub fn positive<T: Into<f64> + Display + Copy>(key: &str, value: T) -> Result<()
         Ok(())
     } else {
         Err(Invalid::new(key, value, Rule::Positive))
+    }
+}
+
+/// `value` must be a number, not NaN or infinite.
+pub fn finite(key: &str, value: f64) -> Result<(), Invalid> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(Invalid::new(key, value, Rule::Finite))
     }
 }
 
@@ -122,6 +133,10 @@ mod tests {
             "NaN must be above 0"
         );
         assert!(non_negative("margin", 0.0).is_ok());
+        assert_eq!(
+            finite("offset_deg", f64::INFINITY).unwrap_err().to_string(),
+            "offset_deg = inf must be a finite number"
+        );
         assert_eq!(
             non_negative("margin", -1.5).unwrap_err().to_string(),
             "margin = -1.5 must be 0 or more"

@@ -9,6 +9,7 @@ use zenoh::{Session, Wait};
 
 use super::session::Received;
 use super::wire::{self, WireHeader, WireType, ATTACHMENT_LEN};
+use crate::invalid::{Invalid, Rule};
 use crate::msg::{Estimate, FrameId, Header};
 use crate::runtime::Handoff;
 
@@ -20,16 +21,28 @@ pub fn port_of(name: &str) -> Option<usize> {
     PORTS.iter().position(|p| *p == name)
 }
 
-/// `<uav>/<topic>` of an estimate topic.
-pub fn check_remote(remote: &str) -> Result<(), String> {
+/// `<uav>/<topic>` of an estimate topic, received on output `port`; the refusal's
+/// key is the port, as `receive` spells it in the launch file.
+pub fn check_remote(port: &str, remote: &str) -> Result<(), Invalid> {
+    let refused = |why: String| Invalid::new(port, format!("`{remote}`"), Rule::Other(why));
+    if port_of(port).is_none() {
+        return Err(Invalid::new(
+            port,
+            "",
+            Rule::Other(format!(
+                "is not an output of the bridge ({})",
+                PORTS.join(", ")
+            )),
+        ));
+    }
     let (uav, topic) = remote
         .split_once('/')
-        .ok_or_else(|| format!("`{remote}` is not `<uav>/<topic>`"))?;
-    wire::check_name("uav", uav, false)?;
+        .ok_or_else(|| refused("is not `<uav>/<topic>`".into()))?;
+    wire::check_name("uav", uav, false).map_err(|e| refused(e.to_string()))?;
     match topic {
         "estimate" | "gps_only" => Ok(()),
-        _ => Err(format!(
-            "`{remote}`: only estimate topics (estimate, gps_only) can be received"
+        _ => Err(refused(
+            "names no estimate topic (estimate, gps_only): only those can be received".into(),
         )),
     }
 }
@@ -142,5 +155,28 @@ impl Inbox {
             self.samples.dropped(),
             c.undecodable.load(Ordering::Relaxed)
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_remote_topic_is_an_estimate_topic_of_a_named_uav_on_an_output() {
+        assert!(check_remote("remote_estimate", "uav2/estimate").is_ok());
+        assert!(check_remote("remote_gps_only", "uav2/gps_only").is_ok());
+        let e = check_remote("remote_fix", "uav2/fix").unwrap_err();
+        assert_eq!(e.key, "remote_fix");
+        assert!(e.to_string().contains("not an output"), "{e}");
+        for (remote, why) in [
+            ("uav2", "is not `<uav>/<topic>`"),
+            ("uav*/estimate", "non-empty run"),
+            ("uav2/fix", "names no estimate topic"),
+        ] {
+            let e = check_remote("remote_estimate", remote).unwrap_err();
+            assert_eq!(e.value, format!("`{remote}`"));
+            assert!(e.to_string().contains(why), "{remote}: {e}");
+        }
     }
 }

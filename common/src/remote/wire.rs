@@ -5,6 +5,7 @@
 //! sample's attachment, a fixed 40-byte header with what ROS messages do not carry:
 //! the pipeline's sequence number and the times to measure the link by.
 
+use crate::invalid::{Invalid, Rule};
 use crate::msg::{Estimate, Header, PointXYZI, TowerFix};
 use crate::ros::convert;
 use crate::ros::msgs::{self, Odometry, PointCloud2, PoseWithCovarianceStamped};
@@ -64,7 +65,7 @@ pub fn key(prefix: &str, uav: &str, topic: &str) -> String {
 
 /// A UAV name or key prefix must be one plain key chunk path: no wildcards, no
 /// empty chunks, nothing a key expression treats specially.
-pub fn check_name(what: &str, name: &str, slashes: bool) -> Result<(), String> {
+pub fn check_name(what: &str, name: &str, slashes: bool) -> Result<(), Invalid> {
     let chunk_ok = |c: &str| {
         !c.is_empty()
             && c.bytes()
@@ -76,17 +77,18 @@ pub fn check_name(what: &str, name: &str, slashes: bool) -> Result<(), String> {
         chunk_ok(name)
     };
     if ok {
-        Ok(())
-    } else {
-        Err(format!(
-            "{what} `{name}` must be {}[A-Za-z0-9_.-]",
-            if slashes {
-                "non-empty chunks, separated by `/`, of "
-            } else {
-                "a non-empty run of "
-            }
-        ))
+        return Ok(());
     }
+    let shape = if slashes {
+        "non-empty chunks, separated by `/`, of "
+    } else {
+        "a non-empty run of "
+    };
+    Err(Invalid::new(
+        what,
+        format!("`{name}`"),
+        Rule::Other(format!("must be {shape}[A-Za-z0-9_.-]")),
+    ))
 }
 
 /// The attachment of every sample, little-endian:
@@ -273,6 +275,10 @@ mod tests {
         for bad in ["", "a//b", "/a", "a/**", "a/"] {
             assert!(check_name("prefix", bad, true).is_err(), "{bad}");
         }
+        assert_eq!(
+            check_name("uav", "uav 1", false).unwrap_err().to_string(),
+            "uav = `uav 1` must be a non-empty run of [A-Za-z0-9_.-]"
+        );
         for t in WireType::ALL {
             assert_eq!(WireType::from_schema(t.schema()), Some(t));
         }

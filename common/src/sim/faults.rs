@@ -3,6 +3,7 @@
 //! report, never the ground truth.
 
 use super::trajectory::V3d;
+use crate::invalid::{self, Invalid};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -48,18 +49,22 @@ impl Fault {
         (from..to).contains(&t)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    /// Refuses a window that starts before the flight or lasts no time, and an
+    /// offset that is not a number.
+    pub fn validate(&self) -> Result<(), Invalid> {
         let (from, to) = self.window();
-        if !(from.is_finite() && from >= 0.0 && to.is_finite() && to > from) {
-            return Err(format!("{self:?}: from_s must be >= 0 and duration_s > 0"));
-        }
-        let finite = match *self {
-            Fault::GpsJump { offset_m, .. } => offset_m.iter().all(|v| v.is_finite()),
-            Fault::CompassJump { offset_deg, .. } => offset_deg.is_finite(),
-            _ => true,
-        };
-        if !finite {
-            return Err(format!("{self:?}: the offset must be finite"));
+        invalid::finite("from_s", from)?;
+        invalid::non_negative("from_s", from)?;
+        invalid::finite("duration_s", to - from)?;
+        invalid::positive("duration_s", to - from)?;
+        match *self {
+            Fault::GpsJump { offset_m, .. } => {
+                for v in offset_m {
+                    invalid::finite("offset_m", v)?;
+                }
+            }
+            Fault::CompassJump { offset_deg, .. } => invalid::finite("offset_deg", offset_deg)?,
+            _ => {}
         }
         Ok(())
     }
@@ -151,6 +156,15 @@ mod tests {
             from_s: 5.0,
             duration_s: -1.0,
         };
-        assert!(backwards.validate().is_err());
+        assert_eq!(
+            backwards.validate().unwrap_err().to_string(),
+            "duration_s = -1 must be above 0"
+        );
+        let no_number = Fault::CompassJump {
+            from_s: 5.0,
+            duration_s: 1.0,
+            offset_deg: f64::NAN,
+        };
+        assert_eq!(no_number.validate().unwrap_err().key, "offset_deg");
     }
 }

@@ -178,7 +178,7 @@ impl Scenario {
         }
         for (i, f) in self.faults.iter().enumerate() {
             f.validate()
-                .map_err(|m| semantic(format!("[[faults]] #{}: {m}", i + 1)))?;
+                .map_err(|e| semantic(format!("[[faults]] #{}: {e}", i + 1)))?;
         }
         for t in &self.towers {
             if !self.models.contains_key(t.model.get_ref()) {

@@ -18,6 +18,7 @@ use std::collections::BTreeMap;
 use std::process::ExitCode;
 
 use pylonloc_common::clock::monotonic_ns;
+use pylonloc_common::invalid;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::remote::inbox::{self, Inbox};
 use pylonloc_common::remote::outlet::{Outlet, Urgency};
@@ -82,24 +83,13 @@ fn invalid(key: &'static str, e: impl std::fmt::Display) -> StageError {
 
 impl Params {
     fn check(&self) -> Result<(), StageError> {
-        wire::check_name("uav", &self.uav, false).map_err(|e| invalid("uav", e))?;
-        wire::check_name("prefix", &self.prefix, true).map_err(|e| invalid("prefix", e))?;
+        wire::check_name("uav", &self.uav, false)?;
+        wire::check_name("prefix", &self.prefix, true)?;
         self.link.config().map_err(|e| invalid("link", e))?;
-        if !(self.status_hz >= 0.0 && self.status_hz <= 100.0) {
-            return Err(invalid("status_hz", "must be 0 (only on query) to 100"));
-        }
+        invalid::within("status_hz", self.status_hz, 0.0..=100.0)?;
         self.cloud.validate().map_err(|e| e.under("cloud"))?;
         for (port, remote) in &self.receive {
-            inbox::port_of(port).ok_or_else(|| {
-                invalid(
-                    "receive",
-                    format!(
-                        "`{port}` is not an output of the bridge ({})",
-                        inbox::PORTS.join(", ")
-                    ),
-                )
-            })?;
-            inbox::check_remote(remote).map_err(|e| invalid("receive", e))?;
+            inbox::check_remote(port, remote).map_err(|e| e.under("receive"))?;
         }
         Ok(())
     }
