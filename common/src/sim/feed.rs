@@ -5,6 +5,7 @@
 //! flight (and its replay) repeat bit for bit: fuse handles the samples in that
 //! order whatever its wake-ups. The `sim` stage only stamps and publishes them.
 
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -14,6 +15,9 @@ use crate::msg::{CloudLayout, GroundTruth, Odometry, OdometrySource, PointXYZI, 
 
 /// The flight controller's period.
 pub const FCU_PERIOD: Duration = Duration::from_millis(10);
+
+/// A source that fell behind catches up on 0.1 s of flight-controller samples at most.
+const CATCH_UP_SAMPLES: usize = 10;
 
 /// A sensor sample, `seq` of its own stream, stamped `offset_ns` after the flight's
 /// start.
@@ -76,6 +80,53 @@ impl Feed {
             next_gps: 0,
             next_scan: 0,
         }
+    }
+
+    /// The flight of scenario file `path` with `key.path=value` overrides, said in
+    /// the log (and why the repository's stand-in flies, if it does).
+    pub fn open(path: &Path, overrides: &[String], render_ahead: bool) -> Result<Self, String> {
+        let sim = super::load_with_overrides(path, overrides)?;
+        if let Some(why) = &sim.default_reason {
+            tracing::warn!("scenario {}: {why}", path.display());
+        }
+        tracing::info!(
+            "scenario `{}`: {:.0} s flight, {} scans of {} points, {} primitives, beams from {}",
+            sim.scenario.name,
+            sim.duration_s(),
+            sim.scans(),
+            sim.lidar.points_per_scan(),
+            sim.scene.primitives(),
+            sim.lidar.beams.source
+        );
+        Ok(Self::new(Arc::new(sim), render_ahead))
+    }
+
+    /// Real time, at flight-controller tick `tick` of the pipeline clock: the flight
+    /// time whose samples are due, `None` once the flight is over. Flight time
+    /// follows the pipeline clock, so a restarted simulator resumes the same flight
+    /// at the same moment; a source that fell behind (a scan copy delayed a tick)
+    /// catches up on the recent samples only, and one `restarted` in mid-flight
+    /// resumes at the scan due: the scans of the downtime are gone, as a sensor's
+    /// would be, and computing them now would only delay the live one. (A first
+    /// start that is late catches up: the flight has every scan.)
+    pub fn realtime_tick(&mut self, tick: u64, restarted: bool) -> Option<f64> {
+        let t = fcu_time(tick as usize);
+        if t > self.sim.duration_s() {
+            return None;
+        }
+        self.skip_fcu_before((tick as usize).saturating_sub(CATCH_UP_SAMPLES));
+        let due = self.scan_due_at(t);
+        if self.next_scan == 0 && due > 1 && restarted {
+            tracing::warn!("resuming the flight at scan {due} ({t:.1} s)");
+            self.resume_at(due);
+        }
+        Some(t)
+    }
+
+    /// Real time: the next scan has started by flight time `t`. Every scan comes in
+    /// order, each once it is due: a late one is late, not lost.
+    pub fn scan_is_due(&self, t: f64) -> bool {
+        self.next_scan <= self.scan_due_at(t)
     }
 
     pub fn sim(&self) -> &Simulation {

@@ -3,7 +3,6 @@
 //! evaluation, paced by the wall clock (real time).
 
 use std::process::ExitCode;
-use std::sync::Arc;
 
 use pylonloc_common::msg::{FrameId, Header, MsgKind};
 use pylonloc_common::runtime::{
@@ -49,8 +48,6 @@ const SCAN: usize = 0;
 const GPS: usize = 1;
 const FCU: usize = 2;
 const TRUTH: usize = 3;
-/// A source that fell behind catches up on 0.1 s of flight-controller samples at most.
-const CATCH_UP_SAMPLES: usize = 10;
 
 struct SimStage {
     feed: Feed,
@@ -69,30 +66,17 @@ impl Stage for SimStage {
     ];
 
     fn new(params: Params) -> Result<Self, StageError> {
-        let sim = pylonloc_common::sim::load_with_overrides(
-            std::path::Path::new(&params.scenario),
-            &params.set,
-        )
-        .map_err(|e| StageError::InvalidParam {
-            key: "scenario",
-            reason: e.to_string(),
-        })?;
-        if let Some(why) = &sim.default_reason {
-            tracing::warn!("scenario {}: {why}", params.scenario);
-        }
-        tracing::info!(
-            "scenario `{}`: {:.0} s flight, {} scans of {} points, {} primitives, beams from {}",
-            sim.scenario.name,
-            sim.duration_s(),
-            sim.scans(),
-            sim.lidar.points_per_scan(),
-            sim.scene.primitives(),
-            sim.lidar.beams.source
-        );
         // In real time a scan must be ready when it is due.
         let render_ahead = params.render_ahead || params.pacing == Pacing::Realtime;
+        let scenario = std::path::Path::new(&params.scenario);
+        let feed = Feed::open(scenario, &params.set, render_ahead).map_err(|reason| {
+            StageError::InvalidParam {
+                key: "scenario",
+                reason,
+            }
+        })?;
         Ok(Self {
-            feed: Feed::new(Arc::new(sim), render_ahead),
+            feed,
             frame_id: FrameId::new(&params.frame_id),
             pacer: Pacer::new(params.pacing, params.lockstep_timeout_ms, FCU_PERIOD, true),
         })
@@ -140,27 +124,12 @@ impl Stage for SimStage {
     }
 
     fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        // Flight time follows the pipeline clock, so a restarted simulator resumes
-        // the same flight at the same moment.
-        let t = tick.seq as f64 * FCU_PERIOD.as_secs_f64();
-        if t > self.feed.sim().duration_s() {
+        let Some(t) = self.feed.realtime_tick(tick.seq, is_restart()) else {
             out.finish();
             return Ok(());
-        }
-        // A scan copy may delay a tick: catch up on the samples since the last one.
-        self.feed
-            .skip_fcu_before((tick.seq as usize).saturating_sub(CATCH_UP_SAMPLES));
+        };
         self.publish_until(t, out)?;
-        let due = self.feed.scan_due_at(t);
-        if self.feed.next_scan() == 0 && due > 1 && is_restart() {
-            // A restart in mid-flight: the scans of the downtime are gone, as a
-            // sensor's would be; computing them now would only delay the live one.
-            // (A first start that is late catches up: the flight has every scan.)
-            tracing::warn!("resuming the flight at scan {due} ({t:.1} s)");
-            self.feed.resume_at(due);
-        }
-        // Every scan in order, each once it is due: a late one is late, not lost.
-        if self.feed.next_scan() <= due {
+        if self.feed.scan_is_due(t) {
             self.publish_scan(out)?;
         }
         Ok(())
