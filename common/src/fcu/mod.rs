@@ -4,6 +4,8 @@
 //! and state; `frames.rs` the MAVLink framing state, `link.rs` (feature `fcu-link`)
 //! the byte transport; the `fcu` stage wires them to its ports.
 
+#[cfg(feature = "fcu-link")]
+pub mod endpoint;
 pub mod frames;
 #[cfg(feature = "fcu-link")]
 pub mod link;
@@ -14,6 +16,7 @@ use mavlink::dialects::common::{
 };
 
 use crate::geo::{attitude_ned_to_enu, enu_to_ned, ned_to_enu, yaw_ned_to_enu, LocalFrame};
+use crate::invalid::{Invalid, Rule};
 use crate::msg::{Estimate, Odometry, OdometrySource};
 
 /// A single-frequency receiver's user range error, m: HDOP times this is the
@@ -40,6 +43,21 @@ impl Default for FcuParams {
             origin: None,
             heading_sigma_deg: 5.0,
         }
+    }
+}
+
+impl FcuParams {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        if let Some([lat, lon, alt]) = self.origin {
+            if !(lat.abs() <= 90.0 && lon.abs() <= 180.0 && alt.is_finite()) {
+                return Err(Invalid::new(
+                    "origin",
+                    format!("[{lat}, {lon}, {alt}]"),
+                    Rule::Other("is not a latitude, longitude (deg) and altitude (m)".into()),
+                ));
+            }
+        }
+        crate::invalid::positive("heading_sigma_deg", self.heading_sigma_deg)
     }
 }
 

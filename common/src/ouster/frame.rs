@@ -358,7 +358,7 @@ fn fill(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::super::packet::{ColumnSpec, LidarProfile, PacketWriter, Pixel};
     use super::*;
 
@@ -366,7 +366,7 @@ mod tests {
     const H: usize = 16;
     const CPP: usize = 16;
 
-    fn info() -> SensorInfo {
+    pub(crate) fn info() -> SensorInfo {
         SensorInfo {
             prod_line: "OS-0-16".into(),
             prod_sn: "1".into(),
@@ -389,7 +389,7 @@ mod tests {
     }
 
     /// The packets of frame `frame_id`, pixel range encoding frame and column.
-    fn packets(writer: &PacketWriter, frame_id: u16) -> Vec<Vec<u8>> {
+    pub(crate) fn packets(writer: &PacketWriter, frame_id: u16) -> Vec<Vec<u8>> {
         (0..W / CPP)
             .map(|p| {
                 let pixels: Vec<Vec<Pixel>> = (0..CPP)
@@ -419,7 +419,7 @@ mod tests {
             .collect()
     }
 
-    fn writer(init_id: u32) -> PacketWriter {
+    pub(crate) fn writer(init_id: u32) -> PacketWriter {
         PacketWriter {
             format: PacketFormat::for_sensor(&info()),
             init_id,

@@ -8,8 +8,41 @@ use std::os::unix::net::UnixDatagram;
 use std::path::Path;
 use std::time::Instant;
 
+use super::SensorInfo;
+use crate::invalid::{Invalid, Rule};
 use crate::io::log::pcap::{wait_until_due, UdpPcap};
 use crate::io::FileError;
+
+/// The port an Ouster sends lidar packets to unless configured otherwise.
+const DEFAULT_LIDAR_PORT: u16 = 7502;
+
+/// Where the packets come from, as a stage's parameters say it.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SourceParams {
+    /// Where to receive lidar packets; port 0 takes the metadata's `udp_port_lidar`.
+    pub bind: String,
+    /// Read this pcap instead of the network, paced as recorded.
+    pub pcap: String,
+    /// Replay speed of a pcap (2 = twice as fast as recorded).
+    pub rate: f64,
+    /// The lidar packets' destination port in the pcap; 0 takes the metadata's.
+    pub pcap_port: u16,
+    /// Kernel receive buffer: a 2048x10 sensor sends 12.7 MB/s.
+    pub recv_buffer_bytes: usize,
+}
+
+impl Default for SourceParams {
+    fn default() -> Self {
+        Self {
+            bind: "0.0.0.0:0".into(),
+            pcap: String::new(),
+            rate: 1.0,
+            pcap_port: 0,
+            recv_buffer_bytes: 8 << 20,
+        }
+    }
+}
 
 /// What one read gave.
 #[derive(Debug, PartialEq, Eq)]
@@ -29,6 +62,45 @@ pub enum PacketSource {
 }
 
 impl PacketSource {
+    /// The source `p` names for the sensor `info` describes: its pcap when one is
+    /// given, else the network.
+    pub fn open(info: &SensorInfo, p: &SourceParams) -> Result<Self, Invalid> {
+        let refused = |key: &str, value: &dyn std::fmt::Display, why: String| {
+            Invalid::new(key, value, Rule::Other(why))
+        };
+        let lidar_port = info.udp_port_lidar.unwrap_or(DEFAULT_LIDAR_PORT);
+        crate::invalid::finite("rate", p.rate)?;
+        crate::invalid::positive("rate", p.rate)?;
+        if !p.pcap.is_empty() {
+            let port = if p.pcap_port == 0 {
+                lidar_port
+            } else {
+                p.pcap_port
+            };
+            return Self::pcap(Path::new(&p.pcap), port, p.rate)
+                .map_err(|e| Invalid::new("pcap", "", Rule::Other(e.to_string())));
+        }
+        let mut addr: SocketAddr = p
+            .bind
+            .parse()
+            .map_err(|e| refused("bind", &p.bind, format!("is not an address: {e}")))?;
+        if addr.port() == 0 {
+            addr.set_port(lidar_port);
+        }
+        let source = Self::udp(addr, p.recv_buffer_bytes)
+            .map_err(|e| refused("bind", &addr, format!("cannot be bound: {e}")))?;
+        tracing::info!(
+            "{} {} ({}, {} {}x{}) on udp {addr}",
+            info.prod_line,
+            info.prod_sn,
+            info.firmware,
+            info.profile,
+            info.columns_per_frame,
+            info.pixels_per_column
+        );
+        Ok(source)
+    }
+
     /// A non-blocking socket bound to `addr` with a kernel receive buffer of
     /// `recv_buffer_bytes` (a 2048x10 sensor sends 12.7 MB/s).
     pub fn udp(addr: SocketAddr, recv_buffer_bytes: usize) -> std::io::Result<Self> {

@@ -1,7 +1,7 @@
 //! The pipeline beyond one machine: chosen topics off the UAV and back over zenoh
 //! (the bridge stage; `pylonloc echo/status --remote`). `wire.rs` is the format
 //! (no zenoh in it), `session.rs` the zenoh session from launch.toml's endpoints
-//! and the receiving side's decoding, `outlet.rs` one topic out, `inbox.rs` other
+//! and the receiving side's decoding, `outlet.rs` one topic out, `uplink.rs` every bridged topic out, `inbox.rs` other
 //! pipelines' estimates in, `status.rs` the status report served.
 
 pub mod wire;
@@ -14,3 +14,5 @@ pub mod outlet;
 pub mod session;
 #[cfg(feature = "remote")]
 pub mod status;
+#[cfg(feature = "remote")]
+pub mod uplink;

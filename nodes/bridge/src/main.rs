@@ -17,15 +17,14 @@
 use std::collections::BTreeMap;
 use std::process::ExitCode;
 
-use pylonloc_common::clock::monotonic_ns;
 use pylonloc_common::invalid;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::remote::inbox::{self, Inbox};
-use pylonloc_common::remote::outlet::{Outlet, Urgency};
 use pylonloc_common::remote::session::LinkParams;
-use pylonloc_common::remote::wire::{self, WireHeader, WireType};
-use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
-use pylonloc_common::thin::{ThinParams, Thinner};
+use pylonloc_common::remote::uplink::Uplink;
+use pylonloc_common::remote::wire;
+use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError};
+use pylonloc_common::thin::ThinParams;
 use zenoh::Session;
 
 #[derive(Debug, serde::Deserialize)]
@@ -63,13 +62,9 @@ impl Default for Params {
 }
 
 struct Bridge {
-    params: Params,
-    /// One per input port, declared at start; None in check mode.
-    outgoing: Vec<Option<Outlet>>,
+    uplink: Uplink,
+    /// None in check mode.
     inbox: Option<Inbox>,
-    thinner: Thinner,
-    bytes: Vec<u8>,
-    warned_drop: bool,
     // Kept alive: the publishers, subscribers and queryable live as long as it.
     _session: Option<Session>,
 }
@@ -108,37 +103,30 @@ impl Stage for Bridge {
         PortSpec::new("remote_gps_only", MsgKind::Estimate),
     ];
 
-    fn new(params: Params) -> Result<Self, StageError> {
-        params.check()?;
-        let mut bridge = Self {
-            outgoing: Vec::new(),
-            inbox: None,
-            thinner: Thinner::new(params.cloud),
-            bytes: Vec::new(),
-            warned_drop: false,
-            _session: None,
-            params,
-        };
+    fn new(p: Params) -> Result<Self, StageError> {
+        p.check()?;
         if std::env::var_os(pylonloc_common::runtime::ENV_CHECK).is_some() {
-            return Ok(bridge);
+            return Ok(Self {
+                uplink: Uplink::unconnected(&p.world_frame, p.cloud),
+                inbox: None,
+                _session: None,
+            });
         }
-        let p = &bridge.params;
         let session = p.link.open().map_err(|e| invalid("link", e))?;
-        let key = |topic: &str| wire::key(&p.prefix, &p.uav, topic);
-        for spec in Self::INPUTS {
-            let urgency = match spec.name {
-                "estimate" | "fix" => Urgency::Control,
-                "gps_only" => Urgency::Data,
-                _ => Urgency::Bulk,
-            };
-            let outlet = Outlet::declare(&session, key(spec.name), wire_type(spec.kind), urgency)
-                .map_err(|e| invalid("link", e))?;
-            bridge.outgoing.push(Some(outlet));
-        }
-        pylonloc_common::remote::status::serve_status(&session, &key("status"), p.status_hz)
+        let uplink = Uplink::declare(
+            &session,
+            &p.prefix,
+            &p.uav,
+            Self::INPUTS,
+            &p.world_frame,
+            p.cloud,
+        )
+        .map_err(|e| invalid("link", e))?;
+        let status_key = wire::key(&p.prefix, &p.uav, "status");
+        pylonloc_common::remote::status::serve_status(&session, &status_key, p.status_hz)
             .map_err(|e| invalid("link", e))?;
-        bridge.inbox =
-            Some(Inbox::open(&session, &p.prefix, &p.receive).map_err(|e| invalid("receive", e))?);
+        let inbox =
+            Inbox::open(&session, &p.prefix, &p.receive).map_err(|e| invalid("receive", e))?;
         tracing::info!(
             "bridge: {} as `{}` under {}/{} (listen {:?}, connect {:?})",
             p.link.mode,
@@ -148,41 +136,17 @@ impl Stage for Bridge {
             p.link.listen,
             p.link.connect
         );
-        bridge._session = Some(session);
-        Ok(bridge)
+        Ok(Self {
+            uplink,
+            inbox: Some(inbox),
+            _session: Some(session),
+        })
     }
 
     fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let h = input.header;
-        let payload = match input.payload {
-            Payload::Estimate(e) => {
-                Some(wire::estimate_payload(e, h.stamp_ns, h.frame_id.as_str()))
-            }
-            Payload::TowerFix(f) => wire::fix_payload(f, h.stamp_ns, &self.params.world_frame),
-            Payload::Cloud(points) => self.thinner.thin(h.stamp_ns, points).then(|| {
-                wire::cloud_payload(
-                    &self.thinner.points,
-                    h.stamp_ns,
-                    h.frame_id.as_str(),
-                    &mut self.bytes,
-                )
-            }),
-            other => {
-                return Err(StageError::BadInput(format!(
-                    "{} is not bridged",
-                    other.kind()
-                )));
-            }
-        };
-        let (Some(payload), Some(Some(out))) = (payload, self.outgoing.get_mut(input.port)) else {
-            return Ok(());
-        };
-        if let Err(e) = out.put(payload, &WireHeader::of(h, monotonic_ns())) {
-            if !std::mem::replace(&mut self.warned_drop, true) {
-                tracing::warn!("bridge: the link refused a message ({e}); counted from now on");
-            }
-        }
-        Ok(())
+        self.uplink
+            .send(input.port, input.header, input.payload)
+            .map_err(StageError::BadInput)
     }
 
     fn device(&self) -> Option<std::os::fd::RawFd> {
@@ -201,32 +165,10 @@ impl Stage for Bridge {
     }
 
     fn stop(&mut self) {
-        for (spec, out) in Self::INPUTS.iter().zip(&self.outgoing) {
-            if let Some(o) = out
-                .as_ref()
-                .filter(|o| o.sent.messages + o.sent.dropped > 0)
-            {
-                tracing::info!(
-                    "bridge: {} sent {} ({:.1} kB), dropped {}",
-                    spec.name,
-                    o.sent.messages,
-                    o.sent.bytes as f64 / 1e3,
-                    o.sent.dropped
-                );
-            }
-        }
+        self.uplink.log_counts();
         if let Some(inbox) = &self.inbox {
             inbox.log_counts();
         }
-    }
-}
-
-/// How an input port's messages travel.
-fn wire_type(kind: MsgKind) -> WireType {
-    match kind {
-        MsgKind::TowerFix => WireType::TowerFix,
-        MsgKind::Cloud => WireType::Cloud,
-        _ => WireType::Odometry,
     }
 }
 

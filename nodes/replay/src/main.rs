@@ -12,15 +12,14 @@
 //! published is what the live run published, stamps moved from its epoch to this
 //! one, so a lockstep replay repeats the live run's estimates bit for bit.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use pylonloc_common::geo::LocalFrame;
 use pylonloc_common::io::log::headers::Headers;
 use pylonloc_common::io::log::playback::{Due, Pending, Playback, Stream};
-use pylonloc_common::io::log::replay::{ReplaySource, ReplayTopics, Replayed};
-use pylonloc_common::msg::{FrameId, MsgKind};
+use pylonloc_common::io::log::replay::Replayed;
+use pylonloc_common::io::log::replay_params::ReplayParams;
+use pylonloc_common::msg::MsgKind;
 use pylonloc_common::runtime::{
     run_main, Input, Next, Outputs, Pacer, Pacing, PortSpec, Stage, StageError, Tick,
 };
@@ -28,45 +27,17 @@ use pylonloc_common::runtime::{
 #[derive(Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 struct Params {
-    /// The log: `.bag` (ROS 1), `.mcap`, or a ROS 2 bag directory with one `.mcap`.
-    file: String,
-    cloud_topic: String,
-    /// nav_msgs/Odometry of the flight controller (attitude and heading for the scans
-    /// and the heading filter).
-    odometry_topic: String,
-    /// nav_msgs/Odometry of GPS positions in the local frame ("" for none).
-    gps_odometry_topic: String,
-    /// sensor_msgs/NavSatFix ("" for none); needs `origin`.
-    navsat_topic: String,
-    /// Latitude, longitude (deg) and height (m) of the local frame's origin.
-    origin: Option<[f64; 3]>,
-    /// Frame id of the published scans ("" keeps the recorded one).
-    frame_id: String,
-    /// One rotation of the lidar, s, for clouds stamped when their sweep began with
-    /// column 0 along -x of the cloud's frame, turning clockwise (an Ouster cloud in
-    /// its sensor frame, as ouster-ros stamps it): icp then stamps a fix when the
-    /// sweep passed the tower. 0: unknown, fixes keep the scan's stamp. A ROS cloud
-    /// does not say it, and a recording of pylonloc's own carries its live value.
-    sweep_s: f64,
+    #[serde(flatten)]
+    log: ReplayParams,
     pacing: Pacing,
-    /// Real-time speed factor (2 = twice as fast).
-    rate: f64,
     lockstep_timeout_ms: u64,
 }
 
 impl Default for Params {
     fn default() -> Self {
         Self {
-            file: String::new(),
-            cloud_topic: "/uav1/os_cloud_nodelet/points".into(),
-            odometry_topic: "/uav1/hw_api/odometry".into(),
-            gps_odometry_topic: String::new(),
-            navsat_topic: "/uav1/hw_api/gnss".into(),
-            origin: None,
-            frame_id: String::new(),
-            sweep_s: 0.0,
+            log: ReplayParams::default(),
             pacing: Pacing::Realtime,
-            rate: 1.0,
             lockstep_timeout_ms: 200,
         }
     }
@@ -96,67 +67,12 @@ impl Stage for Replay {
     ];
 
     fn new(p: Params) -> Result<Self, StageError> {
-        let invalid = |key, reason: String| StageError::InvalidParam { key, reason };
-        if p.file.is_empty() {
-            return Err(invalid("file", "no log file given".into()));
-        }
-        if !(p.rate > 0.0 && p.rate.is_finite()) {
-            return Err(invalid(
-                "rate",
-                format!("{} is not a positive factor", p.rate),
-            ));
-        }
-        if !(0.0..1.0).contains(&p.sweep_s) {
-            return Err(invalid(
-                "sweep_s",
-                format!(
-                    "{} is not a lidar's rotation time in s (0 for unknown, else below 1)",
-                    p.sweep_s
-                ),
-            ));
-        }
-        let origin = match p.origin {
-            Some([lat, lon, h]) if lat.abs() <= 90.0 && lon.abs() <= 180.0 => {
-                Some(LocalFrame::new(lat, lon, h))
-            }
-            Some(o) => return Err(invalid("origin", format!("{o:?} is not lat, lon, height"))),
-            None if !p.navsat_topic.is_empty() => {
-                return Err(invalid(
-                    "origin",
-                    format!(
-                        "NavSatFix on `{}` needs the local frame's origin [lat, lon, height]",
-                        p.navsat_topic
-                    ),
-                ))
-            }
-            None => None,
-        };
-        let topics = ReplayTopics {
-            cloud: p.cloud_topic,
-            odometry: p.odometry_topic,
-            gps_odometry: p.gps_odometry_topic,
-            navsat: p.navsat_topic,
-        };
-        let source = ReplaySource::open(
-            &PathBuf::from(&p.file),
-            topics,
-            origin,
-            pylonloc_common::msg::CLOUD_CAPACITY * 64,
-        )
-        .map_err(|e| invalid("file", e.to_string()))?;
-        let rate = if p.pacing == Pacing::Lockstep {
-            1.0
-        } else {
-            p.rate
-        };
+        let (playback, headers) = p.log.open(p.pacing == Pacing::Lockstep)?;
         Ok(Self {
-            playback: Playback::new(source, rate),
+            playback,
             // A replay starts from the log's beginning whenever it starts.
             pacer: Pacer::new(p.pacing, p.lockstep_timeout_ms, PERIOD, false),
-            headers: Headers::new(
-                (!p.frame_id.is_empty()).then(|| FrameId::new(&p.frame_id)),
-                (p.sweep_s * 1e9).round() as u64,
-            ),
+            headers,
             released: None,
             ended: false,
         })

@@ -17,6 +17,7 @@ pub mod record_queue;
 pub mod recorded;
 pub mod recording;
 pub mod replay;
+pub mod replay_params;
 
 use bag::Ros1Bag;
 use mcap_file::McapLog;
