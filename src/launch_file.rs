@@ -16,25 +16,8 @@ use crate::sched::{CpuSet, Placement, Policy, Priority};
 /// shared-memory preflight still means something.
 pub const MAX_CLOUD_CAPACITY: usize = 1 << 24;
 
-#[derive(Debug, thiserror::Error)]
-pub enum LaunchFileError {
-    #[error("{file}: cannot read: {source}")]
-    Read {
-        file: String,
-        source: std::io::Error,
-    },
-    #[error("{file}:{line}:{column}: {message}")]
-    Invalid {
-        file: String,
-        line: usize,
-        column: usize,
-        message: String,
-    },
-    #[error("{file}: {message}")]
-    Semantic { file: String, message: String },
-    #[error("--set {arg}: {message}")]
-    Override { arg: String, message: String },
-}
+/// What is wrong with a launch file (or a `--set` for it).
+pub use pylonloc_common::toml_file::TomlFileError as LaunchFileError;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -252,35 +235,16 @@ pub struct LaunchFile {
 
 impl LaunchFile {
     pub fn load(path: &Path) -> Result<Self, LaunchFileError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| LaunchFileError::Read {
-            file: file.clone(),
-            source,
-        })?;
+        let text = pylonloc_common::toml_file::read(path)?;
         Self::parse(&text, path)
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Self, LaunchFileError> {
         let file = path.display().to_string();
         let at = |span: core::ops::Range<usize>, message: String| {
-            let (line, column) = line_column(text, span.start);
-            LaunchFileError::Invalid {
-                file: file.clone(),
-                line,
-                column,
-                message,
-            }
+            LaunchFileError::at(&file, text, span.start, message)
         };
-        let raw: RawFile = toml::from_str(text).map_err(|e| {
-            let message = e.message().to_owned();
-            match e.span() {
-                Some(span) => at(span, message),
-                None => LaunchFileError::Semantic {
-                    file: file.clone(),
-                    message,
-                },
-            }
-        })?;
+        let raw: RawFile = pylonloc_common::toml_file::parse(text, &file)?;
         if raw.stages.is_empty() {
             return Err(LaunchFileError::Semantic {
                 file,

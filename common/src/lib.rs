@@ -25,5 +25,6 @@ pub mod runtime;
 pub mod sim;
 pub mod text_position;
 pub mod thin;
+pub mod toml_file;
 pub mod topic;
 pub mod viz;

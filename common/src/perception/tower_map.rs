@@ -14,26 +14,20 @@ use super::profile::Profile;
 use super::voxel::{voxel_downsample, VoxelParams, DEFAULT_LEAF_M};
 use crate::map_file::{resolve_path, TowerSpec};
 use crate::msg::PointXYZI;
+use crate::toml_file::TomlFileError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
-    #[error("{file}: cannot read: {reason}")]
-    Read { file: String, reason: String },
-    #[error("{file}:{line}:{column}: {message}")]
-    Invalid {
-        file: String,
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    /// The map file itself: unreadable, no TOML of a map, or inconsistent.
+    #[error(transparent)]
+    File(#[from] TomlFileError),
+    /// A model it names cannot be read or made.
     #[error("{file}: models.{model}: {reason}")]
     Model {
         file: String,
         model: String,
         reason: String,
     },
-    #[error("{file}: {message}")]
-    Semantic { file: String, message: String },
 }
 
 #[derive(Debug, Clone, serde::Deserialize)]
@@ -279,20 +273,8 @@ impl TowerMap {
         let (path, _) = crate::map_file::without_data(path);
         let path = path.as_path();
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| MapError::Read {
-            file: file.clone(),
-            reason: e.to_string(),
-        })?;
-        let map: MapFile = toml::from_str(&text).map_err(|e| {
-            let (line, column) =
-                crate::text_position::line_column(&text, e.span().map_or(0, |s| s.start));
-            MapError::Invalid {
-                file: file.clone(),
-                line,
-                column,
-                message: e.message().to_owned(),
-            }
-        })?;
+        let text = crate::toml_file::read(path)?;
+        let map: MapFile = crate::toml_file::parse(&text, &file)?;
         let base = path.parent().unwrap_or(Path::new("."));
         let mut models = Vec::new();
         let mut index = BTreeMap::new();
@@ -332,13 +314,8 @@ impl TowerMap {
         let mut towers = Vec::new();
         for t in &map.towers {
             let Some(&model) = index.get(t.model.get_ref()) else {
-                let (line, column) = crate::text_position::line_column(&text, t.model.span().start);
-                return Err(MapError::Invalid {
-                    file,
-                    line,
-                    column,
-                    message: format!("towers.model: unknown model `{}`", t.model.get_ref()),
-                });
+                let unknown = format!("towers.model: unknown model `{}`", t.model.get_ref());
+                return Err(TomlFileError::at(&file, &text, t.model.span().start, unknown).into());
             };
             towers.push(MapTower {
                 id: t.id,
@@ -349,20 +326,13 @@ impl TowerMap {
         }
         for survey in &map.survey {
             let Some(&model) = index.get(survey.model.get_ref()) else {
-                let (line, column) =
-                    crate::text_position::line_column(&text, survey.model.span().start);
-                return Err(MapError::Invalid {
-                    file,
-                    line,
-                    column,
-                    message: format!("survey.model: unknown model `{}`", survey.model.get_ref()),
-                });
+                let unknown = format!("survey.model: unknown model `{}`", survey.model.get_ref());
+                return Err(
+                    TomlFileError::at(&file, &text, survey.model.span().start, unknown).into(),
+                );
             };
             let pylons = crate::io::cloud::pylons::read(&resolve_path(&survey.file, base))
-                .map_err(|e| MapError::Semantic {
-                    file: file.clone(),
-                    message: format!("survey: {e}"),
-                })?;
+                .map_err(|e| TomlFileError::semantic(&file, format!("survey: {e}")))?;
             towers.extend(surveyed_towers(
                 &pylons,
                 survey.origin,
@@ -371,10 +341,7 @@ impl TowerMap {
             ));
         }
         if towers.is_empty() {
-            return Err(MapError::Semantic {
-                file,
-                message: "no [[towers]] or [[survey]]".into(),
-            });
+            return Err(TomlFileError::semantic(&file, "no [[towers]] or [[survey]]").into());
         }
         Ok(Self { models, towers })
     }

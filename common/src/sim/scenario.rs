@@ -14,20 +14,8 @@ use super::trajectory::TrajectorySpec;
 use crate::invalid::Invalid;
 pub use crate::map_file::{data_dir, resolve_path, without_data, TowerSpec};
 
-#[derive(Debug, thiserror::Error)]
-pub enum ScenarioError {
-    #[error("{file}: cannot read: {reason}")]
-    Read { file: String, reason: String },
-    #[error("{file}:{line}:{column}: {message}")]
-    Invalid {
-        file: String,
-        line: usize,
-        column: usize,
-        message: String,
-    },
-    #[error("{file}: {message}")]
-    Semantic { file: String, message: String },
-}
+/// What is wrong with a scenario file.
+pub use crate::toml_file::TomlFileError as ScenarioError;
 
 #[derive(Debug, Clone, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -133,23 +121,13 @@ impl Default for Mount {
 
 impl Scenario {
     pub fn load(path: &Path) -> Result<(Self, String), ScenarioError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
-            file: file.clone(),
-            reason: e.to_string(),
-        })?;
-        let scenario = Self::parse(&text, &file)?;
+        let text = crate::toml_file::read(path)?;
+        let scenario = Self::parse(&text, &path.display().to_string())?;
         Ok((scenario, text))
     }
 
     pub fn parse(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        let scenario: Scenario = toml::from_str(text).map_err(|e| match e.span() {
-            Some(span) => invalid(text, file, span, e.message().to_owned()),
-            None => ScenarioError::Semantic {
-                file: file.to_owned(),
-                message: e.message().to_owned(),
-            },
-        })?;
+        let scenario: Scenario = crate::toml_file::parse(text, file)?;
         scenario.validate(text, file)?;
         Ok(scenario)
     }
@@ -183,10 +161,10 @@ impl Scenario {
         for t in &self.towers {
             if !self.models.contains_key(t.model.get_ref()) {
                 let known: Vec<_> = self.models.keys().collect();
-                return Err(invalid(
-                    text,
+                return Err(ScenarioError::at(
                     file,
-                    t.model.span(),
+                    text,
+                    t.model.span().start,
                     format!(
                         "towers.model: unknown model `{}` (models: {known:?})",
                         t.model.get_ref()
@@ -197,10 +175,10 @@ impl Scenario {
         for c in &self.conductors {
             for end in [&c.from, &c.to] {
                 if !self.towers.iter().any(|t| t.id == *end.get_ref()) {
-                    return Err(invalid(
-                        text,
+                    return Err(ScenarioError::at(
                         file,
-                        end.span(),
+                        text,
+                        end.span().start,
                         format!("conductors: no tower with id {}", end.get_ref()),
                     ));
                 }
@@ -208,48 +186,14 @@ impl Scenario {
         }
         for (name, m) in &self.models {
             if m.disc_radius_m.is_nan() || m.disc_radius_m <= 0.0 || m.symmetry == 0 {
-                return Err(invalid(
-                    text,
+                return Err(ScenarioError::at(
                     file,
-                    m.file.span(),
+                    text,
+                    m.file.span().start,
                     format!("models.{name}: disc_radius_m must be > 0 and symmetry >= 1"),
                 ));
             }
         }
         Ok(())
-    }
-}
-
-fn invalid(
-    text: &str,
-    file: &str,
-    span: core::ops::Range<usize>,
-    message: String,
-) -> ScenarioError {
-    // Tagged tables (trajectory, distractors) report their own start; point at the
-    // offending key inside them instead.
-    let mut start = span.start.min(text.len());
-    if let Some(key) = message
-        .strip_prefix("unknown field `")
-        .and_then(|m| m.split('`').next())
-    {
-        let mut offset = start;
-        for line in text[start..].split_inclusive('\n') {
-            let line_start = line.trim_start();
-            if line_start.starts_with(&format!("{key} "))
-                || line_start.starts_with(&format!("{key}="))
-            {
-                start = offset;
-                break;
-            }
-            offset += line.len();
-        }
-    }
-    let (line, column) = crate::text_position::line_column(text, start);
-    ScenarioError::Invalid {
-        file: file.to_owned(),
-        line,
-        column,
-        message,
     }
 }
