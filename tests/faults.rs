@@ -6,7 +6,7 @@ mod support;
 
 use std::time::{Duration, Instant};
 
-use support::{alive, chain, signal, stale_files, Echo, Pipeline};
+use support::{alive, chain, chain_file, signal, stale_files, Echo, Pipeline};
 
 fn pid(status: &serde_json::Value, stage: &str) -> Option<u64> {
     Pipeline::stage(status, stage)["pid"].as_u64()
@@ -200,13 +200,17 @@ fn a_dev_shm_too_small_for_the_topics_is_refused_before_anything_starts() {
     // enough of them to need more than /dev/shm has free.
     let free = shm_free_bytes();
     let topics = free / 7_000_000_000 + 2;
-    let big: String = (0..topics)
-        .map(|i| format!("big{i} = {{ kind = \"cloud\", capacity = 16777216 }}\n"))
-        .collect();
-    let toml = chain(20.0, "").replace(
-        "relayed = \"cloud\"\n",
-        &format!("relayed = \"cloud\"\n{big}"),
-    );
+    let toml = (0..topics)
+        .fold(chain_file(20.0, ""), |file, i| {
+            let topic: toml_edit::InlineTable = [
+                ("kind", toml_edit::Value::from("cloud")),
+                ("capacity", (1i64 << 24).into()),
+            ]
+            .into_iter()
+            .collect();
+            file.set(&format!("topics.big{i}"), topic)
+        })
+        .text();
     let mut p = Pipeline::spawn("shm-small", &toml, &[]);
     let status = p.wait_exit(Duration::from_secs(30));
     let out = p.stop_exited();

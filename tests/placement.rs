@@ -8,7 +8,7 @@ mod support;
 
 use std::time::Duration;
 
-use support::{assert_launch_refused, chain, launch_file, signal, Pipeline};
+use support::{assert_launch_refused, chain_file, launch_file, signal, Pipeline};
 
 /// The CPUs a process may run on, as `/proc/<pid>/status` lists them.
 fn cpus_allowed(pid: u64) -> String {
@@ -48,18 +48,24 @@ fn a_stage_keeps_its_cpus_and_policy_across_a_kill_and_a_swap() {
     // The real-time policy needs CAP_SYS_NICE (CI runs as root); without it the
     // test asks for what any user may: a higher nice value.
     let root = unsafe { libc::geteuid() } == 0;
-    let (sched, expected) = if root {
+    let (file, expected) = if root {
+        let rr: toml_edit::InlineTable = [
+            ("policy", toml_edit::Value::from("rr")),
+            ("level", 5.into()),
+        ]
+        .into_iter()
+        .collect();
         (
-            "priority = { policy = \"rr\", level = 5 }",
+            chain_file(20.0, "").set("stages.relay.priority", rr),
             (libc::SCHED_RR, 5),
         )
     } else {
-        ("nice = 5", (libc::SCHED_OTHER, 0))
+        (
+            chain_file(20.0, "").set("stages.relay.nice", 5),
+            (libc::SCHED_OTHER, 0),
+        )
     };
-    let toml = chain(20.0, "").replace(
-        "[stages.relay.params]",
-        &format!("{sched}\n[stages.relay.params]"),
-    );
+    let toml = file.text();
     // The CPUs come from the command line, as any other key can.
     let cpus_arg = format!("relay.cpus={cpu}");
     let mut p = Pipeline::start("placement", &toml, &["--set", &cpus_arg]);

@@ -318,37 +318,34 @@ fn pylonloc_scan_writes_a_pcd_that_reads_back_and_a_png() {
     assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
 }
 
-const SIM_PIPELINE: &str = r#"
-[pipeline]
-namespace = "uav1"
-
-[topics]
-scan = "cloud"
-gps = "odometry"
-fcu = "odometry"
-truth = "ground_truth"
-
-[stages.sim]
-executable = "sim"
-outputs = { scan = "scan", gps = "gps", fcu = "fcu", truth = "truth" }
-ends_run = true
-[stages.sim.params]
-scenario = "SCENARIO"
-set = ["duration_s=5", "lidar.columns=1024"]
-
-[stages.sink]
-executable = "sink"
-inputs = { in = "scan" }
-[stages.sink.params]
-seq_log = "{dir}/seq.log"
-"#;
+/// The sim stage flying `scenario` for `duration_s` at 1024 columns into a sink
+/// that logs every scan's seq.
+fn sim_pipeline(scenario: &str, duration_s: u32) -> support::LaunchFile {
+    let sim_params = format!(
+        "scenario = \"{}\"\nset = [\"duration_s={duration_s}\", \"lidar.columns=1024\"]",
+        repo(scenario).display()
+    );
+    let outputs = [
+        ("scan", "scan"),
+        ("gps", "gps"),
+        ("fcu", "fcu"),
+        ("truth", "truth"),
+    ];
+    support::LaunchFile::new()
+        .topic("scan", "cloud")
+        .topic("gps", "odometry")
+        .topic("fcu", "odometry")
+        .topic("truth", "ground_truth")
+        .stage("sim", "sim", &[], &outputs)
+        .set("stages.sim.ends_run", true)
+        .params("sim", &sim_params)
+        .stage("sink", "sink", &[("in", "scan")], &[])
+        .params("sink", "seq_log = \"{dir}/seq.log\"")
+}
 
 #[test]
 fn the_sim_stage_publishes_every_scan_of_a_flight_and_ends_the_run() {
-    let toml = SIM_PIPELINE.replace(
-        "SCENARIO",
-        &repo("scenarios/corridor.toml").display().to_string(),
-    );
+    let toml = sim_pipeline("scenarios/corridor.toml", 5).text();
     let mut p = support::Pipeline::start("sim-flight", &toml, &[]);
     // GPS fixes come at 10 Hz.
     let out = p.cli(&["echo", "gps", "-n", "3", "--timeout", "3"]);
@@ -381,23 +378,14 @@ fn the_sim_stage_publishes_every_scan_of_a_flight_and_ends_the_run() {
 #[test]
 fn in_lockstep_the_flight_runs_on_without_a_wall_clock_and_loses_no_scan() {
     // Nobody answers on `done` here, so every scan is released by the timeout.
-    let toml = SIM_PIPELINE
-        .replace(
-            "SCENARIO",
-            &repo("scenarios/corridor.toml").display().to_string(),
+    let toml = sim_pipeline("scenarios/corridor.toml", 4)
+        .topic("estimate", "estimate")
+        .set(
+            "stages.sim.inputs",
+            support::inline(&[("done", "estimate")]),
         )
-        .replace(
-            "truth = \"ground_truth\"",
-            "truth = \"ground_truth\"\nestimate = \"estimate\"",
-        )
-        .replace(
-            "outputs = { scan = \"scan\"",
-            "inputs = { done = \"estimate\" }\noutputs = { scan = \"scan\"",
-        )
-        .replace(
-            "set = [\"duration_s=5\"",
-            "pacing = \"lockstep\"\nlockstep_timeout_ms = 20\nset = [\"duration_s=4\"",
-        );
+        .params("sim", "pacing = \"lockstep\"\nlockstep_timeout_ms = 20")
+        .text();
     let mut p = support::Pipeline::spawn("sim-lockstep", &toml, &[]);
     let status = p.wait_exit(std::time::Duration::from_secs(120));
     assert!(status.success());
@@ -409,14 +397,16 @@ fn in_lockstep_the_flight_runs_on_without_a_wall_clock_and_loses_no_scan() {
 
 #[test]
 fn the_filter_stage_turns_simulated_scans_into_levelled_groundless_clouds() {
-    let toml = SIM_PIPELINE
-        .replace("SCENARIO", &repo("scenarios/emi.toml").display().to_string())
-        .replace("scan = \"cloud\"", "scan = \"cloud\"\nfiltered = \"cloud\"")
-        .replace("set = [\"duration_s=5\", \"lidar.columns=1024\"]", "set = [\"duration_s=3\", \"lidar.columns=1024\"]")
-        .replace(
-            "[stages.sink]\nexecutable = \"sink\"\ninputs = { in = \"scan\" }",
-            "[stages.filter]\nexecutable = \"filter\"\ninputs = { scan = \"scan\" }\noutputs = { filtered = \"filtered\" }\n\n[stages.sink]\nexecutable = \"sink\"\ninputs = { in = \"filtered\" }",
-        );
+    let toml = sim_pipeline("scenarios/emi.toml", 3)
+        .topic("filtered", "cloud")
+        .stage(
+            "filter",
+            "filter",
+            &[("scan", "scan")],
+            &[("filtered", "filtered")],
+        )
+        .set("stages.sink.inputs", support::inline(&[("in", "filtered")]))
+        .text();
     if !support::emi_data() {
         return;
     }

@@ -372,51 +372,53 @@ fn broken_model_and_scan_files_give_errors_that_name_them() {
     assert!(json["report"]["fix"].is_null());
 }
 
-const PERCEPTION_PIPELINE: &str = r#"
-[pipeline]
-namespace = "uav1"
-
-[topics]
-scan = "cloud"
-gps = "odometry"
-fcu = "odometry"
-truth = "ground_truth"
-estimate = "estimate"
-filtered = "cloud"
-candidates = "candidates"
-clusters = "cloud"
-fix = "tower_fix"
-
-[stages.sim]
-executable = "sim"
-inputs = { done = "estimate" }
-outputs = { scan = "scan", gps = "gps", fcu = "fcu", truth = "truth" }
-ends_run = true
-[stages.sim.params]
-scenario = "SCENARIO"
-pacing = "lockstep"
-lockstep_timeout_ms = 150
-set = ["duration_s=6"]
-
-[stages.filter]
-executable = "filter"
-inputs = { scan = "scan" }
-outputs = { filtered = "filtered" }
-
-[stages.segment]
-executable = "segment"
-inputs = { filtered = "filtered" }
-outputs = { candidates = "candidates", clusters = "clusters" }
-[stages.segment.params]
-map = "SCENARIO"
-
-[stages.icp]
-executable = "icp"
-inputs = { candidates = "candidates", clusters = "clusters" }
-outputs = { fix = "fix" }
-[stages.icp.params]
-map = "SCENARIO"
-"#;
+/// The simulator flying `scenario` in lockstep through filter, segment and icp,
+/// whose map is the scenario's.
+fn perception_pipeline(scenario: &Path) -> support::LaunchFile {
+    let scenario = scenario.display();
+    let file = [
+        ("scan", "cloud"),
+        ("gps", "odometry"),
+        ("fcu", "odometry"),
+        ("truth", "ground_truth"),
+        ("estimate", "estimate"),
+        ("filtered", "cloud"),
+        ("candidates", "candidates"),
+        ("clusters", "cloud"),
+        ("fix", "tower_fix"),
+    ]
+    .into_iter()
+    .fold(support::LaunchFile::new(), |file, (topic, kind)| {
+        file.topic(topic, kind)
+    });
+    let sim_outputs = [
+        ("scan", "scan"),
+        ("gps", "gps"),
+        ("fcu", "fcu"),
+        ("truth", "truth"),
+    ];
+    file.stage("sim", "sim", &[("done", "estimate")], &sim_outputs)
+        .set("stages.sim.ends_run", true)
+        .params(
+            "sim",
+            &format!("scenario = \"{scenario}\"\npacing = \"lockstep\"\nlockstep_timeout_ms = 150\nset = [\"duration_s=6\"]"),
+        )
+        .stage("filter", "filter", &[("scan", "scan")], &[("filtered", "filtered")])
+        .stage(
+            "segment",
+            "segment",
+            &[("filtered", "filtered")],
+            &[("candidates", "candidates"), ("clusters", "clusters")],
+        )
+        .params("segment", &format!("map = \"{scenario}\""))
+        .stage(
+            "icp",
+            "icp",
+            &[("candidates", "candidates"), ("clusters", "clusters")],
+            &[("fix", "fix")],
+        )
+        .params("icp", &format!("map = \"{scenario}\""))
+}
 
 #[test]
 fn the_perception_stages_as_processes_publish_tower_fixes_on_the_truth() {
@@ -424,7 +426,7 @@ fn the_perception_stages_as_processes_publish_tower_fixes_on_the_truth() {
         return;
     }
     let scenario = repo("scenarios/emi.toml");
-    let toml = PERCEPTION_PIPELINE.replace("SCENARIO", &scenario.display().to_string());
+    let toml = perception_pipeline(&scenario).text();
     let mut p = support::Pipeline::start("tower-fix-stages", &toml, &[]);
     let out = p.cli(&["echo", "fix", "--json", "-n", "40", "--timeout", "20"]);
     assert!(

@@ -142,6 +142,11 @@ impl LaunchFile {
 }
 
 /// A TOML array of integers (a stage's `cpus`, say).
+/// An inline table of (key, string) pairs, as a stage's ports are written.
+pub fn inline(pairs: &[(&str, &str)]) -> toml_edit::Value {
+    toml_edit::Value::InlineTable(pairs.iter().copied().collect())
+}
+
 pub fn ints(items: &[i64]) -> toml_edit::Value {
     toml_edit::Value::Array(items.iter().copied().collect())
 }
