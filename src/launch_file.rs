@@ -246,17 +246,13 @@ impl LaunchFile {
         };
         let raw: RawFile = pylonloc_common::toml_file::parse(text, &file)?;
         if raw.stages.is_empty() {
-            return Err(LaunchFileError::Semantic {
-                file,
-                message: "no [stages.<name>] table: nothing to launch".into(),
-            });
+            return Err(LaunchFileError::semantic(
+                &file,
+                "no [stages.<name>] table: nothing to launch",
+            ));
         }
-        pylonloc_common::domain::Domain::new(&raw.pipeline.domain).map_err(|e| {
-            LaunchFileError::Semantic {
-                file: file.clone(),
-                message: format!("pipeline.domain: {e}"),
-            }
-        })?;
+        pylonloc_common::domain::Domain::new(&raw.pipeline.domain)
+            .map_err(|e| LaunchFileError::semantic(&file, format!("pipeline.domain: {e}")))?;
 
         let mut topics = IndexMap::new();
         for (name, topic) in &raw.topics {

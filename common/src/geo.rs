@@ -27,6 +27,20 @@ fn ecef(lat_deg: f64, lon_deg: f64, h: f64) -> Vector3<f64> {
 }
 
 impl LocalFrame {
+    /// The frame at `origin` as a parameter `key` gives it (latitude, longitude in
+    /// degrees, height in metres); refused when it is no place on the globe.
+    pub fn from_param(key: &str, [lat, lon, h]: [f64; 3]) -> Result<Self, crate::invalid::Invalid> {
+        if lat.abs() <= 90.0 && lon.abs() <= 180.0 && h.is_finite() {
+            Ok(Self::new(lat, lon, h))
+        } else {
+            Err(crate::invalid::Invalid::other(
+                key,
+                format!("[{lat}, {lon}, {h}]"),
+                "is not a latitude, longitude (deg) and height (m)",
+            ))
+        }
+    }
+
     pub fn new(lat_deg: f64, lon_deg: f64, height_m: f64) -> Self {
         let (lat, lon) = (lat_deg.to_radians(), lon_deg.to_radians());
         let (sl, cl, so, co) = (lat.sin(), lat.cos(), lon.sin(), lon.cos());

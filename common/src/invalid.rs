@@ -43,6 +43,12 @@ impl Invalid {
         }
     }
 
+    /// `value` refused for a reason of its own (what a parser, the OS or a library
+    /// said of it).
+    pub fn other(key: impl Into<String>, value: impl Display, why: impl Display) -> Self {
+        Self::new(key, value, Rule::Other(why.to_string()))
+    }
+
     /// The same refusal seen from the table that holds `table` (`icp` then `fit`:
     /// `fit.icp.max_iterations`).
     pub fn under(mut self, table: &str) -> Self {
@@ -67,6 +73,12 @@ pub fn positive<T: Into<f64> + Display + Copy>(key: &str, value: T) -> Result<()
     } else {
         Err(Invalid::new(key, value, Rule::Positive))
     }
+}
+
+/// `text` must be a socket address (`host:port`).
+pub fn address(key: &str, text: &str) -> Result<std::net::SocketAddr, Invalid> {
+    text.parse()
+        .map_err(|e| Invalid::other(key, text, format!("is not an address: {e}")))
 }
 
 /// `value` must be a number, not NaN or infinite.
@@ -153,6 +165,11 @@ mod tests {
             at_least("max_iterations", 0, 1).unwrap_err().to_string(),
             "max_iterations = 0 must be at least 1"
         );
+        assert_eq!(
+            address("bind", "0.0.0.0").unwrap_err().to_string(),
+            "bind = 0.0.0.0 is not an address: invalid socket address syntax"
+        );
+        assert_eq!(address("bind", "127.0.0.1:7502").unwrap().port(), 7502);
         let whole = Invalid::new("map", "", Rule::Other("has no tower".into()));
         assert_eq!(whole.to_string(), "map: has no tower");
         assert_eq!(whole.reason(), "has no tower");

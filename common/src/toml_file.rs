@@ -79,9 +79,8 @@ fn unknown_key_at(text: &str, table_start: usize, message: &str) -> usize {
     };
     let mut offset = start;
     for line in text[start..].split_inclusive('\n') {
-        let line_start = line.trim_start();
-        if line_start.starts_with(&format!("{key} ")) || line_start.starts_with(&format!("{key}="))
-        {
+        let after_key = line.trim_start().strip_prefix(key);
+        if after_key.is_some_and(|rest| rest.starts_with([' ', '='])) {
             return offset;
         }
         offset += line.len();

@@ -3,13 +3,12 @@
 //! link lost, input that is not MAVLink, estimates that could not go at once),
 //! each kind of damage said once in the log and counted from then on.
 
-use std::net::SocketAddr;
 use std::os::fd::RawFd;
 
 use super::frames::{Framer, SequenceGaps};
 use super::link::Link;
 use super::MavMessage;
-use crate::invalid::{Invalid, Rule};
+use crate::invalid::{address, Invalid};
 
 /// The transport and our ids, as the stage's parameters give them.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize)]
@@ -71,26 +70,18 @@ const BURST: usize = 256;
 
 impl Endpoint {
     pub fn open(p: &EndpointParams) -> Result<Self, Invalid> {
-        let refused = |key: &str, value: &dyn std::fmt::Display, why: String| {
-            Invalid::new(key, value, Rule::Other(why))
-        };
         let link = if p.serial.is_empty() {
-            let listen: SocketAddr = p
-                .listen
-                .parse()
-                .map_err(|e| refused("listen", &p.listen, format!("is not an address: {e}")))?;
+            let listen = address("listen", &p.listen)?;
             let send_to = match p.send_to.as_str() {
                 "" => None,
-                s => Some(
-                    s.parse()
-                        .map_err(|e| refused("send_to", &s, format!("is not an address: {e}")))?,
-                ),
+                s => Some(address("send_to", s)?),
             };
             Link::udp(listen, send_to)
-                .map_err(|e| refused("listen", &listen, format!("cannot be bound: {e}")))?
+                .map_err(|e| Invalid::other("listen", listen, format!("cannot be bound: {e}")))?
         } else {
-            Link::serial(&p.serial, p.baud)
-                .map_err(|e| refused("serial", &p.serial, format!("cannot be opened: {e}")))?
+            Link::serial(&p.serial, p.baud).map_err(|e| {
+                Invalid::other("serial", &p.serial, format!("cannot be opened: {e}"))
+            })?
         };
         Ok(Self {
             link,
@@ -156,7 +147,7 @@ impl Endpoint {
 
 #[cfg(test)]
 mod tests {
-    use std::net::UdpSocket;
+    use std::net::{SocketAddr, UdpSocket};
     use std::time::Duration;
 
     use mavlink::dialects::common::HEARTBEAT_DATA;

@@ -16,7 +16,7 @@ use mavlink::dialects::common::{
 };
 
 use crate::geo::{attitude_ned_to_enu, enu_to_ned, ned_to_enu, yaw_ned_to_enu, LocalFrame};
-use crate::invalid::{Invalid, Rule};
+use crate::invalid::Invalid;
 use crate::msg::{Estimate, Odometry, OdometrySource};
 
 /// A single-frequency receiver's user range error, m: HDOP times this is the
@@ -48,14 +48,8 @@ impl Default for FcuParams {
 
 impl FcuParams {
     pub fn validate(&self) -> Result<(), Invalid> {
-        if let Some([lat, lon, alt]) = self.origin {
-            if !(lat.abs() <= 90.0 && lon.abs() <= 180.0 && alt.is_finite()) {
-                return Err(Invalid::new(
-                    "origin",
-                    format!("[{lat}, {lon}, {alt}]"),
-                    Rule::Other("is not a latitude, longitude (deg) and altitude (m)".into()),
-                ));
-            }
+        if let Some(origin) = self.origin {
+            LocalFrame::from_param("origin", origin)?;
         }
         crate::invalid::positive("heading_sigma_deg", self.heading_sigma_deg)
     }

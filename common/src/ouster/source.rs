@@ -9,7 +9,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use super::SensorInfo;
-use crate::invalid::{Invalid, Rule};
+use crate::invalid::Invalid;
 use crate::io::log::pcap::{wait_until_due, UdpPcap};
 use crate::io::FileError;
 
@@ -65,9 +65,6 @@ impl PacketSource {
     /// The source `p` names for the sensor `info` describes: its pcap when one is
     /// given, else the network.
     pub fn open(info: &SensorInfo, p: &SourceParams) -> Result<Self, Invalid> {
-        let refused = |key: &str, value: &dyn std::fmt::Display, why: String| {
-            Invalid::new(key, value, Rule::Other(why))
-        };
         let lidar_port = info.udp_port_lidar.unwrap_or(DEFAULT_LIDAR_PORT);
         crate::invalid::finite("rate", p.rate)?;
         crate::invalid::positive("rate", p.rate)?;
@@ -78,17 +75,14 @@ impl PacketSource {
                 p.pcap_port
             };
             return Self::pcap(Path::new(&p.pcap), port, p.rate)
-                .map_err(|e| Invalid::new("pcap", "", Rule::Other(e.to_string())));
+                .map_err(|e| Invalid::other("pcap", "", e));
         }
-        let mut addr: SocketAddr = p
-            .bind
-            .parse()
-            .map_err(|e| refused("bind", &p.bind, format!("is not an address: {e}")))?;
+        let mut addr = crate::invalid::address("bind", &p.bind)?;
         if addr.port() == 0 {
             addr.set_port(lidar_port);
         }
         let source = Self::udp(addr, p.recv_buffer_bytes)
-            .map_err(|e| refused("bind", &addr, format!("cannot be bound: {e}")))?;
+            .map_err(|e| Invalid::other("bind", addr, format!("cannot be bound: {e}")))?;
         tracing::info!(
             "{} {} ({}, {} {}x{}) on udp {addr}",
             info.prod_line,

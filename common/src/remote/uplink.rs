@@ -79,6 +79,10 @@ impl Uplink {
         payload: Payload<'_>,
     ) -> Result<(), String> {
         let (stamp_ns, frame) = (header.stamp_ns, header.frame_id.as_str());
+        // Nothing is encoded (or thinned) for a topic that has no outlet.
+        let Some((_, outlet)) = self.outlets.get_mut(index) else {
+            return Ok(());
+        };
         let encoded = match payload {
             Payload::Estimate(e) => Some(wire::estimate_payload(e, stamp_ns, frame)),
             Payload::TowerFix(f) => wire::fix_payload(f, stamp_ns, &self.world_frame),
@@ -87,7 +91,7 @@ impl Uplink {
             }),
             other => return Err(format!("{} is not bridged", other.kind())),
         };
-        let (Some(encoded), Some((_, outlet))) = (encoded, self.outlets.get_mut(index)) else {
+        let Some(encoded) = encoded else {
             return Ok(());
         };
         if let Err(e) = outlet.put(encoded, &WireHeader::of(header, monotonic_ns())) {

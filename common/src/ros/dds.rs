@@ -68,20 +68,15 @@ pub struct OdometryPublisher {
     _context: Context,
 }
 
-/// A refusal of `key` for `reason` (what DDS or ROS said of the value).
-fn refused(key: &str, value: impl std::fmt::Display, reason: impl std::fmt::Display) -> Invalid {
-    Invalid::new(key, value, Rule::Other(reason.to_string()))
-}
-
 impl OdometryPublisher {
     /// Joins the DDS domain as node `p.node` and offers `p.topic`; the node answers
     /// ROS graph queries (`ros2 node list`, `ros2 topic info`) on a thread of its own.
     pub fn open(p: &DdsParams) -> Result<Self, Invalid> {
         let domain_id = match p.domain_id {
             -1 => match std::env::var("ROS_DOMAIN_ID") {
-                Ok(v) => v
-                    .parse::<u16>()
-                    .map_err(|e| refused("domain_id", -1, format!("ROS_DOMAIN_ID={v}: {e}")))?,
+                Ok(v) => v.parse::<u16>().map_err(|e| {
+                    Invalid::other("domain_id", -1, format!("ROS_DOMAIN_ID={v}: {e}"))
+                })?,
                 Err(_) => 0,
             },
             d => u16::try_from(d)
@@ -94,16 +89,18 @@ impl OdometryPublisher {
             .topic
             .rsplit_once('/')
             .filter(|(_, base)| !base.is_empty() && p.topic.starts_with('/'))
-            .ok_or_else(|| refused("topic", &p.topic, "is not an absolute topic name"))?;
+            .ok_or_else(|| Invalid::other("topic", &p.topic, "is not an absolute topic name"))?;
         let topic_name = Name::new(if namespace.is_empty() { "/" } else { namespace }, base)
-            .map_err(|e| refused("topic", &p.topic, format!("{e:?}")))?;
+            .map_err(|e| Invalid::other("topic", &p.topic, format!("{e:?}")))?;
         let node_name = NodeName::new(&p.namespace, &p.node)
-            .map_err(|e| refused("node", &p.node, format!("in `{}`: {e:?}", p.namespace)))?;
-        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
-            .map_err(|e| refused("domain_id", domain_id, format!("DDS participant: {e:?}")))?;
+            .map_err(|e| Invalid::other("node", &p.node, format!("in `{}`: {e:?}", p.namespace)))?;
+        let context =
+            Context::with_options(ContextOptions::new().domain_id(domain_id)).map_err(|e| {
+                Invalid::other("domain_id", domain_id, format!("DDS participant: {e:?}"))
+            })?;
         let mut node = context
             .new_node(node_name, NodeOptions::new())
-            .map_err(|e| refused("node", &p.node, format!("{e:?}")))?;
+            .map_err(|e| Invalid::other("node", &p.node, format!("{e:?}")))?;
         let qos = QosProfile::publisher_default()
             .reliability(Reliability::Reliable {
                 when_full: WhenFull::Fail,
@@ -116,19 +113,19 @@ impl OdometryPublisher {
                 MessageTypeName::new("nav_msgs", "Odometry"),
                 &qos,
             )
-            .map_err(|e| refused("topic", &p.topic, format!("{e:?}")))?;
+            .map_err(|e| Invalid::other("topic", &p.topic, format!("{e:?}")))?;
         let publisher = node
             .create_publisher::<Cdr>(&topic, None)
-            .map_err(|e| refused("topic", &p.topic, format!("{e:?}")))?;
+            .map_err(|e| Invalid::other("topic", &p.topic, format!("{e:?}")))?;
         let spinner = node
             .spinner()
-            .map_err(|e| refused("node", &p.node, format!("{e:?}")))?;
+            .map_err(|e| Invalid::other("node", &p.node, format!("{e:?}")))?;
         std::thread::Builder::new()
             .name("ros2-spin".into())
             .spawn(move || {
                 let _ = futures::executor::block_on(spinner.spin());
             })
-            .map_err(|e| refused("node", &p.node, e))?;
+            .map_err(|e| Invalid::other("node", &p.node, e))?;
         Ok(Self {
             publisher,
             domain_id,

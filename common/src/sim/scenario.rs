@@ -133,10 +133,7 @@ impl Scenario {
     }
 
     fn validate(&self, text: &str, file: &str) -> Result<(), ScenarioError> {
-        let semantic = |message: String| ScenarioError::Semantic {
-            file: file.to_owned(),
-            message,
-        };
+        let semantic = |message: String| ScenarioError::semantic(file, message);
         // At the line of the value refused.
         let refused = |e: Invalid| match crate::text_position::locate_key(text, &e.key) {
             Some((line, column)) => ScenarioError::Invalid {

@@ -66,10 +66,7 @@ impl Simulation {
     }
 
     pub fn new(scenario: Scenario, base: &Path, file: &str) -> Result<Self, ScenarioError> {
-        let semantic = |message: String| ScenarioError::Semantic {
-            file: file.to_owned(),
-            message,
-        };
+        let semantic = |message: String| ScenarioError::semantic(file, message);
         let mut models = Vec::new();
         for (name, spec) in &scenario.models {
             let path = super::scenario::resolve_path(spec.file.get_ref(), base);
@@ -313,10 +310,7 @@ pub fn trajectory_of(
     base: &Path,
     file: &str,
 ) -> Result<Trajectory, ScenarioError> {
-    let semantic = |message: String| ScenarioError::Semantic {
-        file: file.to_owned(),
-        message,
-    };
+    let semantic = |message: String| ScenarioError::semantic(file, message);
     let tower_xyz = |id: u32| {
         scenario
             .towers

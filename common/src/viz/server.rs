@@ -93,14 +93,8 @@ impl VizParams {
             ));
         }
         invalid::at_least("backlog", self.backlog, 1)?;
-        if let Some([lat, lon, _]) = self.origin {
-            if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
-                return Err(Invalid::new(
-                    "origin",
-                    format!("[{lat}, {lon}]"),
-                    Rule::Other("is not a latitude, longitude".into()),
-                ));
-            }
+        if let Some(origin) = self.origin {
+            crate::geo::LocalFrame::from_param("origin", origin)?;
         }
         if !self.sensor_offset_m.iter().all(|v| v.is_finite()) {
             return Err(Invalid::new(

@@ -8,7 +8,7 @@ use super::headers::Headers;
 use super::playback::Playback;
 use super::replay::{ReplaySource, ReplayTopics};
 use crate::geo::LocalFrame;
-use crate::invalid::{Invalid, Rule};
+use crate::invalid::Invalid;
 use crate::msg::FrameId;
 
 /// Recorded scans decoded ahead of the stage at most (their points).
@@ -61,44 +61,28 @@ impl ReplayParams {
     /// The log opened for playback (in real time at `rate`, or in `lockstep` at the
     /// pipeline's pace), and the headers its messages go out with.
     pub fn open(self, lockstep: bool) -> Result<(Playback, Headers), Invalid> {
-        let refused = |key: &str, value: &dyn std::fmt::Display, why: &str| {
-            Invalid::new(key, value, Rule::Other(why.into()))
-        };
         if self.file.is_empty() {
-            return Err(Invalid::new(
-                "file",
-                "",
-                Rule::Other("no log file given".into()),
-            ));
+            return Err(Invalid::other("file", "", "no log file given"));
         }
         crate::invalid::finite("rate", self.rate)?;
         crate::invalid::positive("rate", self.rate)?;
         if !(0.0..1.0).contains(&self.sweep_s) {
-            return Err(refused(
+            return Err(Invalid::other(
                 "sweep_s",
-                &self.sweep_s,
+                self.sweep_s,
                 "is not a lidar's rotation time in s (0 for unknown, else below 1)",
             ));
         }
         let origin = match self.origin {
-            Some([lat, lon, h]) if lat.abs() <= 90.0 && lon.abs() <= 180.0 && h.is_finite() => {
-                Some(LocalFrame::new(lat, lon, h))
-            }
-            Some(o) => {
-                return Err(refused(
-                    "origin",
-                    &format!("{o:?}"),
-                    "is not a latitude, longitude (deg) and height (m)",
-                ))
-            }
+            Some(origin) => Some(LocalFrame::from_param("origin", origin)?),
             None if !self.navsat_topic.is_empty() => {
-                return Err(Invalid::new(
+                return Err(Invalid::other(
                     "origin",
                     "",
-                    Rule::Other(format!(
+                    format!(
                         "NavSatFix on `{}` needs the local frame's origin [lat, lon, height]",
                         self.navsat_topic
-                    )),
+                    ),
                 ))
             }
             None => None,
@@ -110,7 +94,7 @@ impl ReplayParams {
             navsat: self.navsat_topic,
         };
         let source = ReplaySource::open(Path::new(&self.file), topics, origin, DECODED_POINTS)
-            .map_err(|e| Invalid::new("file", "", Rule::Other(e.to_string())))?;
+            .map_err(|e| Invalid::other("file", "", e))?;
         let rate = if lockstep { 1.0 } else { self.rate };
         let headers = Headers::new(
             (!self.frame_id.is_empty()).then(|| FrameId::new(&self.frame_id)),
