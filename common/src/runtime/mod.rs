@@ -32,7 +32,7 @@ pub use gate::{Expected, StartGate, ENV_START_GATE};
 pub use handoff::{Handoff, HandoffSender};
 pub use join::SeqJoin;
 pub use outputs::Outputs;
-pub use pacing::{Next, Pacer, Pacing};
+pub use pacing::{Next, Paced, PacedSource, Pacer, Pacing, PacingParams};
 pub use params::{parse_params, ParamsError};
 pub use ports::FixedMessage;
 pub use reader::{tool_node, TopicReader};

@@ -2,12 +2,19 @@
 //! wall clock as a sensor would, or `lockstep` with the pipeline, releasing scan
 //! k+1 only once the pipeline has answered scan k (a message on its `done` input
 //! whose header seq is k or later), or after a timeout. Lockstep makes a flight
-//! repeat bit for bit whatever the machine's load; the simulator and the replay
-//! both pace themselves with one [`Pacer`].
+//! repeat bit for bit whatever the machine's load. The simulator and the replay
+//! are [`PacedSource`]s: they say what a step and a tick publish, and [`Paced`]
+//! answers the runtime for them with one [`Pacer`].
 
 use std::time::{Duration, Instant};
 
+use serde::de::DeserializeOwned;
+
 use super::env::is_restart;
+use super::error::StageError;
+use super::outputs::Outputs;
+use super::stage::{Input, PortSpec, Stage, Tick};
+use crate::msg::MsgKind;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -15,6 +22,38 @@ pub enum Pacing {
     #[default]
     Realtime,
     Lockstep,
+}
+
+/// The launch-file keys of a paced source (flattened into its parameters).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PacingParams {
+    /// `realtime`: the source's own clock, as a sensor. `lockstep`: scan k+1 only
+    /// once the pipeline has answered scan k on the `done` input (an estimate
+    /// whose header seq is k or later), or after `lockstep_timeout_ms`.
+    pub pacing: Pacing,
+    pub lockstep_timeout_ms: u64,
+}
+
+impl Default for PacingParams {
+    fn default() -> Self {
+        Self {
+            pacing: Pacing::Realtime,
+            lockstep_timeout_ms: 200,
+        }
+    }
+}
+
+impl PacingParams {
+    pub fn lockstep(&self) -> bool {
+        self.pacing == Pacing::Lockstep
+    }
+
+    /// The pacer of a source that runs every `period` in real time; see
+    /// [`Pacer::new`] for `resume`.
+    pub fn pacer(&self, period: Duration, resume: bool) -> Pacer {
+        Pacer::new(self.pacing, self.lockstep_timeout_ms, period, resume)
+    }
 }
 
 /// What a lockstep source does on an answer, or on none.
@@ -106,6 +145,99 @@ impl Pacer {
     }
 }
 
+/// A source of scans that paces itself: what it publishes on a lockstep step and
+/// on a real-time tick. Run it as the stage [`Paced`]`<Self>`, which reads the
+/// pipeline's answers on its one input, `done`.
+pub trait PacedSource: Sized {
+    type Params: DeserializeOwned + Default;
+    const OUTPUTS: &'static [PortSpec];
+
+    /// The source, and how it paces itself.
+    fn new(params: Self::Params) -> Result<(Self, Pacer), StageError>;
+
+    /// The header seq of the scan it would release next.
+    fn next_scan(&self) -> u64;
+
+    /// Lockstep: release the next scan, after what is stamped before it.
+    fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError>;
+
+    /// Lockstep: the pipeline answered scan `answered`, which this process never
+    /// released (it restarted). By default it releases the next scan, as for any
+    /// answer; a flight that can skip ahead resumes after `answered`.
+    fn resume_after(&mut self, answered: u64, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let _ = answered;
+        self.step(out)
+    }
+
+    /// Real time: publish what is due at `tick`.
+    fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError>;
+
+    fn stop(&mut self) {}
+}
+
+/// The stage a [`PacedSource`] runs as.
+pub struct Paced<S> {
+    source: S,
+    pacer: Pacer,
+}
+
+impl<S: PacedSource> Stage for Paced<S> {
+    type Params = S::Params;
+    const INPUTS: &'static [PortSpec] = &[PortSpec::new("done", MsgKind::Estimate)];
+    const OUTPUTS: &'static [PortSpec] = S::OUTPUTS;
+
+    fn new(params: S::Params) -> Result<Self, StageError> {
+        let (source, pacer) = S::new(params)?;
+        Ok(Self { source, pacer })
+    }
+
+    fn period(&self) -> Option<Duration> {
+        self.pacer.period()
+    }
+
+    fn deadline(&self, _port: usize) -> Option<Duration> {
+        Some(self.pacer.deadline())
+    }
+
+    /// Silence on `done` is how lockstep's timeout begins, not a fault.
+    fn warn_when_silent(&self, _port: usize) -> bool {
+        false
+    }
+
+    /// Only lockstep pacing waits for the pipeline's answers.
+    fn uses_input(&self, _port: usize) -> bool {
+        self.pacer.lockstep()
+    }
+
+    /// Lockstep: the pipeline answered a scan.
+    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        match self
+            .pacer
+            .answered(input.header.seq, self.source.next_scan())
+        {
+            Next::Wait => Ok(()),
+            Next::Step => self.source.step(out),
+            Next::ResumeAfter(answered) => self.source.resume_after(answered, out),
+        }
+    }
+
+    /// Lockstep: nobody answered in time; go on (this also starts the flight).
+    fn on_idle(&mut self, _port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        match self.pacer.idle() {
+            Next::Wait => Ok(()),
+            _ => self.source.step(out),
+        }
+    }
+
+    fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        self.source.tick(tick, out)
+    }
+
+    fn stop(&mut self) {
+        self.source.stop();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,6 +255,18 @@ mod tests {
         assert_eq!(p.answered(1, 2), Next::Step);
         // An answer to a scan never released: a restart resumes after it.
         assert_eq!(p.answered(41, 2), Next::ResumeAfter(41));
+    }
+
+    #[test]
+    fn pacing_keys_read_as_a_source_is_launched() {
+        let p: PacingParams = toml::from_str("pacing = \"lockstep\"").unwrap();
+        assert!(p.lockstep());
+        assert_eq!(p.lockstep_timeout_ms, 200);
+        let pacer = p.pacer(Duration::from_millis(10), false);
+        assert!(pacer.lockstep());
+        assert_eq!(pacer.period(), None);
+        let err = toml::from_str::<PacingParams>("pacing = \"fast\"").unwrap_err();
+        assert!(err.to_string().contains("realtime"), "{err}");
     }
 
     #[test]

@@ -14,84 +14,16 @@
 //! Received samples reach the stage loop through a socket pair whose full buffer
 //! drops them too.
 
-use std::collections::BTreeMap;
 use std::process::ExitCode;
 
-use pylonloc_common::invalid;
 use pylonloc_common::msg::MsgKind;
-use pylonloc_common::remote::inbox::{self, Inbox};
-use pylonloc_common::remote::session::LinkParams;
-use pylonloc_common::remote::uplink::Uplink;
-use pylonloc_common::remote::wire;
-use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError};
-use pylonloc_common::thin::ThinParams;
-use zenoh::Session;
+use pylonloc_common::remote::bridge::{BridgeLink, BridgeParams};
+use pylonloc_common::runtime::{run_main, Input, Outputs, PortSpec, Stage, StageError, ENV_CHECK};
 
-#[derive(Debug, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct Params {
-    /// This UAV's name on the link (the key's second part).
-    uav: String,
-    /// First part of every key.
-    prefix: String,
-    /// Frame of the tower fixes' poses.
-    world_frame: String,
-    link: LinkParams,
-    /// Status reports put per second (0: only on query).
-    status_hz: f64,
-    /// What the `scan` input sends: a coarse voxel grid at a low rate, which is
-    /// what a person watching needs and what a radio link carries.
-    cloud: ThinParams,
-    /// Topics of other pipelines to publish here: output port -> `<uav>/<topic>`
-    /// (e.g. `remote_estimate = "uav2/estimate"`).
-    receive: BTreeMap<String, String>,
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self {
-            uav: "uav1".into(),
-            prefix: "pylonloc".into(),
-            world_frame: "uav1/pylonloc_origin".into(),
-            link: LinkParams::default(),
-            status_hz: 1.0,
-            cloud: ThinParams::default(),
-            receive: BTreeMap::new(),
-        }
-    }
-}
-
-struct Bridge {
-    uplink: Uplink,
-    /// None in check mode.
-    inbox: Option<Inbox>,
-    // Kept alive: the publishers, subscribers and queryable live as long as it.
-    _session: Option<Session>,
-}
-
-fn invalid(key: &'static str, e: impl std::fmt::Display) -> StageError {
-    StageError::InvalidParam {
-        key,
-        reason: e.to_string(),
-    }
-}
-
-impl Params {
-    fn check(&self) -> Result<(), StageError> {
-        wire::check_name("uav", &self.uav, false)?;
-        wire::check_name("prefix", &self.prefix, true)?;
-        self.link.config().map_err(|e| invalid("link", e))?;
-        invalid::within("status_hz", self.status_hz, 0.0..=100.0)?;
-        self.cloud.validate().map_err(|e| e.under("cloud"))?;
-        for (port, remote) in &self.receive {
-            inbox::check_remote(port, remote).map_err(|e| e.under("receive"))?;
-        }
-        Ok(())
-    }
-}
+struct Bridge(BridgeLink);
 
 impl Stage for Bridge {
-    type Params = Params;
+    type Params = BridgeParams;
     const INPUTS: &'static [PortSpec] = &[
         PortSpec::new("estimate", MsgKind::Estimate),
         PortSpec::new("gps_only", MsgKind::Estimate),
@@ -103,72 +35,30 @@ impl Stage for Bridge {
         PortSpec::new("remote_gps_only", MsgKind::Estimate),
     ];
 
-    fn new(p: Params) -> Result<Self, StageError> {
-        p.check()?;
-        if std::env::var_os(pylonloc_common::runtime::ENV_CHECK).is_some() {
-            return Ok(Self {
-                uplink: Uplink::unconnected(&p.world_frame, p.cloud),
-                inbox: None,
-                _session: None,
-            });
+    fn new(p: BridgeParams) -> Result<Self, StageError> {
+        if std::env::var_os(ENV_CHECK).is_some() {
+            return p.unconnected().map(Self);
         }
-        let session = p.link.open().map_err(|e| invalid("link", e))?;
-        let uplink = Uplink::declare(
-            &session,
-            &p.prefix,
-            &p.uav,
-            Self::INPUTS,
-            &p.world_frame,
-            p.cloud,
-        )
-        .map_err(|e| invalid("link", e))?;
-        let status_key = wire::key(&p.prefix, &p.uav, "status");
-        pylonloc_common::remote::status::serve_status(&session, &status_key, p.status_hz)
-            .map_err(|e| invalid("link", e))?;
-        let inbox =
-            Inbox::open(&session, &p.prefix, &p.receive).map_err(|e| invalid("receive", e))?;
-        tracing::info!(
-            "bridge: {} as `{}` under {}/{} (listen {:?}, connect {:?})",
-            p.link.mode,
-            p.uav,
-            p.prefix,
-            p.uav,
-            p.link.listen,
-            p.link.connect
-        );
-        Ok(Self {
-            uplink,
-            inbox: Some(inbox),
-            _session: Some(session),
-        })
+        p.open(Self::INPUTS).map(Self)
     }
 
     fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
-        self.uplink
+        self.0
+            .uplink
             .send(input.port, input.header, input.payload)
             .map_err(StageError::BadInput)
     }
 
     fn device(&self) -> Option<std::os::fd::RawFd> {
-        self.inbox.as_ref().map(Inbox::fd)
+        self.0.fd()
     }
 
     fn on_readable(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let Some(inbox) = &mut self.inbox else {
-            return Ok(());
-        };
-        while let Some((port, header, estimate)) = inbox.pop() {
-            *out.header_mut() = header;
-            out.send(port, estimate)?;
-        }
-        Ok(())
+        self.0.deliver(out)
     }
 
     fn stop(&mut self) {
-        self.uplink.log_counts();
-        if let Some(inbox) = &self.inbox {
-            inbox.log_counts();
-        }
+        self.0.log_counts();
     }
 }
 

@@ -8,11 +8,10 @@ use std::os::fd::RawFd;
 use std::path::Path;
 use std::process::ExitCode;
 
-use pylonloc_common::clock::realtime_ns;
 use pylonloc_common::msg::{FrameId, MsgKind};
 use pylonloc_common::ouster::{
-    returns, Clock, Field, Frame, FrameStamper, Intensity, PacketSource, Receiver, SensorInfo,
-    SourceParams, Stream, XyzLut,
+    publisher, Clock, Field, FramePublisher, Intensity, PacketSource, Receiver, SensorInfo,
+    SourceParams, Stream,
 };
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
@@ -45,20 +44,8 @@ impl Default for Params {
 
 struct Ouster {
     receiver: Receiver,
-    publisher: Publisher,
+    publisher: FramePublisher,
     all_fields: bool,
-}
-
-/// Output port of the per-pixel returns.
-const RETURNS: usize = 1;
-
-/// Turns finished frames into clouds.
-struct Publisher {
-    intensity: Intensity,
-    publish_incomplete: bool,
-    lut: XyzLut,
-    stamper: FrameStamper,
-    dropped_incomplete: u64,
 }
 
 impl Stage for Ouster {
@@ -94,21 +81,19 @@ impl Stage for Ouster {
                 &[params.intensity.field()],
             ),
             all_fields: false,
-            publisher: Publisher {
-                intensity: params.intensity,
-                publish_incomplete: params.publish_incomplete,
-                lut: XyzLut::new(&info),
-                stamper: FrameStamper::new(&info, params.clock, FrameId::new(&params.frame_id)),
-                dropped_incomplete: 0,
-            },
+            publisher: FramePublisher::new(
+                &info,
+                params.intensity,
+                params.publish_incomplete,
+                params.clock,
+                FrameId::new(&params.frame_id),
+            ),
         })
     }
 
     fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {
         if let Payload::Odometry(odometry) = input.payload {
-            self.publisher
-                .stamper
-                .push_pose(input.header.stamp_ns, odometry);
+            self.publisher.push_pose(input.header.stamp_ns, odometry);
         }
         Ok(())
     }
@@ -123,7 +108,7 @@ impl Stage for Ouster {
     }
 
     fn on_readable(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        if out.is_open(RETURNS) && !self.all_fields {
+        if out.is_open(publisher::RETURNS) && !self.all_fields {
             // Before the first packet: every frame published has every field.
             self.receiver
                 .set_fields(&[Field::Reflectivity, Field::Signal, Field::NearIr]);
@@ -146,31 +131,8 @@ impl Stage for Ouster {
         tracing::info!(
             "ouster: {:?}; incomplete frames not published: {}",
             self.receiver.stats(),
-            self.publisher.dropped_incomplete
+            self.publisher.dropped_incomplete()
         );
-    }
-}
-
-impl Publisher {
-    fn publish(&mut self, frame: &Frame, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        if !frame.is_complete() && !self.publish_incomplete {
-            self.dropped_incomplete += 1;
-            return Ok(());
-        }
-        let Some(capture) = self.stamper.capture(frame, out.epoch_ns(), realtime_ns()) else {
-            return Ok(());
-        };
-        *out.header_mut() = capture.header;
-        let (lut, intensity) = (&self.lut, self.intensity);
-        out.send_cloud_with(0, lut.points(), |cloud| {
-            lut.project(frame, intensity, cloud)
-        })?;
-        if out.is_open(RETURNS) {
-            out.send_returns_with(RETURNS, lut.points(), |r| {
-                returns(frame, lut, capture.first_column_ns, r)
-            })?;
-        }
-        Ok(())
     }
 }
 

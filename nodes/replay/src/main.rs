@@ -21,26 +21,17 @@ use pylonloc_common::io::log::replay::Replayed;
 use pylonloc_common::io::log::replay_params::ReplayParams;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::runtime::{
-    run_main, Input, Next, Outputs, Pacer, Pacing, PortSpec, Stage, StageError, Tick,
+    run_main, Outputs, Paced, PacedSource, Pacer, PacingParams, PortSpec, StageError, Tick,
 };
 
-#[derive(Debug, serde::Deserialize)]
+#[derive(Debug, Default, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 struct Params {
     #[serde(flatten)]
     log: ReplayParams,
-    pacing: Pacing,
-    lockstep_timeout_ms: u64,
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self {
-            log: ReplayParams::default(),
-            pacing: Pacing::Realtime,
-            lockstep_timeout_ms: 200,
-        }
-    }
+    /// Real time: the recording's log times (times `rate`).
+    #[serde(flatten)]
+    pacing: PacingParams,
 }
 
 const SCAN: usize = 0;
@@ -50,61 +41,51 @@ const PERIOD: Duration = Duration::from_millis(5);
 
 struct Replay {
     playback: Playback,
-    pacer: Pacer,
     headers: Headers,
     /// Header seq of the last scan published: the answer that releases the next.
     released: Option<u64>,
     ended: bool,
 }
 
-impl Stage for Replay {
+impl PacedSource for Replay {
     type Params = Params;
-    const INPUTS: &'static [PortSpec] = &[PortSpec::new("done", MsgKind::Estimate)];
     const OUTPUTS: &'static [PortSpec] = &[
         PortSpec::new("scan", MsgKind::Cloud),
         PortSpec::new("gps", MsgKind::Odometry),
         PortSpec::new("fcu", MsgKind::Odometry),
     ];
 
-    fn new(p: Params) -> Result<Self, StageError> {
-        let (playback, headers) = p.log.open(p.pacing == Pacing::Lockstep)?;
-        Ok(Self {
+    fn new(p: Params) -> Result<(Self, Pacer), StageError> {
+        let (playback, headers) = p.log.open(p.pacing.lockstep())?;
+        let replay = Self {
             playback,
-            // A replay starts from the log's beginning whenever it starts.
-            pacer: Pacer::new(p.pacing, p.lockstep_timeout_ms, PERIOD, false),
             headers,
             released: None,
             ended: false,
-        })
+        };
+        // A replay starts from the log's beginning whenever it starts: an answer
+        // it did not wait for releases the next scan too.
+        let pacer = p.pacing.pacer(PERIOD, false);
+        Ok((replay, pacer))
     }
 
-    fn period(&self) -> Option<Duration> {
-        self.pacer.period()
+    fn next_scan(&self) -> u64 {
+        self.released.map_or(0, |s| s + 1)
     }
 
-    fn deadline(&self, _port: usize) -> Option<Duration> {
-        Some(self.pacer.deadline())
-    }
-
-    fn warn_when_silent(&self, _port: usize) -> bool {
-        false
-    }
-
-    /// Lockstep: the pipeline answered a scan.
-    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let next = self.released.map_or(0, |s| s + 1);
-        match self.pacer.answered(input.header.seq, next) {
-            Next::Wait => Ok(()),
-            // A replay never resumes: an answer it did not wait for releases too.
-            Next::Step | Next::ResumeAfter(_) => self.step(out),
+    /// Lockstep: the next scan, after the samples stamped before the scan that
+    /// follows it (as the simulator releases them).
+    fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let (due, scan) = self.playback.next_scan(out.epoch_ns());
+        for p in due {
+            self.publish(out, p)?;
         }
-    }
-
-    /// Lockstep: nobody answered in time; go on (also starts the replay).
-    fn on_idle(&mut self, _port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        match self.pacer.idle() {
-            Next::Wait => Ok(()),
-            _ => self.step(out),
+        match scan {
+            Some(scan) => self.publish(out, scan),
+            None => {
+                self.end(out);
+                Ok(())
+            }
         }
     }
 
@@ -134,22 +115,6 @@ impl Stage for Replay {
 }
 
 impl Replay {
-    /// Lockstep: the next scan, after the samples stamped before the scan that
-    /// follows it (as the simulator releases them).
-    fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let (due, scan) = self.playback.next_scan(out.epoch_ns());
-        for p in due {
-            self.publish(out, p)?;
-        }
-        match scan {
-            Some(scan) => self.publish(out, scan),
-            None => {
-                self.end(out);
-                Ok(())
-            }
-        }
-    }
-
     fn end(&mut self, out: &mut Outputs<'_>) {
         if !self.ended {
             self.ended = true;
@@ -171,5 +136,5 @@ impl Replay {
 }
 
 fn main() -> ExitCode {
-    run_main::<Replay>("replay")
+    run_main::<Paced<Replay>>("replay")
 }

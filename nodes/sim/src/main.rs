@@ -6,7 +6,8 @@ use std::process::ExitCode;
 
 use pylonloc_common::msg::{FrameId, Header, MsgKind};
 use pylonloc_common::runtime::{
-    is_restart, run_main, Input, Next, Outputs, Pacer, Pacing, PortSpec, Stage, StageError, Tick,
+    is_restart, run_main, Outputs, Paced, PacedSource, Pacer, PacingParams, PortSpec, StageError,
+    Tick,
 };
 use pylonloc_common::sim::feed::{Feed, Reading, FCU_PERIOD};
 
@@ -18,11 +19,9 @@ struct Params {
     /// Scenario overrides, `key.path=value`.
     set: Vec<String>,
     frame_id: String,
-    /// `realtime`: 10 Hz wall clock, as a sensor. `lockstep`: scan k+1 only once the
-    /// pipeline has answered scan k on the `done` input (an estimate whose header
-    /// seq is k or later), or after `lockstep_timeout_ms`.
-    pacing: Pacing,
-    lockstep_timeout_ms: u64,
+    /// Real time: 10 Hz scans on the wall clock.
+    #[serde(flatten)]
+    pacing: PacingParams,
     /// Render scan k+1 on a worker thread while the pipeline handles scan k (the
     /// flight runs faster). `false`, lockstep only: render it once scan k is
     /// answered, so that the ray casting never competes with the pipeline for the
@@ -37,8 +36,7 @@ impl Default for Params {
             scenario: "scenarios/emi.toml".into(),
             set: Vec::new(),
             frame_id: "uav1/os_sensor".into(),
-            pacing: Pacing::Realtime,
-            lockstep_timeout_ms: 200,
+            pacing: PacingParams::default(),
             render_ahead: true,
         }
     }
@@ -52,12 +50,10 @@ const TRUTH: usize = 3;
 struct SimStage {
     feed: Feed,
     frame_id: FrameId,
-    pacer: Pacer,
 }
 
-impl Stage for SimStage {
+impl PacedSource for SimStage {
     type Params = Params;
-    const INPUTS: &'static [PortSpec] = &[PortSpec::new("done", MsgKind::Estimate)];
     const OUTPUTS: &'static [PortSpec] = &[
         PortSpec::new("scan", MsgKind::Cloud),
         PortSpec::new("gps", MsgKind::Odometry),
@@ -65,9 +61,9 @@ impl Stage for SimStage {
         PortSpec::new("truth", MsgKind::GroundTruth),
     ];
 
-    fn new(params: Params) -> Result<Self, StageError> {
+    fn new(params: Params) -> Result<(Self, Pacer), StageError> {
         // In real time a scan must be ready when it is due.
-        let render_ahead = params.render_ahead || params.pacing == Pacing::Realtime;
+        let render_ahead = params.render_ahead || !params.pacing.lockstep();
         let scenario = std::path::Path::new(&params.scenario);
         let feed = Feed::open(scenario, &params.set, render_ahead).map_err(|reason| {
             StageError::InvalidParam {
@@ -75,52 +71,36 @@ impl Stage for SimStage {
                 reason,
             }
         })?;
-        Ok(Self {
+        let sim = Self {
             feed,
             frame_id: FrameId::new(&params.frame_id),
-            pacer: Pacer::new(params.pacing, params.lockstep_timeout_ms, FCU_PERIOD, true),
-        })
+        };
+        // A restarted flight resumes where the pipeline's last answer says.
+        let pacer = params.pacing.pacer(FCU_PERIOD, true);
+        Ok((sim, pacer))
     }
 
-    fn period(&self) -> Option<std::time::Duration> {
-        self.pacer.period()
+    fn next_scan(&self) -> u64 {
+        self.feed.next_scan()
     }
 
-    fn deadline(&self, _port: usize) -> Option<std::time::Duration> {
-        Some(self.pacer.deadline())
-    }
-
-    fn warn_when_silent(&self, _port: usize) -> bool {
-        false
-    }
-
-    /// Only lockstep pacing waits for the pipeline's answers.
-    fn uses_input(&self, _port: usize) -> bool {
-        self.pacer.lockstep()
-    }
-
-    /// Lockstep: the pipeline answered a scan (the only pacing that reads `done`).
-    fn process(&mut self, input: Input<'_>, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        match self.pacer.answered(input.header.seq, self.feed.next_scan()) {
-            Next::Wait => Ok(()),
-            Next::Step => self.step(out),
-            Next::ResumeAfter(answered) => {
-                let scan = self.feed.resume_after(answered);
-                tracing::warn!(
-                    "resuming the flight at scan {scan} ({:.1} s): the pipeline answered scan {answered}",
-                    self.feed.sim().scan_time(scan)
-                );
-                self.step(out)
-            }
+    /// Lockstep: the samples of the next scan period, then its scan.
+    fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if self.feed.scans_over() {
+            out.finish();
+            return Ok(());
         }
+        self.publish_until(self.feed.next_period_end(), out)?;
+        self.publish_scan(out)
     }
 
-    /// Lockstep: nobody answered in time; go on (also starts the flight).
-    fn on_idle(&mut self, _port: usize, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        match self.pacer.idle() {
-            Next::Wait => Ok(()),
-            _ => self.step(out),
-        }
+    fn resume_after(&mut self, answered: u64, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        let scan = self.feed.resume_after(answered);
+        tracing::warn!(
+            "resuming the flight at scan {scan} ({:.1} s): the pipeline answered scan {answered}",
+            self.feed.sim().scan_time(scan)
+        );
+        self.step(out)
     }
 
     fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
@@ -137,16 +117,6 @@ impl Stage for SimStage {
 }
 
 impl SimStage {
-    /// Lockstep: the samples of the next scan period, then its scan.
-    fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        if self.feed.scans_over() {
-            out.finish();
-            return Ok(());
-        }
-        self.publish_until(self.feed.next_period_end(), out)?;
-        self.publish_scan(out)
-    }
-
     /// The samples stamped up to flight time `t`, in the feed's order.
     fn publish_until(&mut self, t: f64, out: &mut Outputs<'_>) -> Result<(), StageError> {
         while let Some(sample) = self.feed.next_sample(t) {
@@ -185,5 +155,5 @@ impl SimStage {
 }
 
 fn main() -> ExitCode {
-    run_main::<SimStage>("sim")
+    run_main::<Paced<SimStage>>("sim")
 }
