@@ -2,13 +2,16 @@
 //! as pylonloc's GPS and flight-controller odometry in the local ENU frame, and the
 //! fused estimate as the flight controller's external-vision input. Plain functions
 //! and state; `frames.rs` the MAVLink framing state, `link.rs` (feature `fcu-link`)
-//! the byte transport; the `fcu` stage wires them to its ports.
+//! the byte transport, `endpoint.rs` the transport with its counts, `publisher.rs`
+//! the odometry out on the stage's ports; the `fcu` stage wires them.
 
 #[cfg(feature = "fcu-link")]
 pub mod endpoint;
 pub mod frames;
 #[cfg(feature = "fcu-link")]
 pub mod link;
+#[cfg(feature = "fcu-link")]
+pub mod publisher;
 
 pub use mavlink::dialects::common::MavMessage;
 use mavlink::dialects::common::{

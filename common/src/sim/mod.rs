@@ -1,6 +1,6 @@
 //! The simulated inspection flight: scene, sensor, trajectory and the error models
 //! of GPS, compass and flight controller. Plain functions and data; the `sim` stage
-//! wires them to topics.
+//! wires them to topics through `publisher.rs`.
 
 pub mod beams;
 pub mod bvh;
@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod gnss;
 pub mod lattice;
 pub mod lidar;
+pub mod publisher;
 mod render_ahead;
 /// Deterministic randomness (moved to the crate root; kept here for the sim's paths).
 pub use crate::noise;

@@ -8,12 +8,10 @@
 use std::os::fd::RawFd;
 use std::process::ExitCode;
 
-use pylonloc_common::clock::realtime_ns;
 use pylonloc_common::fcu::endpoint::{Endpoint, EndpointParams};
-use pylonloc_common::fcu::{
-    vision_message, FcuLink, FcuParams, MavMessage, Telemetry, VisionMessage,
-};
-use pylonloc_common::msg::{FrameId, Header, MsgKind};
+use pylonloc_common::fcu::publisher::TelemetryPublisher;
+use pylonloc_common::fcu::{vision_message, FcuParams, VisionMessage};
+use pylonloc_common::msg::{FrameId, MsgKind};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
@@ -51,18 +49,8 @@ impl Default for Params {
 struct Fcu {
     endpoint: Endpoint,
     send: Option<VisionMessage>,
-    publisher: Publisher,
+    publisher: TelemetryPublisher,
 }
-
-/// The telemetry as pylonloc's odometry, each stream numbered on.
-struct Publisher {
-    telemetry: FcuLink,
-    frame_id: FrameId,
-    seq: [u64; 2],
-}
-
-const GPS: usize = 0;
-const FCU: usize = 1;
 
 impl Stage for Fcu {
     type Params = Params;
@@ -87,11 +75,7 @@ impl Stage for Fcu {
                 Send::Odometry => Some(VisionMessage::Odometry),
                 Send::VisionPositionEstimate => Some(VisionMessage::VisionPositionEstimate),
             },
-            publisher: Publisher {
-                telemetry: FcuLink::new(params.link),
-                frame_id: FrameId::new(&params.frame_id),
-                seq: [0; 2],
-            },
+            publisher: TelemetryPublisher::new(params.link, FrameId::new(&params.frame_id)),
         })
     }
 
@@ -130,22 +114,6 @@ impl Stage for Fcu {
             telemetry.counts,
             telemetry.origin()
         );
-    }
-}
-
-impl Publisher {
-    fn publish(&mut self, msg: &MavMessage, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let (port, odometry, period_ns) = match self.telemetry.ingest(msg) {
-            Some(Telemetry::Gps(o)) => (GPS, o, 100_000_000),
-            Some(Telemetry::FlightController(o)) => (FCU, o, 10_000_000),
-            None => return Ok(()),
-        };
-        let now = realtime_ns();
-        // Continues after a restart (from the pipeline clock), one step per message.
-        let from_clock = now.saturating_sub(out.epoch_ns()) / period_ns;
-        self.seq[port] = (self.seq[port] + 1).max(from_clock);
-        *out.header_mut() = Header::new(self.seq[port], now, self.frame_id);
-        out.send(port, odometry)
     }
 }
 

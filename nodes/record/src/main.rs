@@ -7,42 +7,12 @@
 //! (`io::log::native`), from which a replay publishes what the live run published, bit
 //! for bit.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
-use pylonloc_common::invalid;
-use pylonloc_common::io::log::mcap_file::McapRecorder;
+use pylonloc_common::io::log::record_params::RecordParams;
 use pylonloc_common::io::log::recording::Recording;
 use pylonloc_common::msg::MsgKind;
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
-
-#[derive(Debug, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct Params {
-    /// The MCAP file to write (replaced if it exists).
-    file: String,
-    /// ROS topic prefix, e.g. `/uav1/pylonloc` gives `/uav1/pylonloc/estimate`.
-    prefix: String,
-    /// Frame id of the odometry poses.
-    world_frame: String,
-    /// Encoded messages that may wait for the writer thread (MiB); beyond it
-    /// messages are dropped and counted.
-    queue_mb: usize,
-    /// Also write every message in pylonloc's exact form (for bit-for-bit replay).
-    native: bool,
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self {
-            file: String::new(),
-            prefix: "/uav1/pylonloc".into(),
-            world_frame: "uav1/pylonloc_origin".into(),
-            queue_mb: 256,
-            native: true,
-        }
-    }
-}
 
 struct Record {
     recording: Option<Recording>,
@@ -54,7 +24,7 @@ const SCAN_DONE: usize = <Record as Stage>::INPUTS.len() - 1;
 const RECORDED: usize = 0;
 
 impl Stage for Record {
-    type Params = Params;
+    type Params = RecordParams;
     const INPUTS: &'static [PortSpec] = &[
         PortSpec::new("scan", MsgKind::Cloud),
         PortSpec::new("gps", MsgKind::Odometry),
@@ -74,31 +44,10 @@ impl Stage for Record {
     /// losing the estimates of a scan period from its full input buffers.
     const OUTPUTS: &'static [PortSpec] = &[PortSpec::optional("recorded", MsgKind::Estimate)];
 
-    fn new(p: Params) -> Result<Self, StageError> {
-        if p.file.is_empty() {
-            return Err(StageError::InvalidParam {
-                key: "file",
-                reason: "no file to record to".into(),
-            });
-        }
-        invalid::at_least("queue_mb", p.queue_mb, 1)?;
-        let recorder = McapRecorder::create(&PathBuf::from(&p.file)).map_err(|e| {
-            StageError::InvalidParam {
-                key: "file",
-                reason: e.to_string(),
-            }
-        })?;
+    fn new(p: RecordParams) -> Result<Self, StageError> {
         let ports: Vec<&str> = Self::INPUTS[..SCAN_DONE].iter().map(|s| s.name).collect();
-        let recording = Recording::start(
-            recorder,
-            &p.prefix,
-            &ports,
-            p.world_frame,
-            p.native,
-            p.queue_mb << 20,
-        );
         Ok(Self {
-            recording: Some(recording),
+            recording: Some(p.start(&ports)?),
         })
     }
 

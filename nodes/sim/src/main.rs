@@ -4,12 +4,13 @@
 
 use std::process::ExitCode;
 
-use pylonloc_common::msg::{FrameId, Header, MsgKind};
+use pylonloc_common::msg::{FrameId, MsgKind};
 use pylonloc_common::runtime::{
     is_restart, run_main, Outputs, Paced, PacedSource, Pacer, PacingParams, PortSpec, StageError,
     Tick,
 };
-use pylonloc_common::sim::feed::{Feed, Reading, FCU_PERIOD};
+use pylonloc_common::sim::feed::{Feed, FCU_PERIOD};
+use pylonloc_common::sim::publisher::FlightPublisher;
 
 #[derive(Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -42,15 +43,7 @@ impl Default for Params {
     }
 }
 
-const SCAN: usize = 0;
-const GPS: usize = 1;
-const FCU: usize = 2;
-const TRUTH: usize = 3;
-
-struct SimStage {
-    feed: Feed,
-    frame_id: FrameId,
-}
+struct SimStage(FlightPublisher);
 
 impl PacedSource for SimStage {
     type Params = Params;
@@ -71,86 +64,38 @@ impl PacedSource for SimStage {
                 reason,
             }
         })?;
-        let sim = Self {
-            feed,
-            frame_id: FrameId::new(&params.frame_id),
-        };
+        let sim = Self(FlightPublisher::new(feed, FrameId::new(&params.frame_id)));
         // A restarted flight resumes where the pipeline's last answer says.
-        let pacer = params.pacing.pacer(FCU_PERIOD, true);
-        Ok((sim, pacer))
+        Ok((sim, params.pacing.pacer(FCU_PERIOD, true)))
     }
 
     fn next_scan(&self) -> u64 {
-        self.feed.next_scan()
+        self.0.feed.next_scan()
     }
 
-    /// Lockstep: the samples of the next scan period, then its scan.
     fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        if self.feed.scans_over() {
-            out.finish();
-            return Ok(());
-        }
-        self.publish_until(self.feed.next_period_end(), out)?;
-        self.publish_scan(out)
+        self.0.step(out)
     }
 
     fn resume_after(&mut self, answered: u64, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let scan = self.feed.resume_after(answered);
+        let scan = self.0.feed.resume_after(answered);
         tracing::warn!(
             "resuming the flight at scan {scan} ({:.1} s): the pipeline answered scan {answered}",
-            self.feed.sim().scan_time(scan)
+            self.0.feed.sim().scan_time(scan)
         );
-        self.step(out)
+        self.0.step(out)
     }
 
     fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let Some(t) = self.feed.realtime_tick(tick.seq, is_restart()) else {
+        let Some(t) = self.0.feed.realtime_tick(tick.seq, is_restart()) else {
             out.finish();
             return Ok(());
         };
-        self.publish_until(t, out)?;
-        if self.feed.scan_is_due(t) {
-            self.publish_scan(out)?;
+        self.0.publish_until(t, out)?;
+        if self.0.feed.scan_is_due(t) {
+            self.0.publish_scan(out)?;
         }
         Ok(())
-    }
-}
-
-impl SimStage {
-    /// The samples stamped up to flight time `t`, in the feed's order.
-    fn publish_until(&mut self, t: f64, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        while let Some(sample) = self.feed.next_sample(t) {
-            let stamp_ns = out.epoch_ns() + sample.offset_ns;
-            match sample.reading {
-                Reading::Gps(fix) => {
-                    *out.header_mut() = Header::new(sample.seq, stamp_ns, FrameId::new("uav1/gps"));
-                    out.send(GPS, fix)?;
-                }
-                Reading::Fcu { odometry, truth } => {
-                    *out.header_mut() = Header::new(sample.seq, stamp_ns, FrameId::new("uav1/fcu"));
-                    out.send(FCU, odometry)?;
-                    out.send(TRUTH, truth)?;
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// The next scan, with the pose the flight controller reported at its start.
-    fn publish_scan(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        // `None`: the flight is over, or a scheduled LiDAR outage (in lockstep the
-        // missing answer paces the flight on at the timeout).
-        let Some(scan) = self.feed.take_scan() else {
-            return Ok(());
-        };
-        *out.header_mut() = Header {
-            pose: scan.pose,
-            layout: scan.layout,
-            ..Header::new(scan.seq, out.epoch_ns() + scan.offset_ns, self.frame_id)
-        };
-        let result = out.send_cloud(SCAN, &scan.points);
-        self.feed.recycle(scan.points);
-        result
     }
 }
 

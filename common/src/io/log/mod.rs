@@ -2,7 +2,8 @@
 //! in file order. A damaged record ends the stream with an error naming the file and
 //! byte offset, after every intact message before it. Beside the readers: what a
 //! replay publishes from a log and when (`replay.rs`, `playback.rs`), what the record
-//! stage writes (`record_queue.rs`, `recorded.rs`, `native.rs`), and pcap captures.
+//! stage writes (`record_params.rs`, `recording.rs`, `record_queue.rs`, `recorded.rs`,
+//! `native.rs`), and pcap captures.
 
 use std::path::{Path, PathBuf};
 
@@ -13,6 +14,7 @@ mod message;
 pub mod native;
 pub mod pcap;
 pub mod playback;
+pub mod record_params;
 pub mod record_queue;
 pub mod recorded;
 pub mod recording;

@@ -1,0 +1,77 @@
+//! The flight's sensor streams out as the `sim` stage publishes them: each sample
+//! and scan of the [`Feed`] stamped on the pipeline clock, on its port.
+
+use super::feed::{Feed, Reading};
+use crate::msg::{FrameId, Header};
+use crate::runtime::{Outputs, StageError};
+
+/// The stage's output ports, in the order it declares them.
+pub const SCAN: usize = 0;
+pub const GPS: usize = 1;
+pub const FCU: usize = 2;
+pub const TRUTH: usize = 3;
+
+pub struct FlightPublisher {
+    pub feed: Feed,
+    scan_frame: FrameId,
+    gps_frame: FrameId,
+    fcu_frame: FrameId,
+}
+
+impl FlightPublisher {
+    /// Scans go out in `scan_frame` (the sensor's).
+    pub fn new(feed: Feed, scan_frame: FrameId) -> Self {
+        Self {
+            feed,
+            scan_frame,
+            gps_frame: FrameId::new("uav1/gps"),
+            fcu_frame: FrameId::new("uav1/fcu"),
+        }
+    }
+
+    /// The samples stamped up to flight time `t`, in the feed's order.
+    pub fn publish_until(&mut self, t: f64, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        while let Some(sample) = self.feed.next_sample(t) {
+            let stamp_ns = out.epoch_ns() + sample.offset_ns;
+            match sample.reading {
+                Reading::Gps(fix) => {
+                    *out.header_mut() = Header::new(sample.seq, stamp_ns, self.gps_frame);
+                    out.send(GPS, fix)?;
+                }
+                Reading::Fcu { odometry, truth } => {
+                    *out.header_mut() = Header::new(sample.seq, stamp_ns, self.fcu_frame);
+                    out.send(FCU, odometry)?;
+                    out.send(TRUTH, truth)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The next scan, with the pose the flight controller reported at its start.
+    pub fn publish_scan(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        // `None`: the flight is over, or a scheduled LiDAR outage (in lockstep the
+        // missing answer paces the flight on at the timeout).
+        let Some(scan) = self.feed.take_scan() else {
+            return Ok(());
+        };
+        *out.header_mut() = Header {
+            pose: scan.pose,
+            layout: scan.layout,
+            ..Header::new(scan.seq, out.epoch_ns() + scan.offset_ns, self.scan_frame)
+        };
+        let result = out.send_cloud(SCAN, &scan.points);
+        self.feed.recycle(scan.points);
+        result
+    }
+
+    /// Lockstep: the samples of the next scan period, then its scan.
+    pub fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
+        if self.feed.scans_over() {
+            out.finish();
+            return Ok(());
+        }
+        self.publish_until(self.feed.next_period_end(), out)?;
+        self.publish_scan(out)
+    }
+}
