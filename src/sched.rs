@@ -12,7 +12,7 @@
 use std::fmt;
 use std::str::FromStr;
 
-use pylonloc_common::invalid::{self, Invalid, Rule};
+use pylonloc_common::invalid::{self, Invalid};
 
 /// Highest CPU number accepted (the kernel's `cpu_set_t` holds 1024).
 pub const MAX_CPU: usize = 1023;
@@ -179,11 +179,8 @@ impl Placement {
         if let Some(n) = self.nice {
             invalid::within("nice", n, -20..=19)?;
             if self.priority.is_some() {
-                return Err(Invalid::new(
-                    "nice",
-                    "",
-                    Rule::Other("excludes a priority (nice is for the normal policy)".into()),
-                ));
+                let why = "excludes a priority (nice is for the normal policy)";
+                return Err(Invalid::other("nice", "", why));
             }
         }
         Ok(())

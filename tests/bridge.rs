@@ -45,27 +45,25 @@ fn in_real_time(file: LaunchFile, duration_s: u32) -> String {
 /// A ground station whose bridge listens on `listen` (HOST:PORT) and publishes
 /// uav7's estimate on its own topic `uav7_estimate`.
 fn ground(listen: &str) -> String {
-    format!(
-        r#"
-[pipeline]
-namespace = "ground"
-stop_timeout_ms = 3000
-
-[topics]
-uav7_estimate = "estimate"
-
-[stages.bridge]
-executable = "bridge"
-outputs = {{ remote_estimate = "uav7_estimate" }}
-# The test stops this process on purpose (a link that stalls).
-liveness_ms = 0
-[stages.bridge.params]
-uav = "ground"
-link = {{ mode = "peer", listen = ["tcp/{listen}"] }}
-status_hz = 0.0
-receive = {{ remote_estimate = "uav7/estimate" }}
-"#
-    )
+    LaunchFile::new()
+        .set("pipeline.namespace", "ground")
+        .topic("uav7_estimate", "estimate")
+        .stage(
+            "bridge",
+            "bridge",
+            &[],
+            &[("remote_estimate", "uav7_estimate")],
+        )
+        // The test stops this process on purpose (a link that stalls).
+        .set("stages.bridge.liveness_ms", 0)
+        .params(
+            "bridge",
+            &format!(
+                "uav = \"ground\"\nlink = {{ mode = \"peer\", listen = [\"tcp/{listen}\"] }}\n\
+                 status_hz = 0.0\nreceive = {{ remote_estimate = \"uav7/estimate\" }}"
+            ),
+        )
+        .text()
 }
 
 /// `127.0.0.1:port`.

@@ -382,36 +382,34 @@ fn recorded_returns_of_the_real_os0_frame_match_the_vendor_sdk_digests() {
         return;
     };
     let meta = pcap.with_extension("json");
-    let toml = format!(
-        r#"
-[pipeline]
-namespace = "uav1"
-stop_timeout_ms = 5000
-
-[topics]
-scan = "cloud"
-returns = "returns"
-fcu = "odometry"
-
-[stages.ouster]
-executable = "ouster"
-inputs = {{ fcu = "fcu" }}
-outputs = {{ scan = "scan", returns = "returns" }}
-ends_run = true
-[stages.ouster.params]
-metadata = "{}"
-pcap = "{}"
-clock = "sensor"
-
-[stages.record]
-executable = "record"
-inputs = {{ scan = "scan", returns = "returns" }}
-[stages.record.params]
-file = "{{dir}}/returns.mcap"
-"#,
-        meta.display(),
-        pcap.display()
-    );
+    let toml = support::LaunchFile::new()
+        .set("pipeline.stop_timeout_ms", 5000)
+        .topic("scan", "cloud")
+        .topic("returns", "returns")
+        .topic("fcu", "odometry")
+        .stage(
+            "ouster",
+            "ouster",
+            &[("fcu", "fcu")],
+            &[("scan", "scan"), ("returns", "returns")],
+        )
+        .set("stages.ouster.ends_run", true)
+        .params(
+            "ouster",
+            &format!(
+                "metadata = \"{}\"\npcap = \"{}\"\nclock = \"sensor\"",
+                meta.display(),
+                pcap.display()
+            ),
+        )
+        .stage(
+            "record",
+            "record",
+            &[("scan", "scan"), ("returns", "returns")],
+            &[],
+        )
+        .params("record", "file = \"{dir}/returns.mcap\"")
+        .text();
     let mut p = support::Pipeline::spawn("ouster_returns", &toml, &[]);
     assert!(p.wait_exit(Duration::from_secs(60)).success());
 

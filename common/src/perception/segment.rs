@@ -82,11 +82,8 @@ impl SegmentParams {
         invalid::non_negative("reach_margin_m", self.reach_margin_m)?;
         if self.envelope.max_height_m.is_nan() || self.envelope.max_height_m <= 0.0 {
             // Not a key of the file: the map's models set the envelope.
-            return Err(Invalid::new(
-                "map",
-                "",
-                Rule::Other("has no tower model to take the shape of a tower from".into()),
-            ));
+            let why = "has no tower model to take the shape of a tower from";
+            return Err(Invalid::other("map", "", why));
         }
         Ok(())
     }

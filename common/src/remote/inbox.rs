@@ -9,7 +9,7 @@ use zenoh::{Session, Wait};
 
 use super::session::Received;
 use super::wire::{self, WireHeader, WireType, ATTACHMENT_LEN};
-use crate::invalid::{Invalid, Rule};
+use crate::invalid::Invalid;
 use crate::msg::{Estimate, FrameId, Header};
 use crate::runtime::Handoff;
 
@@ -24,16 +24,10 @@ pub fn port_of(name: &str) -> Option<usize> {
 /// `<uav>/<topic>` of an estimate topic, received on output `port`; the refusal's
 /// key is the port, as `receive` spells it in the launch file.
 pub fn check_remote(port: &str, remote: &str) -> Result<(), Invalid> {
-    let refused = |why: String| Invalid::new(port, format!("`{remote}`"), Rule::Other(why));
+    let refused = |why: String| Invalid::other(port, format!("`{remote}`"), why);
     if port_of(port).is_none() {
-        return Err(Invalid::new(
-            port,
-            "",
-            Rule::Other(format!(
-                "is not an output of the bridge ({})",
-                PORTS.join(", ")
-            )),
-        ));
+        let why = format!("is not an output of the bridge ({})", PORTS.join(", "));
+        return Err(Invalid::other(port, "", why));
     }
     let (uav, topic) = remote
         .split_once('/')

@@ -5,7 +5,7 @@
 //! sample's attachment, a fixed 40-byte header with what ROS messages do not carry:
 //! the pipeline's sequence number and the times to measure the link by.
 
-use crate::invalid::{Invalid, Rule};
+use crate::invalid::Invalid;
 use crate::msg::{Estimate, Header, PointXYZI, TowerFix};
 use crate::ros::convert;
 use crate::ros::msgs::{self, Odometry, PointCloud2, PoseWithCovarianceStamped};
@@ -84,11 +84,8 @@ pub fn check_name(what: &str, name: &str, slashes: bool) -> Result<(), Invalid> 
     } else {
         "a non-empty run of "
     };
-    Err(Invalid::new(
-        what,
-        format!("`{name}`"),
-        Rule::Other(format!("must be {shape}[A-Za-z0-9_.-]")),
-    ))
+    let why = format!("must be {shape}[A-Za-z0-9_.-]");
+    Err(Invalid::other(what, format!("`{name}`"), why))
 }
 
 /// The attachment of every sample, little-endian:

@@ -50,8 +50,11 @@ impl Default for LidarConfig {
 impl LidarConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
         if ![512, 1024, 2048].contains(&self.columns) {
-            let rule = Rule::Other("must be 512, 1024 or 2048".into());
-            return Err(Invalid::new("columns", self.columns, rule));
+            return Err(Invalid::other(
+                "columns",
+                self.columns,
+                "must be 512, 1024 or 2048",
+            ));
         }
         if !(self.rate_hz > 0.0 && self.rate_hz <= 20.0) {
             let rule = Rule::Within("(0, 20]".into());
@@ -59,8 +62,8 @@ impl LidarConfig {
         }
         invalid::non_negative("min_range_m", self.min_range_m)?;
         if self.max_range_m.is_nan() || self.max_range_m <= self.min_range_m {
-            let rule = Rule::Other(format!("must be above min_range_m ({})", self.min_range_m));
-            return Err(Invalid::new("max_range_m", self.max_range_m, rule));
+            let why = format!("must be above min_range_m ({})", self.min_range_m);
+            return Err(Invalid::other("max_range_m", self.max_range_m, why));
         }
         if !(0.0..1.0).contains(&self.dropout) {
             let rule = Rule::Within("[0, 1)".into());

@@ -100,7 +100,7 @@ impl VizParams {
             return Err(Invalid::new(
                 "sensor_offset_m",
                 format!("{:?}", self.sensor_offset_m),
-                Rule::Other("must be finite".into()),
+                Rule::Finite,
             ));
         }
         Ok(())
