@@ -11,6 +11,7 @@ use nalgebra::Matrix4;
 use serde_json::Value;
 
 use super::packet::LidarProfile;
+use crate::invalid::Invalid;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{file}: {reason}")]
@@ -48,6 +49,15 @@ pub struct SensorInfo {
 }
 
 impl SensorInfo {
+    /// The metadata file a launch file names under `key`, or the refusal.
+    pub fn from_param(key: &str, path: &str) -> Result<Self, Invalid> {
+        if path.is_empty() {
+            let why = "the sensor's metadata JSON is required";
+            return Err(Invalid::other(key, "", why));
+        }
+        Self::from_file(Path::new(path)).map_err(|e| Invalid::other(key, "", e))
+    }
+
     pub fn from_file(path: &Path) -> Result<Self, MetadataError> {
         let text = std::fs::read_to_string(path).map_err(|e| MetadataError {
             file: path.display().to_string(),
@@ -394,6 +404,20 @@ mod tests {
 
         let e = SensorInfo::from_json("{\"data_format\": [1,", "os.json").unwrap_err();
         assert!(e.reason.starts_with("line 1, column"), "{e}");
+    }
+
+    #[test]
+    fn a_launch_file_key_without_a_readable_file_is_refused_under_its_name() {
+        let e = SensorInfo::from_param("metadata", "")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "metadata: the sensor's metadata JSON is required");
+        let e = SensorInfo::from_param("metadata", "/nonexistent/os.json").unwrap_err();
+        let e = e.to_string();
+        assert!(
+            e.starts_with("metadata: ") && e.contains("/nonexistent/os.json"),
+            "{e}"
+        );
     }
 
     #[test]

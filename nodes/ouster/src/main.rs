@@ -5,7 +5,6 @@
 //! signal, near-IR, ring and column time beside it.
 
 use std::os::fd::RawFd;
-use std::path::Path;
 use std::process::ExitCode;
 
 use pylonloc_common::msg::{FrameId, MsgKind};
@@ -59,18 +58,7 @@ impl Stage for Ouster {
     ];
 
     fn new(params: Params) -> Result<Self, StageError> {
-        if params.metadata.is_empty() {
-            return Err(StageError::InvalidParam {
-                key: "metadata",
-                reason: "the sensor's metadata JSON is required".into(),
-            });
-        }
-        let info = SensorInfo::from_file(Path::new(&params.metadata)).map_err(|e| {
-            StageError::InvalidParam {
-                key: "metadata",
-                reason: e.to_string(),
-            }
-        })?;
+        let info = SensorInfo::from_param("metadata", &params.metadata)?;
         let source = PacketSource::open(&info, &params.source)?;
         Ok(Self {
             // Only what the cloud carries: the range and the chosen intensity.

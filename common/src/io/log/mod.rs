@@ -1,7 +1,7 @@
 //! Recorded sensor logs (ROS 1 bags and MCAP files), read as one stream of messages
 //! in file order. A damaged record ends the stream with an error naming the file and
 //! byte offset, after every intact message before it. Beside the readers: what a
-//! replay publishes from a log and when (`replay.rs`, `playback.rs`), what the record
+//! replay publishes from a log and when (`replay.rs`, `playback.rs`, `publisher.rs`), what the record
 //! stage writes (`record_params.rs`, `recording.rs`, `record_queue.rs`, `recorded.rs`,
 //! `native.rs`), and pcap captures.
 
@@ -14,6 +14,7 @@ mod message;
 pub mod native;
 pub mod pcap;
 pub mod playback;
+pub mod publisher;
 pub mod record_params;
 pub mod record_queue;
 pub mod recorded;
