@@ -336,6 +336,15 @@ fn ouster_launch(params: &str) -> String {
         .text()
 }
 
+/// The ouster stage's parameters that play `pcap` back, stamped by the sensor's clock.
+fn played_back(meta: &Path, pcap: &Path) -> String {
+    format!(
+        "metadata = \"{}\"\npcap = \"{}\"\nclock = \"sensor\"",
+        meta.display(),
+        pcap.display()
+    )
+}
+
 /// The three-frame OS-1-128 recording and its metadata.
 fn os1_recording() -> Option<(PathBuf, PathBuf)> {
     Some((
@@ -350,11 +359,7 @@ fn ouster_stage_publishes_a_recording_as_the_library_decodes_it() {
         return;
     };
     support::build_stage_binaries();
-    let toml = ouster_launch(&format!(
-        "metadata = \"{}\"\npcap = \"{}\"\nclock = \"sensor\"",
-        meta.display(),
-        pcap.display()
-    ));
+    let toml = ouster_launch(&played_back(&meta, &pcap));
     let mut p = support::Pipeline::spawn("ouster_pcap", &toml, &[]);
     assert!(p.wait_exit(Duration::from_secs(60)).success());
     let info = SensorInfo::from_file(&meta).unwrap();
@@ -394,14 +399,7 @@ fn recorded_returns_of_the_real_os0_frame_match_the_vendor_sdk_digests() {
             &[("scan", "scan"), ("returns", "returns")],
         )
         .set("stages.ouster.ends_run", true)
-        .params(
-            "ouster",
-            &format!(
-                "metadata = \"{}\"\npcap = \"{}\"\nclock = \"sensor\"",
-                meta.display(),
-                pcap.display()
-            ),
-        )
+        .params("ouster", &played_back(&meta, &pcap))
         .stage(
             "record",
             "record",

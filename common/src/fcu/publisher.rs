@@ -5,13 +5,16 @@
 
 use super::{FcuLink, FcuParams, MavMessage, Telemetry};
 use crate::clock::realtime_ns;
-use crate::msg::{FrameId, Header};
-use crate::runtime::{Outputs, StageError};
+use crate::msg::{FrameId, Header, MsgKind};
+use crate::runtime::{Outputs, PortSpec, StageError};
 
-/// Output port of the GPS odometry.
-pub const GPS: usize = 0;
-/// Output port of the flight controller's odometry.
-pub const FCU: usize = 1;
+/// The fcu stage's outputs; `GPS` and `FCU` index them.
+pub const OUTPUTS: &[PortSpec] = &[
+    PortSpec::new("gps", MsgKind::Odometry),
+    PortSpec::new("fcu", MsgKind::Odometry),
+];
+const GPS: usize = 0;
+const FCU: usize = 1;
 
 /// The nominal period of each stream, ns (GPS 10 Hz, flight controller 100 Hz).
 const PERIOD_NS: [u64; 2] = [100_000_000, 10_000_000];

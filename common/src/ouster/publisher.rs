@@ -4,12 +4,16 @@
 
 use super::{returns, Clock, Frame, FrameStamper, Intensity, SensorInfo, XyzLut};
 use crate::clock::realtime_ns;
-use crate::msg::{FrameId, Odometry};
-use crate::runtime::{Outputs, StageError};
+use crate::msg::{FrameId, MsgKind, Odometry};
+use crate::runtime::{Outputs, PortSpec, StageError};
 
-/// Output port of the cloud.
-pub const SCAN: usize = 0;
-/// Output port of the per-pixel returns.
+/// The ouster stage's outputs; `SCAN` and `RETURNS` index them.
+pub const OUTPUTS: &[PortSpec] = &[
+    PortSpec::new("scan", MsgKind::Cloud),
+    // Costs every field's decoding and 4 MiB a frame: only when asked for.
+    PortSpec::optional("returns", MsgKind::Returns),
+];
+const SCAN: usize = 0;
 pub const RETURNS: usize = 1;
 
 #[derive(Debug)]

@@ -10,7 +10,7 @@ use super::inbox::{self, Inbox};
 use super::session::LinkParams;
 use super::uplink::Uplink;
 use super::wire;
-use crate::invalid;
+use crate::invalid::{self, Invalid};
 use crate::runtime::{Outputs, PortSpec, StageError};
 use crate::thin::ThinParams;
 
@@ -57,19 +57,14 @@ pub struct BridgeLink {
     _session: Option<Session>,
 }
 
-fn refused(key: &'static str, e: impl std::fmt::Display) -> StageError {
-    StageError::InvalidParam {
-        key,
-        reason: e.to_string(),
-    }
-}
-
 impl BridgeParams {
     /// Every refusal a key can earn without opening the link.
-    pub fn check(&self) -> Result<(), StageError> {
+    pub fn check(&self) -> Result<(), Invalid> {
         wire::check_name("uav", &self.uav, false)?;
         wire::check_name("prefix", &self.prefix, true)?;
-        self.link.config().map_err(|e| refused("link", e))?;
+        self.link
+            .config()
+            .map_err(|e| Invalid::other("link", "", e))?;
         invalid::within("status_hz", self.status_hz, 0.0..=100.0)?;
         self.cloud.validate().map_err(|e| e.under("cloud"))?;
         for (port, remote) in &self.receive {
@@ -79,7 +74,7 @@ impl BridgeParams {
     }
 
     /// Checked, and nothing opened: what `pylonloc launch --check` builds.
-    pub fn unconnected(&self) -> Result<BridgeLink, StageError> {
+    pub fn unconnected(&self) -> Result<BridgeLink, Invalid> {
         self.check()?;
         Ok(BridgeLink {
             uplink: Uplink::unconnected(&self.world_frame, self.cloud),
@@ -90,9 +85,12 @@ impl BridgeParams {
 
     /// Opens the zenoh session, an outlet for each of `topics` (the stage's
     /// inputs), the status report and the inbox.
-    pub fn open(&self, topics: &[PortSpec]) -> Result<BridgeLink, StageError> {
+    pub fn open(&self, topics: &[PortSpec]) -> Result<BridgeLink, Invalid> {
         self.check()?;
-        let session = self.link.open().map_err(|e| refused("link", e))?;
+        let session = self
+            .link
+            .open()
+            .map_err(|e| Invalid::other("link", "", e))?;
         let uplink = Uplink::declare(
             &session,
             &self.prefix,
@@ -101,12 +99,12 @@ impl BridgeParams {
             &self.world_frame,
             self.cloud,
         )
-        .map_err(|e| refused("link", e))?;
+        .map_err(|e| Invalid::other("link", "", e))?;
         let status_key = wire::key(&self.prefix, &self.uav, "status");
         super::status::serve_status(&session, &status_key, self.status_hz)
-            .map_err(|e| refused("link", e))?;
+            .map_err(|e| Invalid::other("link", "", e))?;
         let inbox = Inbox::open(&session, &self.prefix, &self.receive)
-            .map_err(|e| refused("receive", e))?;
+            .map_err(|e| Invalid::other("receive", "", e))?;
         tracing::info!(
             "bridge: {} as `{}` under {}/{} (listen {:?}, connect {:?})",
             self.link.mode,

@@ -37,9 +37,9 @@ impl Stage for Bridge {
 
     fn new(p: BridgeParams) -> Result<Self, StageError> {
         if std::env::var_os(ENV_CHECK).is_some() {
-            return p.unconnected().map(Self);
+            return Ok(Self(p.unconnected()?));
         }
-        p.open(Self::INPUTS).map(Self)
+        Ok(Self(p.open(Self::INPUTS)?))
     }
 
     fn process(&mut self, input: Input<'_>, _out: &mut Outputs<'_>) -> Result<(), StageError> {

@@ -9,7 +9,7 @@ use std::os::fd::RawFd;
 use std::process::ExitCode;
 
 use pylonloc_common::fcu::endpoint::{Endpoint, EndpointParams};
-use pylonloc_common::fcu::publisher::TelemetryPublisher;
+use pylonloc_common::fcu::publisher::{self, TelemetryPublisher};
 use pylonloc_common::fcu::{vision_message, FcuParams, VisionMessage};
 use pylonloc_common::msg::{FrameId, MsgKind};
 use pylonloc_common::runtime::{run_main, Input, Outputs, Payload, PortSpec, Stage, StageError};
@@ -55,10 +55,7 @@ struct Fcu {
 impl Stage for Fcu {
     type Params = Params;
     const INPUTS: &'static [PortSpec] = &[PortSpec::new("estimate", MsgKind::Estimate)];
-    const OUTPUTS: &'static [PortSpec] = &[
-        PortSpec::new("gps", MsgKind::Odometry),
-        PortSpec::new("fcu", MsgKind::Odometry),
-    ];
+    const OUTPUTS: &'static [PortSpec] = publisher::OUTPUTS;
 
     fn new(params: Params) -> Result<Self, StageError> {
         params.link.validate()?;

@@ -51,11 +51,7 @@ impl Stage for Ouster {
     type Params = Params;
     /// The flight controller's odometry: each scan carries the pose at its capture.
     const INPUTS: &'static [PortSpec] = &[PortSpec::new("fcu", MsgKind::Odometry)];
-    const OUTPUTS: &'static [PortSpec] = &[
-        PortSpec::new("scan", MsgKind::Cloud),
-        // Costs every field's decoding and 4 MiB a frame: only when asked for.
-        PortSpec::optional("returns", MsgKind::Returns),
-    ];
+    const OUTPUTS: &'static [PortSpec] = publisher::OUTPUTS;
 
     fn new(params: Params) -> Result<Self, StageError> {
         let info = SensorInfo::from_param("metadata", &params.metadata)?;

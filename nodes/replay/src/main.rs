@@ -15,9 +15,8 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use pylonloc_common::io::log::publisher::LogPublisher;
+use pylonloc_common::io::log::publisher::{self, LogPublisher};
 use pylonloc_common::io::log::replay_params::ReplayParams;
-use pylonloc_common::msg::MsgKind;
 use pylonloc_common::runtime::{
     run_main, Outputs, Paced, PacedSource, Pacer, PacingParams, PortSpec, StageError, Tick,
 };
@@ -38,11 +37,7 @@ struct Replay(LogPublisher);
 
 impl PacedSource for Replay {
     type Params = Params;
-    const OUTPUTS: &'static [PortSpec] = &[
-        PortSpec::new("scan", MsgKind::Cloud),
-        PortSpec::new("gps", MsgKind::Odometry),
-        PortSpec::new("fcu", MsgKind::Odometry),
-    ];
+    const OUTPUTS: &'static [PortSpec] = publisher::OUTPUTS;
 
     fn new(p: Params) -> Result<(Self, Pacer), StageError> {
         let (playback, headers) = p.log.open(p.pacing.lockstep())?;

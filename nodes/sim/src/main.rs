@@ -4,13 +4,12 @@
 
 use std::process::ExitCode;
 
-use pylonloc_common::msg::{FrameId, MsgKind};
+use pylonloc_common::msg::FrameId;
 use pylonloc_common::runtime::{
-    is_restart, run_main, Outputs, Paced, PacedSource, Pacer, PacingParams, PortSpec, StageError,
-    Tick,
+    run_main, Outputs, Paced, PacedSource, Pacer, PacingParams, PortSpec, StageError, Tick,
 };
 use pylonloc_common::sim::feed::{Feed, FCU_PERIOD};
-use pylonloc_common::sim::publisher::FlightPublisher;
+use pylonloc_common::sim::publisher::{self, FlightPublisher};
 
 #[derive(Debug, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -47,12 +46,7 @@ struct SimStage(FlightPublisher);
 
 impl PacedSource for SimStage {
     type Params = Params;
-    const OUTPUTS: &'static [PortSpec] = &[
-        PortSpec::new("scan", MsgKind::Cloud),
-        PortSpec::new("gps", MsgKind::Odometry),
-        PortSpec::new("fcu", MsgKind::Odometry),
-        PortSpec::new("truth", MsgKind::GroundTruth),
-    ];
+    const OUTPUTS: &'static [PortSpec] = publisher::OUTPUTS;
 
     fn new(params: Params) -> Result<(Self, Pacer), StageError> {
         // In real time a scan must be ready when it is due.
@@ -70,7 +64,7 @@ impl PacedSource for SimStage {
     }
 
     fn next_scan(&self) -> u64 {
-        self.0.feed.next_scan()
+        self.0.next_scan()
     }
 
     fn step(&mut self, out: &mut Outputs<'_>) -> Result<(), StageError> {
@@ -78,24 +72,11 @@ impl PacedSource for SimStage {
     }
 
     fn resume_after(&mut self, answered: u64, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let scan = self.0.feed.resume_after(answered);
-        tracing::warn!(
-            "resuming the flight at scan {scan} ({:.1} s): the pipeline answered scan {answered}",
-            self.0.feed.sim().scan_time(scan)
-        );
-        self.0.step(out)
+        self.0.resume_after(answered, out)
     }
 
     fn tick(&mut self, tick: Tick, out: &mut Outputs<'_>) -> Result<(), StageError> {
-        let Some(t) = self.0.feed.realtime_tick(tick.seq, is_restart()) else {
-            out.finish();
-            return Ok(());
-        };
-        self.0.publish_until(t, out)?;
-        if self.0.feed.scan_is_due(t) {
-            self.0.publish_scan(out)?;
-        }
-        Ok(())
+        self.0.tick(tick.seq, out)
     }
 }
 

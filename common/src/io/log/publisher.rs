@@ -5,12 +5,18 @@
 use super::headers::Headers;
 use super::playback::{Due, Pending, Playback, Stream};
 use super::replay::Replayed;
-use crate::runtime::{Outputs, StageError};
+use crate::msg::MsgKind;
+use crate::runtime::{Outputs, PortSpec, StageError};
 
-/// The stage's output ports, in the order it declares them.
-pub const SCAN: usize = 0;
-pub const GPS: usize = 1;
-pub const FCU: usize = 2;
+/// The replay stage's outputs; `SCAN`, `GPS` and `FCU` index them.
+pub const OUTPUTS: &[PortSpec] = &[
+    PortSpec::new("scan", MsgKind::Cloud),
+    PortSpec::new("gps", MsgKind::Odometry),
+    PortSpec::new("fcu", MsgKind::Odometry),
+];
+const SCAN: usize = 0;
+const GPS: usize = 1;
+const FCU: usize = 2;
 
 pub struct LogPublisher {
     playback: Playback,

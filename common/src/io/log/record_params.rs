@@ -4,8 +4,7 @@ use std::path::Path;
 
 use super::mcap_file::McapRecorder;
 use super::recording::Recording;
-use crate::invalid;
-use crate::runtime::StageError;
+use crate::invalid::{self, Invalid};
 
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -37,19 +36,13 @@ impl Default for RecordParams {
 
 impl RecordParams {
     /// The file created and the recording of `ports` started, or the refusal.
-    pub fn start(&self, ports: &[&str]) -> Result<Recording, StageError> {
+    pub fn start(&self, ports: &[&str]) -> Result<Recording, Invalid> {
         if self.file.is_empty() {
-            return Err(StageError::InvalidParam {
-                key: "file",
-                reason: "no file to record to".into(),
-            });
+            return Err(Invalid::other("file", "", "no file to record to"));
         }
         invalid::at_least("queue_mb", self.queue_mb, 1)?;
-        let recorder =
-            McapRecorder::create(Path::new(&self.file)).map_err(|e| StageError::InvalidParam {
-                key: "file",
-                reason: e.to_string(),
-            })?;
+        let recorder = McapRecorder::create(Path::new(&self.file))
+            .map_err(|e| Invalid::other("file", "", e))?;
         Ok(Recording::start(
             recorder,
             &self.prefix,
