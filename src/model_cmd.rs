@@ -10,8 +10,8 @@ use pylonloc_common::msg::PointXYZI;
 use pylonloc_common::perception::bounds;
 use pylonloc_common::perception::icp::IcpTarget;
 use pylonloc_common::perception::model::{
-    dedup_exact, estimate_symmetry, model_from_cloud, sample_mesh, to_points, transformed,
-    FromScanParams,
+    base_centre, dedup_exact, estimate_symmetry, model_from_cloud, sample_mesh, to_points,
+    transformed, FromScanParams,
 };
 
 const IDENTITY: Viewpoint = Viewpoint {
@@ -139,18 +139,45 @@ pub fn info(model: &Path, class: Option<u32>) -> Result<String, String> {
         .ok_or_else(|| format!("{}: no finite points", model.display()))?;
     // As the loader samples it, so that the symmetry is the one a flight uses.
     let thinned = pylonloc_common::perception::tower_map::model_points(&points);
-    let (symmetry, matches) = IcpTarget::new(&thinned, 10).map_or((1, Vec::new()), |target| {
-        estimate_symmetry(&thinned, &target)
-    });
-    let json = serde_json::json!({
+    let symmetry_of = |points: &[PointXYZI]| {
+        IcpTarget::new(points, 10)
+            .map_or((1, Vec::new()), |target| estimate_symmetry(points, &target))
+    };
+    // A survey export keeps its own frame, whose origin need not be on the tower:
+    // the tower's symmetry is about the vertical through its base centre, where
+    // `from-scan` (or a map's `base_centre = true`) puts the model's origin.
+    let xyz: Vec<[f32; 3]> = thinned.iter().map(PointXYZI::xyz).collect();
+    let base = base_centre(&xyz).unwrap_or_default();
+    let on_axis: Vec<PointXYZI> = thinned
+        .iter()
+        .map(|p| PointXYZI {
+            x: p.x - base[0],
+            y: p.y - base[1],
+            ..*p
+        })
+        .collect();
+    let (symmetry, matches) = symmetry_of(&on_axis);
+    let off_axis_m = base[0].hypot(base[1]);
+    let mut json = serde_json::json!({
         "file": model.display().to_string(),
         "points": points.len(),
         "min": lo,
         "max": hi,
         "extent": [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]],
+        "base_centre": base,
         "symmetry": symmetry,
         "heading_ambiguity_deg": 360.0 / symmetry as f64,
         "self_matches": matches,
     });
+    // Turned about an origin off the axis the model lands beside itself: a map that
+    // takes the file unshifted gets another symmetry, and must be told.
+    let (about_origin, _) = symmetry_of(&thinned);
+    if about_origin != symmetry {
+        json["symmetry_about_origin"] = about_origin.into();
+        json["note"] = format!(
+            "the file's origin is {off_axis_m:.2} m from the tower's axis: a map that uses it as a model sets base_centre = true (or build the model with `pylonloc model from-scan`)"
+        )
+        .into();
+    }
     serde_json::to_string_pretty(&json).map_err(|e| e.to_string())
 }

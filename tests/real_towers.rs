@@ -37,6 +37,17 @@ fn model_info_reads_the_survey_files_as_they_are() {
     for (got, want) in extent.iter().zip([16.7, 12.9, 45.2]) {
         assert!((got - want).abs() < 0.06, "{extent:?}");
     }
+    // The survey's frame is not the tower's: the symmetry is found about the
+    // vertical through the base centre (4.6 m off the file's origin), where
+    // from-scan puts the model's origin, and the note says what a map must do.
+    assert_eq!(info["symmetry"], 2, "{info}");
+    assert_eq!(info["symmetry_about_origin"], 1, "{info}");
+    assert!(
+        info["note"]
+            .as_str()
+            .is_some_and(|n| n.contains("base_centre")),
+        "{info}"
+    );
     // TS40K sample 575: 776 support points (class 15), extent 4.3 x 3.8 x 18.9 m.
     let info = stdout_json(
         &Command::new(PYLONLOC)

@@ -336,7 +336,8 @@ fn largest_cluster(points: &[PointXYZI]) -> Vec<PointXYZI> {
 pub struct SelfMatch {
     pub angle_deg: f64,
     pub inlier_fraction: f64,
-    pub rms_m: f64,
+    /// `None` when no point of the turned model lands near the model at all.
+    pub rms_m: Option<f64>,
 }
 
 /// The n-fold rotational symmetry about the vertical (4, 2 or 1) found by aligning
@@ -359,7 +360,7 @@ pub fn estimate_symmetry(model: &[PointXYZI], target: &IcpTarget) -> (u32, Vec<S
         let m = SelfMatch {
             angle_deg: angle.to_degrees(),
             inlier_fraction: if stayed { r.inlier_fraction } else { 0.0 },
-            rms_m: r.fitness_m2.sqrt(),
+            rms_m: (r.inliers > 0).then(|| r.fitness_m2.sqrt()),
         };
         matches.push(m);
         stayed && r.inlier_fraction > 0.9 && r.fitness_m2.sqrt() < 1.5 * spacing
