@@ -1,5 +1,5 @@
 //! The real-towers table: every tower of `$PYLONLOC_DATA/real_towers` with its
-//! conductors, seen from the standard views (`eval::real_scene::standard_views`),
+//! conductors, seen from the standard views moved clear of it (`eval::real_scene::clear_views`),
 //! against a model cut from the tower's own survey by `model from-scan` and one
 //! made of every other point; and every TS40K crop against its support's model.
 //! Prints a Markdown table and writes it to `docs/real_towers.md`.
@@ -10,8 +10,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use pylonloc_common::eval::real_scene::{
-    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, seen_centre,
-    single_tower_map, standard_views, ts40k_files, ViewOutcome, TS40K_SUPPORT,
+    clear_views, every_other, load_real_tower, load_ts40k, real_tower_names, run_view, seen_centre,
+    single_tower_map, ts40k_files, ViewOutcome, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::FROM_SCAN_POINTS;
 use pylonloc_common::perception::model::{model_from_cloud, to_points, FromScanParams};
@@ -125,7 +125,7 @@ fn main() {
                 );
             }
             let mut map = single_tower_map(model);
-            let outcomes: Vec<ViewOutcome> = standard_views(tower.height_m() as f64)
+            let outcomes: Vec<ViewOutcome> = clear_views(&scene, tower.height_m() as f64)
                 .iter()
                 .map(|v| run_view(&scene, v, &mut map, model_at, &params))
                 .collect();
@@ -178,7 +178,7 @@ fn main() {
             let crop = load_ts40k(&f).expect("a TS40K sample");
             let support = crop.of_class(TS40K_SUPPORT);
             let model = TowerModel::new("support", &to_points(&support), None).expect("a model");
-            let mut views = standard_views(20.0);
+            let mut views = clear_views(&crop.points, 20.0);
             views.truncate(2);
             let mut map = single_tower_map(model);
             for v in &views {

@@ -10,8 +10,8 @@ use std::path::Path;
 use std::process::Command;
 
 use pylonloc_common::eval::real_scene::{
-    every_other, load_real_tower, load_ts40k, real_tower_names, run_view, seen_centre,
-    single_tower_map, standard_views, ts40k_files, TS40K_SUPPORT,
+    clear_views, every_other, load_real_tower, load_ts40k, real_tower_names, run_view, seen_centre,
+    single_tower_map, ts40k_files, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::to_points;
 use pylonloc_common::perception::perceive::PerceiveParams;
@@ -136,7 +136,7 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
         ];
         for (label, model, model_at, within_m) in models {
             let mut map = single_tower_map(model);
-            for view in standard_views(tower.height_m() as f64) {
+            for view in clear_views(&scene, tower.height_m() as f64) {
                 let o = run_view(&scene, &view, &mut map, model_at, &params);
                 let what = format!("tower {name}, model {label}, {view:?}");
                 assert_eq!(o.accepted, 1, "{what}: {:?}", o.report.candidates);
@@ -173,10 +173,11 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
         let support = crop.of_class(TS40K_SUPPORT);
         let model = TowerModel::new("support", &to_points(&support), None).unwrap();
         let mut map = single_tower_map(model);
-        for view in standard_views(20.0).iter().take(2) {
+        for view in clear_views(&crop.points, 20.0).iter().take(2) {
             let o = run_view(&crop.points, view, &mut map, [0.0; 3], &params);
-            // The support as the sensor sees it, and a candidate standing there.
-            if o.accepted_near(seen_centre(&support, view), 1.0) {
+            // The support as the sensor sees it, and the one accepted candidate
+            // standing there.
+            if o.accepted == 1 && o.accepted_near(seen_centre(&support, view), 1.0) {
                 found += 1;
             }
             // Ground, vegetation and wires never give a fix: any fix is the support's.
@@ -198,16 +199,20 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
     // sample_584's support is found from the first view: the check above ran.
     assert!(fixes >= 1, "no TS40K view gave a fix");
     // Samples 578, 581, 584 and 585 from both views, 575 from the second and
-    // 577 from the first: a candidate stands on the support (the axis its
-    // profile fits best, which the trees beside it and the bushes at its foot do
-    // not pull off). In the other views of 575 and 577, and in 588 and 591, the ground and bushes join the pole to a
-    // stand of trees (TS40K class 12, from 1.5 m off the pole outwards, 10-25 m
-    // tall, ten times its points) into one cluster; the trees fill the ring
-    // around the pole at most heights, and a column 7-12 m off in the stand,
-    // whose near side the sensor sees as a thin shell, fits more heights. ICP's
-    // fitness rejects that column (0.2-0.45 m^2) and no fix comes of it.
+    // 577 from the first: the one accepted candidate stands on the support (the
+    // axis its profile fits best, which the trees beside it and the bushes at its
+    // foot do not pull off). The first views of 578 and 585 are turned by 30 and
+    // 20 deg about the support: where the standard view puts the sensor, it
+    // would sit in a tree (a 5.5 m candidate of 578's crown beside the sensor
+    // was a second accepted one). In the other views of 575 and 577, and in 588
+    // and 591, the ground and bushes join the pole to a stand of trees (TS40K
+    // class 12, from 1.5 m off the pole outwards, 10-25 m tall, ten times its
+    // points) into one cluster; the trees fill the ring around the pole at most
+    // heights, and a column 7-12 m off in the stand, whose near side the sensor
+    // sees as a thin shell, fits more heights. ICP's fitness rejects that column
+    // (0.2-0.45 m^2) and no fix comes of it.
     assert!(
         found >= 10,
-        "a candidate on the support in {found} of 16 views"
+        "the support the one accepted candidate in {found} of 16 views"
     );
 }

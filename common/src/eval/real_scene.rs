@@ -170,6 +170,46 @@ pub fn scene(points: &[[f32; 3]], view: &View) -> Scene {
     }
 }
 
+/// Room a UAV keeps from anything it could hit, m: a view whose sensor would sit
+/// inside a crown, under a canopy or below the terrain of a crop is one no flight
+/// can have.
+pub const CLEARANCE_M: f64 = 3.0;
+
+impl View {
+    /// Whether the sensor keeps `clearance_m` from every point (tower frame,
+    /// placed with the view's tower yaw): none within that distance, and none
+    /// above it within that distance horizontally (a canopy, the ground of a slope).
+    pub fn is_clear_of(&self, points: &[[f32; 3]], clearance_m: f64) -> bool {
+        let (sp, cp) = self.tower_yaw_deg.to_radians().sin_cos();
+        let [sx, sy, sz] = self.sensor;
+        points.iter().all(|p| {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            let (dx, dy, dz) = (cp * x - sp * y - sx, sp * x + cp * y - sy, z - sz);
+            let horizontal = dx.hypot(dy);
+            horizontal > clearance_m || (dz < 0.0 && horizontal.hypot(dz) > clearance_m)
+        })
+    }
+
+    /// This view, or the nearest one on its circle about the tower (turned in
+    /// steps of 10 deg either way, its heading turned alike) whose sensor is clear
+    /// of `points`; `None` when none is.
+    pub fn cleared(&self, points: &[[f32; 3]], clearance_m: f64) -> Option<View> {
+        let [x, y, z] = self.sensor;
+        (0..=18)
+            .flat_map(|k| [k, -k])
+            .map(|k| {
+                let turn = (10.0 * k as f64).to_radians();
+                let (s, c) = turn.sin_cos();
+                View {
+                    sensor: [c * x - s * y, s * x + c * y, z],
+                    heading_deg: self.heading_deg + turn.to_degrees(),
+                    ..*self
+                }
+            })
+            .find(|v| v.is_clear_of(points, clearance_m))
+    }
+}
+
 /// Every other point of a cloud (the order a survey wrote them in).
 pub fn every_other(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
     points.iter().step_by(2).copied().collect()
@@ -262,6 +302,16 @@ pub fn standard_views(height_m: f64) -> Vec<View> {
         }
     }
     views
+}
+
+/// The standard views of a tower `height_m` tall standing among `points` (tower
+/// frame), each moved on its circle until its sensor is clear of them
+/// ([`View::cleared`]); a view with no clear place is left out.
+pub fn clear_views(points: &[[f32; 3]], height_m: f64) -> Vec<View> {
+    standard_views(height_m)
+        .iter()
+        .filter_map(|v| v.cleared(points, CLEARANCE_M))
+        .collect()
 }
 
 /// What the pipeline made of one scene.
@@ -390,5 +440,43 @@ mod tests {
         );
         assert_eq!(s.prior.x, 11.0);
         assert_eq!(s.truth.yaw, 90f64.to_radians());
+    }
+
+    #[test]
+    fn a_view_inside_a_crown_moves_on_its_circle_and_one_below_ground_too() {
+        let view = View {
+            tower_yaw_deg: 0.0,
+            sensor: [20.0, 0.0, 10.0],
+            heading_deg: 180.0,
+            prior_shift: [0.0; 2],
+            prior_heading_error_deg: 0.0,
+            half_fov_deg: 45.0,
+            range_m: 75.0,
+        };
+        // Ground 10 m below the sensor does not stand in its way.
+        let ground: Vec<[f32; 3]> = (-30..30).map(|x| [x as f32, 0.0, 0.0]).collect();
+        assert_eq!(view.cleared(&ground, CLEARANCE_M), Some(view));
+        // A crown around the sensor: the view turns by the smallest step clear of
+        // it (10 deg moves the sensor 3.5 m), its heading with it.
+        let crown = [[20.5, 0.5, 9.0], [19.5, -0.5, 11.0]];
+        let moved = view.cleared(&crown, CLEARANCE_M).unwrap();
+        assert!(moved.is_clear_of(&crown, CLEARANCE_M));
+        let turned = moved.heading_deg - view.heading_deg;
+        assert_eq!(turned.abs().round(), 10.0, "{moved:?}");
+        let r = moved.sensor[0].hypot(moved.sensor[1]);
+        assert!(
+            (r - 20.0).abs() < 1e-9 && moved.sensor[2] == 10.0,
+            "{moved:?}"
+        );
+        // Terrain rising above the sensor (a slope) is in its way as well.
+        assert!(!view.is_clear_of(&[[22.0, 0.0, 10.5]], CLEARANCE_M));
+        // Nowhere on the circle is clear of a ring of points: no view.
+        let ring: Vec<[f32; 3]> = (0..360)
+            .map(|d| {
+                let (s, c) = (d as f32).to_radians().sin_cos();
+                [20.0 * c, 20.0 * s, 10.0]
+            })
+            .collect();
+        assert_eq!(view.cleared(&ring, CLEARANCE_M), None);
     }
 }
