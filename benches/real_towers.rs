@@ -1,7 +1,8 @@
 //! The real-towers table: every tower of `$PYLONLOC_DATA/real_towers` with its
 //! conductors, seen from the standard views moved clear of it (`eval::real_scene::clear_views`),
 //! against a model cut from the tower's own survey by `model from-scan` and one
-//! made of every other point; and every TS40K crop against its support's model.
+//! made of every other point and one of the side facing east only; and every
+//! TS40K crop against its support's model.
 //! Prints a Markdown table and writes it to `docs/real_towers.md`.
 //!
 //!     cargo bench --bench real_towers
@@ -10,8 +11,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use pylonloc_common::eval::real_scene::{
-    clear_views, every_other, load_real_tower, load_ts40k, real_tower_names, run_view, seen_centre,
-    single_tower_map, ts40k_files, ViewOutcome, TS40K_SUPPORT,
+    clear_views, every_other, load_real_tower, load_ts40k, one_side, real_tower_names, run_view,
+    seen_centre, single_tower_map, ts40k_files, ViewOutcome, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::FROM_SCAN_POINTS;
 use pylonloc_common::perception::model::{model_from_cloud, to_points, FromScanParams};
@@ -109,6 +110,11 @@ fn main() {
             (
                 "every other point",
                 to_points(&every_other(&tower.tower)),
+                [0.0; 3],
+            ),
+            (
+                "the side facing east",
+                to_points(&one_side(&tower.tower, 0.0)),
                 [0.0; 3],
             ),
         ];

@@ -10,8 +10,8 @@ use std::path::Path;
 use std::process::Command;
 
 use pylonloc_common::eval::real_scene::{
-    clear_views, every_other, load_real_tower, load_ts40k, real_tower_names, run_view, seen_centre,
-    single_tower_map, ts40k_files, TS40K_SUPPORT,
+    clear_views, every_other, load_real_tower, load_ts40k, one_side, real_tower_names, run_view,
+    seen_centre, single_tower_map, ts40k_files, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::to_points;
 use pylonloc_common::perception::perceive::PerceiveParams;
@@ -148,6 +148,20 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
                     e < within_m && h < 1.0,
                     "{what}: off by {e:.3} m, {h:.2} deg"
                 );
+            }
+        }
+        // A model of the side facing east only: the scan's other half has no
+        // model points near, and the fitness gate (scan to model, 1 m pairs)
+        // refuses all but one of the 112 views (docs/real_towers.md). Segment still
+        // finds the tower, and what does pass is right.
+        let east = TowerModel::new(name, &to_points(&one_side(&tower.tower, 0.0)), None).unwrap();
+        let mut map = single_tower_map(east);
+        for view in clear_views(&scene, tower.height_m() as f64) {
+            let o = run_view(&scene, &view, &mut map, [0.0; 3], &params);
+            let what = format!("tower {name}, model of one side, {view:?}");
+            assert_eq!(o.accepted, 1, "{what}: {:?}", o.report.candidates);
+            if let Some(e) = o.position_error_m {
+                assert!(e < 0.15, "{what}: off by {e:.3} m");
             }
         }
     }
