@@ -69,10 +69,10 @@ fn main() {
     let mut rows = String::new();
     writeln!(
         rows,
-        "| tower | height m | points | lines | symmetry | model | one candidate | fixes | fix error m (median / max) | heading error deg (median / max) |"
+        "| tower | height m | arms and head at m | points | lines | symmetry | model | one candidate | fixes | fix error m (median / max) | heading error deg (median / max) |"
     )
     .unwrap();
-    writeln!(rows, "|---|---|---|---|---|---|---|---|---|---|").unwrap();
+    writeln!(rows, "|---|---|---|---|---|---|---|---|---|---|---|").unwrap();
     let only = std::env::var("PYLONLOC_TOWER").ok();
     let mut all = (0, 0, 0, Vec::new(), Vec::new());
     for name in real_tower_names(&dir) {
@@ -92,6 +92,19 @@ fn main() {
             &tower.lines
         };
         let scene: Vec<[f32; 3]> = tower.tower.iter().chain(lines).copied().collect();
+        // The survey names no tower types: where each reaches out tells them apart.
+        let arms = tower
+            .arm_levels()
+            .iter()
+            .map(|&(lo, hi)| {
+                if lo == hi {
+                    format!("{lo}")
+                } else {
+                    format!("{lo}-{hi}")
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
         let from_scan = model_from_cloud(
             &to_points(&scene),
             &FromScanParams {
@@ -156,7 +169,7 @@ fn main() {
             all.4.extend(&hdg);
             writeln!(
                 rows,
-                "| {name} | {:.1} | {} | {} | {symmetry} | {label} | {one}/{n} | {fixed}/{n} | {:.3} / {:.3} | {:.2} / {:.2} |",
+                "| {name} | {:.1} | {arms} | {} | {} | {symmetry} | {label} | {one}/{n} | {fixed}/{n} | {:.3} / {:.3} | {:.2} / {:.2} |",
                 tower.height_m(),
                 tower.tower.len(),
                 tower.lines.len(),
@@ -228,7 +241,10 @@ fn main() {
     }
     let doc = format!(
         "# Real towers\n\nMade by `cargo bench --bench real_towers` from `$PYLONLOC_DATA/real_towers` \
-         (Drones 2024, 8, 241) and `ts40k_samples` (TS40K); see `eval/real_scene.rs` for the views.\n\n{rows}\n{ts_table}"
+         (Drones 2024, 8, 241) and `ts40k_samples` (TS40K); see `eval/real_scene.rs` for the views. \
+         The survey names no tower types; \"arms and head at\" gives the heights where each tower reaches \
+         out from its body (`RealTower::arm_levels`): one tall run is a head wider than the waist \
+         (as on the cat-head 004), three arm levels and a peak are a double circuit's (001).\n\n{rows}\n{ts_table}"
     );
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/real_towers.md");
     if let Err(e) = std::fs::write(&out, doc) {

@@ -41,6 +41,34 @@ impl RealTower {
     pub fn height_m(&self) -> f32 {
         self.tower.iter().map(|p| p[2]).fold(0.0, f32::max)
     }
+
+    /// Where the tower reaches out from its body: the heights (m above the base,
+    /// whole metres, lowest to highest) of its cross-arms and heads, as runs of
+    /// 1 m slices that reach at least 1.6 times, and 1.5 m beyond, the narrowest
+    /// slice below them. The survey names no types; this is what tells a
+    /// cat-head (one tall run, the head) from a double circuit (three arm levels
+    /// and the earth-wire peak) in the table.
+    pub fn arm_levels(&self) -> Vec<(u32, u32)> {
+        let slices = self.height_m() as usize + 1;
+        let mut reach = vec![0.0f32; slices];
+        for p in self.tower.iter().filter(|p| p[2] >= 0.0) {
+            let k = (p[2] as usize).min(slices - 1);
+            reach[k] = reach[k].max(p[0].hypot(p[1]));
+        }
+        let mut levels: Vec<(u32, u32)> = Vec::new();
+        let mut waist = f32::INFINITY;
+        let mut previous_arm = false;
+        for (k, &r) in reach.iter().enumerate() {
+            let arm = r >= 1.6 * waist && r - waist >= 1.5;
+            match (arm, previous_arm, levels.last_mut()) {
+                (true, true, Some(level)) => level.1 = k as u32,
+                (true, _, _) => levels.push((k as u32, k as u32)),
+                (false, _, _) => waist = waist.min(r),
+            }
+            previous_arm = arm;
+        }
+        levels
+    }
 }
 
 /// `NNNTower.txt` and `NNNLine.txt` of `dir`: both read in the tower file's local
@@ -478,5 +506,28 @@ mod tests {
             })
             .collect();
         assert_eq!(view.cleared(&ring, CLEARANCE_M), None);
+    }
+
+    #[test]
+    fn a_tower_reaches_out_at_its_arms_and_its_head() {
+        // A 3 m wide body narrowing to 1 m, arms of 5 m at 9-10 m, a 4 m head
+        // from 15 m to the top at 17 m.
+        let mut tower = Vec::new();
+        for k in 0..=17 {
+            let z = k as f32 + 0.5;
+            let r = match k {
+                9 | 10 => 5.0,
+                15.. => 4.0,
+                _ => 3.0 - 2.0 * (k as f32 / 14.0).min(1.0),
+            };
+            tower.extend([[r, 0.0, z], [0.0, -1.0, z]]);
+        }
+        let t = RealTower {
+            name: "t".into(),
+            tower,
+            lines: Vec::new(),
+            origin: [0.0; 3],
+        };
+        assert_eq!(t.arm_levels(), vec![(9, 10), (15, 17)]);
     }
 }
