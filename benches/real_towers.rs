@@ -39,6 +39,14 @@ fn max(v: &[f64]) -> f64 {
     v.iter().copied().fold(f64::NAN, f64::max)
 }
 
+/// `median / max` to `digits` decimals, `-` when there is nothing to sum up.
+fn median_and_max(v: &[f64], digits: usize) -> String {
+    if v.is_empty() {
+        return "-".into();
+    }
+    format!("{:.digits$} / {:.digits$}", median(v.to_vec()), max(v))
+}
+
 /// Views that gave exactly one accepted candidate and a fix, and the errors.
 fn summary(outcomes: &[ViewOutcome]) -> (usize, usize, Vec<f64>, Vec<f64>) {
     let one = outcomes.iter().filter(|o| o.accepted == 1).count();
@@ -169,14 +177,12 @@ fn main() {
             all.4.extend(&hdg);
             writeln!(
                 rows,
-                "| {name} | {:.1} | {arms} | {} | {} | {symmetry} | {label} | {one}/{n} | {fixed}/{n} | {:.3} / {:.3} | {:.2} / {:.2} |",
+                "| {name} | {:.1} | {arms} | {} | {} | {symmetry} | {label} | {one}/{n} | {fixed}/{n} | {} | {} |",
                 tower.height_m(),
                 tower.tower.len(),
                 tower.lines.len(),
-                median(pos.clone()),
-                max(&pos),
-                median(hdg.clone()),
-                max(&hdg),
+                median_and_max(&pos, 3),
+                median_and_max(&hdg, 2),
                 n = outcomes.len(),
             )
             .unwrap();
