@@ -12,7 +12,7 @@ use std::path::Path;
 
 use pylonloc_common::eval::real_scene::{
     clear_views, every_other, load_real_tower, load_ts40k, one_side, real_tower_names, run_view,
-    seen_centre, single_tower_map, ts40k_files, ViewOutcome, TS40K_SUPPORT,
+    seen_centre, single_tower_map, standard_views, ts40k_files, ViewOutcome, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::FROM_SCAN_POINTS;
 use pylonloc_common::perception::model::{model_from_cloud, to_points, FromScanParams};
@@ -122,6 +122,7 @@ fn main() {
             },
         )
         .expect("a model from the survey");
+        let views = clear_views(&scene, standard_views(tower.height_m() as f64));
         let models = [
             (
                 "from-scan",
@@ -152,7 +153,7 @@ fn main() {
                 );
             }
             let mut map = single_tower_map(model);
-            let outcomes: Vec<ViewOutcome> = clear_views(&scene, tower.height_m() as f64)
+            let outcomes: Vec<ViewOutcome> = views
                 .iter()
                 .map(|v| run_view(&scene, v, &mut map, model_at, &params))
                 .collect();
@@ -203,8 +204,7 @@ fn main() {
             let crop = load_ts40k(&f).expect("a TS40K sample");
             let support = crop.of_class(TS40K_SUPPORT);
             let model = TowerModel::new("support", &to_points(&support), None).expect("a model");
-            let mut views = clear_views(&crop.points, 20.0);
-            views.truncate(2);
+            let views = clear_views(&crop.points, standard_views(20.0).into_iter().take(2));
             let mut map = single_tower_map(model);
             for v in &views {
                 let o = run_view(&crop.points, v, &mut map, [0.0; 3], &params);

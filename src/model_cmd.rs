@@ -10,9 +10,11 @@ use pylonloc_common::msg::PointXYZI;
 use pylonloc_common::perception::bounds;
 use pylonloc_common::perception::icp::IcpTarget;
 use pylonloc_common::perception::model::{
-    base_centre, dedup_exact, estimate_symmetry, model_from_cloud, sample_mesh, to_points,
+    dedup_exact, estimate_symmetry, level_and_center_at, model_from_cloud, sample_mesh, to_points,
     transformed, FromScanParams,
 };
+use pylonloc_common::perception::tower_map::model_points;
+use pylonloc_common::perception::voxel::DEFAULT_LEAF_M;
 
 const IDENTITY: Viewpoint = Viewpoint {
     translation: [0.0; 3],
@@ -137,25 +139,17 @@ pub fn info(model: &Path, class: Option<u32>) -> Result<String, String> {
     let (points, _) = read_points(model, class, &mut None)?;
     let (lo, hi) = bounds(points.iter().map(PointXYZI::xyz))
         .ok_or_else(|| format!("{}: no finite points", model.display()))?;
-    // As the loader samples it, so that the symmetry is the one a flight uses.
-    let thinned = pylonloc_common::perception::tower_map::model_points(&points);
     let symmetry_of = |points: &[PointXYZI]| {
-        IcpTarget::new(points, 10)
-            .map_or((1, Vec::new()), |target| estimate_symmetry(points, &target))
+        // As the loader samples it, so that the symmetry is the one a flight uses.
+        let thinned = model_points(points);
+        IcpTarget::new(&thinned, 10).map_or((1, Vec::new()), |target| {
+            estimate_symmetry(&thinned, &target)
+        })
     };
     // A survey export keeps its own frame, whose origin need not be on the tower:
     // the tower's symmetry is about the vertical through its base centre, where
     // `from-scan` (or a map's `base_centre = true`) puts the model's origin.
-    let xyz: Vec<[f32; 3]> = thinned.iter().map(PointXYZI::xyz).collect();
-    let base = base_centre(&xyz).unwrap_or_default();
-    let on_axis: Vec<PointXYZI> = thinned
-        .iter()
-        .map(|p| PointXYZI {
-            x: p.x - base[0],
-            y: p.y - base[1],
-            ..*p
-        })
-        .collect();
+    let (on_axis, base) = level_and_center_at(&points, false);
     let (symmetry, matches) = symmetry_of(&on_axis);
     let off_axis_m = base[0].hypot(base[1]);
     let mut json = serde_json::json!({
@@ -170,8 +164,13 @@ pub fn info(model: &Path, class: Option<u32>) -> Result<String, String> {
         "self_matches": matches,
     });
     // Turned about an origin off the axis the model lands beside itself: a map that
-    // takes the file unshifted gets another symmetry, and must be told.
-    let (about_origin, _) = symmetry_of(&thinned);
+    // takes the file unshifted gets another symmetry, and must be told. Within a
+    // voxel of the axis it is the same model.
+    let about_origin = if off_axis_m > DEFAULT_LEAF_M {
+        symmetry_of(&points).0
+    } else {
+        symmetry
+    };
     if about_origin != symmetry {
         json["symmetry_about_origin"] = about_origin.into();
         json["note"] = format!(

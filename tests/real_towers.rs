@@ -11,7 +11,7 @@ use std::process::Command;
 
 use pylonloc_common::eval::real_scene::{
     clear_views, every_other, load_real_tower, load_ts40k, one_side, real_tower_names, run_view,
-    seen_centre, single_tower_map, ts40k_files, TS40K_SUPPORT,
+    seen_centre, single_tower_map, standard_views, ts40k_files, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::to_points;
 use pylonloc_common::perception::perceive::PerceiveParams;
@@ -124,44 +124,46 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
         // holds it (docs/real_towers.md: worst 0.07 m); one of every other survey
         // point, which lacks the conductors that leave the arms, does on 12 of 14
         // towers (worst 0.17 m, towers 010 and 014), so it is held to 0.2 m: what
-        // is reached cannot silently get worse.
+        // is reached cannot silently get worse. A model of the side facing east
+        // only gives no fix from most views: the scan's other half has no model
+        // points near, and the fitness gate (scan to model, 1 m pairs) refuses all
+        // but one of the 112 (docs/real_towers.md); segment still finds the tower,
+        // and what does pass is right.
+        let half =
+            |points: Vec<[f32; 3]>| TowerModel::new(name, &to_points(&points), None).unwrap();
         let models = [
-            ("from-scan", from_scan, tower.in_tower_frame(at), 0.15),
+            ("from-scan", from_scan, tower.in_tower_frame(at), 0.15, true),
             (
                 "every other point",
-                TowerModel::new(name, &to_points(&every_other(&tower.tower)), None).unwrap(),
+                half(every_other(&tower.tower)),
                 [0.0; 3],
                 0.2,
+                true,
+            ),
+            (
+                "the side facing east",
+                half(one_side(&tower.tower, 0.0)),
+                [0.0; 3],
+                0.15,
+                false,
             ),
         ];
-        for (label, model, model_at, within_m) in models {
+        let views = clear_views(&scene, standard_views(tower.height_m() as f64));
+        for (label, model, model_at, within_m, always_fixed) in models {
             let mut map = single_tower_map(model);
-            for view in clear_views(&scene, tower.height_m() as f64) {
-                let o = run_view(&scene, &view, &mut map, model_at, &params);
+            for view in &views {
+                let o = run_view(&scene, view, &mut map, model_at, &params);
                 let what = format!("tower {name}, model {label}, {view:?}");
                 assert_eq!(o.accepted, 1, "{what}: {:?}", o.report.candidates);
                 let (Some(e), Some(h)) = (o.position_error_m, o.heading_error_deg) else {
-                    panic!("{what}: no fix: {:?}", o.report.candidates);
+                    assert!(!always_fixed, "{what}: no fix: {:?}", o.report.candidates);
+                    continue;
                 };
                 worst = (worst.0.max(e), worst.1.max(h));
                 assert!(
                     e < within_m && h < 1.0,
                     "{what}: off by {e:.3} m, {h:.2} deg"
                 );
-            }
-        }
-        // A model of the side facing east only: the scan's other half has no
-        // model points near, and the fitness gate (scan to model, 1 m pairs)
-        // refuses all but one of the 112 views (docs/real_towers.md). Segment still
-        // finds the tower, and what does pass is right.
-        let east = TowerModel::new(name, &to_points(&one_side(&tower.tower, 0.0)), None).unwrap();
-        let mut map = single_tower_map(east);
-        for view in clear_views(&scene, tower.height_m() as f64) {
-            let o = run_view(&scene, &view, &mut map, [0.0; 3], &params);
-            let what = format!("tower {name}, model of one side, {view:?}");
-            assert_eq!(o.accepted, 1, "{what}: {:?}", o.report.candidates);
-            if let Some(e) = o.position_error_m {
-                assert!(e < 0.15, "{what}: off by {e:.3} m");
             }
         }
     }
@@ -187,7 +189,7 @@ fn no_ts40k_scene_gives_a_fix_away_from_its_support() {
         let support = crop.of_class(TS40K_SUPPORT);
         let model = TowerModel::new("support", &to_points(&support), None).unwrap();
         let mut map = single_tower_map(model);
-        for view in clear_views(&crop.points, 20.0).iter().take(2) {
+        for view in &clear_views(&crop.points, standard_views(20.0).into_iter().take(2)) {
             let o = run_view(&crop.points, view, &mut map, [0.0; 3], &params);
             // The support as the sensor sees it, and the one accepted candidate
             // standing there.

@@ -16,6 +16,7 @@ use crate::io::FileError;
 use crate::msg::{PointXYZI, Pose};
 use crate::perception::model::{base_centre, dedup_exact};
 use crate::perception::perceive::{perceive, PerceiveParams, PerceiveReport};
+use crate::perception::profile::slice_reach;
 use crate::perception::tower_localizer::TowerLocalizer;
 use crate::perception::tower_map::{MapTower, TowerMap, TowerModel};
 
@@ -49,23 +50,20 @@ impl RealTower {
     /// cat-head (one tall run, the head) from a double circuit (three arm levels
     /// and the earth-wire peak) in the table.
     pub fn arm_levels(&self) -> Vec<(u32, u32)> {
-        let slices = self.height_m() as usize + 1;
-        let mut reach = vec![0.0f32; slices];
-        for p in self.tower.iter().filter(|p| p[2] >= 0.0) {
-            let k = (p[2] as usize).min(slices - 1);
-            reach[k] = reach[k].max(p[0].hypot(p[1]));
-        }
         let mut levels: Vec<(u32, u32)> = Vec::new();
         let mut waist = f32::INFINITY;
-        let mut previous_arm = false;
-        for (k, &r) in reach.iter().enumerate() {
-            let arm = r >= 1.6 * waist && r - waist >= 1.5;
-            match (arm, previous_arm, levels.last_mut()) {
-                (true, true, Some(level)) => level.1 = k as u32,
-                (true, _, _) => levels.push((k as u32, k as u32)),
-                (false, _, _) => waist = waist.min(r),
+        for (k, r) in slice_reach(self.tower.iter().copied())
+            .into_iter()
+            .enumerate()
+        {
+            let k = k as u32;
+            if !(r >= 1.6 * waist && r - waist >= 1.5) {
+                waist = waist.min(r);
+            } else if let Some(level) = levels.last_mut().filter(|l| l.1 + 1 == k) {
+                level.1 = k;
+            } else {
+                levels.push((k, k));
             }
-            previous_arm = arm;
         }
         levels
     }
@@ -208,11 +206,12 @@ impl View {
     /// placed with the view's tower yaw): none within that distance, and none
     /// above it within that distance horizontally (a canopy, the ground of a slope).
     pub fn is_clear_of(&self, points: &[[f32; 3]], clearance_m: f64) -> bool {
+        // The sensor in the tower frame, rather than every point in the world.
         let (sp, cp) = self.tower_yaw_deg.to_radians().sin_cos();
-        let [sx, sy, sz] = self.sensor;
+        let [wx, wy, sz] = self.sensor;
+        let (sx, sy) = (cp * wx + sp * wy, -sp * wx + cp * wy);
         points.iter().all(|p| {
-            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
-            let (dx, dy, dz) = (cp * x - sp * y - sx, sp * x + cp * y - sy, z - sz);
+            let (dx, dy, dz) = (p[0] as f64 - sx, p[1] as f64 - sy, p[2] as f64 - sz);
             let horizontal = dx.hypot(dy);
             horizontal > clearance_m || (dz < 0.0 && horizontal.hypot(dz) > clearance_m)
         })
@@ -223,8 +222,10 @@ impl View {
     /// of `points`; `None` when none is.
     pub fn cleared(&self, points: &[[f32; 3]], clearance_m: f64) -> Option<View> {
         let [x, y, z] = self.sensor;
-        (0..=18)
-            .flat_map(|k| [k, -k])
+        // 0, 10, -10, ... 170, -170, 180 deg: each place on the circle once.
+        std::iter::once(0)
+            .chain((1..18).flat_map(|k| [k, -k]))
+            .chain([18])
             .map(|k| {
                 let turn = (10.0 * k as f64).to_radians();
                 let (s, c) = turn.sin_cos();
@@ -332,12 +333,12 @@ pub fn standard_views(height_m: f64) -> Vec<View> {
     views
 }
 
-/// The standard views of a tower `height_m` tall standing among `points` (tower
-/// frame), each moved on its circle until its sensor is clear of them
-/// ([`View::cleared`]); a view with no clear place is left out.
-pub fn clear_views(points: &[[f32; 3]], height_m: f64) -> Vec<View> {
-    standard_views(height_m)
-        .iter()
+/// `views` of a tower standing among `points` (tower frame), each moved on its
+/// circle until its sensor is clear of them ([`View::cleared`]); a view with no
+/// clear place is left out.
+pub fn clear_views(points: &[[f32; 3]], views: impl IntoIterator<Item = View>) -> Vec<View> {
+    views
+        .into_iter()
         .filter_map(|v| v.cleared(points, CLEARANCE_M))
         .collect()
 }

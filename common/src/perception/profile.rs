@@ -23,13 +23,8 @@ pub struct Profile {
 
 impl Profile {
     pub fn of(points: &[PointXYZI]) -> Self {
-        let top = points.iter().map(|p| p.z).fold(0.0, f32::max);
-        let n = (top / SLICE_M) as usize + 1;
-        let mut own = vec![0.0f32; n];
-        for p in points.iter().filter(|p| p.z >= 0.0) {
-            let k = ((p.z / SLICE_M) as usize).min(n - 1);
-            own[k] = own[k].max(p.x.hypot(p.y));
-        }
+        let own = slice_reach(points.iter().map(PointXYZI::xyz));
+        let n = own.len();
         // Dilated: slice k of `reach_m` is own slice k - DILATE_SLICES, widened.
         let reach_m = (0..n + 2 * DILATE_SLICES)
             .map(|k| {
@@ -89,6 +84,19 @@ impl Profile {
         self.reach_at(p[2] as f32)
             .is_some_and(|r| p[0].hypot(p[1]) <= (r + margin_m) as f64)
     }
+}
+
+/// How far points of the tower frame (axis at x = y = 0, base at z = 0) reach
+/// from the axis in each slice from the base to the highest of them, undilated.
+pub fn slice_reach(points: impl Iterator<Item = [f32; 3]> + Clone) -> Vec<f32> {
+    let top = points.clone().map(|p| p[2]).fold(0.0, f32::max);
+    let n = (top / SLICE_M) as usize + 1;
+    let mut reach = vec![0.0f32; n];
+    for p in points.filter(|p| p[2] >= 0.0) {
+        let k = ((p[2] / SLICE_M) as usize).min(n - 1);
+        reach[k] = reach[k].max(p[0].hypot(p[1]));
+    }
+    reach
 }
 
 /// The index into `reach_m` of height `z` (negative below the profile).
