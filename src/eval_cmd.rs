@@ -19,6 +19,7 @@ pub fn run(
     max_diff: f64,
     deltas: &[f64],
 ) -> Result<String, String> {
+    let read = |path| read(path).map_err(|e| e.to_string());
     let (gt, es) = (read(reference)?, read(estimate)?);
     let matches = associate(&es, &gt, max_diff);
     if matches.len() < 3 {

@@ -111,7 +111,7 @@ pub fn from_scan(
         "the tower in {} points: clusters, conductors, levelling, symmetry",
         merged.len()
     ));
-    let model = model_from_cloud(&merged, params)?;
+    let model = model_from_cloud(&merged, params).map_err(|e| e.to_string())?;
     write(out, &model.points)?;
     drop(activity);
     // Where the map must put the tower: the base centre in the files' own frame.

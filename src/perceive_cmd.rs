@@ -58,7 +58,7 @@ pub fn run(args: Args<'_>) -> Result<String, String> {
         (Some(map), None) => TowerMap::load(map).map_err(|e| e.to_string())?,
         (None, Some(model)) => {
             let tower = tower_arg(args.tower.unwrap_or("0,0,0"))?;
-            let m = TowerModel::load("model", model, None, [0.0; 3], None)?;
+            let m = TowerModel::load("model", model, None, [0.0; 3], None).map_err(|e| e.to_string())?;
             TowerMap {
                 models: vec![m],
                 towers: vec![tower],

@@ -2,7 +2,7 @@
 //! last), as evo and rpg_trajectory_evaluation read them.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// One pose: time (s), position (m), roll, pitch, yaw (rad).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,10 +53,36 @@ impl TumWriter {
     }
 }
 
-/// The rows of `width` numbers of a text trajectory (blank and `#` lines skipped);
-/// errors name the line.
-fn rows(path: &Path, width: usize) -> Result<Vec<Vec<f64>>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+/// Why a trajectory file could not be read: each names the file, and the line
+/// (from 1) where one is to blame.
+#[derive(Debug, thiserror::Error)]
+pub enum TrajectoryError {
+    #[error("{}: {source}", .path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}:{line}: `{word}` is not a number", .path.display())]
+    NotANumber {
+        path: PathBuf,
+        line: usize,
+        word: String,
+    },
+    #[error("{}:{line}: expected {expected} numbers, found {found}", .path.display())]
+    Width {
+        path: PathBuf,
+        line: usize,
+        expected: usize,
+        found: usize,
+    },
+}
+
+/// The rows of `width` numbers of a text trajectory (blank and `#` lines skipped).
+fn rows(path: &Path, width: usize) -> Result<Vec<Vec<f64>>, TrajectoryError> {
+    let text = std::fs::read_to_string(path).map_err(|source| TrajectoryError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -65,24 +91,29 @@ fn rows(path: &Path, width: usize) -> Result<Vec<Vec<f64>>, String> {
         }
         let v: Vec<f64> = line
             .split_whitespace()
-            .map(str::parse)
-            .collect::<Result<_, _>>()
-            .map_err(|e| format!("{}:{}: {e}", path.display(), n + 1))?;
+            .map(|word| {
+                word.parse().map_err(|_| TrajectoryError::NotANumber {
+                    path: path.to_owned(),
+                    line: n + 1,
+                    word: word.to_owned(),
+                })
+            })
+            .collect::<Result<_, _>>()?;
         if v.len() != width {
-            return Err(format!(
-                "{}:{}: expected {width} numbers, found {}",
-                path.display(),
-                n + 1,
-                v.len()
-            ));
+            return Err(TrajectoryError::Width {
+                path: path.to_owned(),
+                line: n + 1,
+                expected: width,
+                found: v.len(),
+            });
         }
         out.push(v);
     }
     Ok(out)
 }
 
-/// Reads a TUM file; errors name the line.
-pub fn read(path: &Path) -> Result<Vec<Stamped>, String> {
+/// Reads a TUM file.
+pub fn read(path: &Path) -> Result<Vec<Stamped>, TrajectoryError> {
     Ok(rows(path, 8)?
         .into_iter()
         .map(|v| {
@@ -100,7 +131,7 @@ pub fn read(path: &Path) -> Result<Vec<Stamped>, String> {
 }
 
 /// A KITTI odometry pose file: 12 numbers per line, the row-major 3x4 [R|t].
-pub fn read_kitti(path: &Path) -> Result<Vec<nalgebra::Isometry3<f64>>, String> {
+pub fn read_kitti(path: &Path) -> Result<Vec<nalgebra::Isometry3<f64>>, TrajectoryError> {
     Ok(rows(path, 12)?
         .into_iter()
         .map(|v| {
@@ -145,4 +176,50 @@ pub fn associate(
     }
     pairs.sort();
     pairs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bad_row_is_named_by_its_file_line_and_value() {
+        let path = std::env::temp_dir().join(format!("pyl-tum-{}.txt", std::process::id()));
+        let poses = [Stamped {
+            t: 1.5,
+            p: [1.0, 2.0, 3.0],
+            rpy: [0.0, 0.0, 0.5],
+        }];
+        write(&path, &poses).unwrap();
+        let back = read(&path).unwrap();
+        assert_eq!(back.len(), 1);
+        assert!((back[0].rpy[2] - 0.5).abs() < 1e-6 && back[0].p == [1.0, 2.0, 3.0]);
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, format!("{text}2.0 1 2 3 0 0 0\n")).unwrap();
+        let short = read(&path).unwrap_err();
+        std::fs::write(&path, format!("{text}2.0 1 2 x 0 0 0 1\n")).unwrap();
+        let word = read(&path).unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        assert!(
+            matches!(
+                &short,
+                TrajectoryError::Width {
+                    line: 3,
+                    expected: 8,
+                    found: 7,
+                    ..
+                }
+            ),
+            "{short:?}"
+        );
+        assert!(
+            matches!(&word, TrajectoryError::NotANumber { line: 3, word, .. } if word == "x"),
+            "{word:?}"
+        );
+        assert!(
+            word.to_string().contains(&format!("{}:3:", path.display())),
+            "{word}"
+        );
+        assert!(matches!(read(&path), Err(TrajectoryError::Io { .. })));
+    }
 }

@@ -10,8 +10,31 @@ use super::pca::pca;
 use super::voxel::{voxel_downsample, VoxelParams};
 use crate::angle::wrap;
 use crate::io::cloud::mesh::Triangle;
+use crate::io::FileError;
 use crate::msg::PointXYZI;
 use crate::noise::Rng;
+
+/// Why a tower model could not be read or made.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ModelError {
+    /// The cloud file itself (its error names it).
+    #[error(transparent)]
+    File(#[from] FileError),
+    #[error("{}: no finite point (inside the crop box)", .path.display())]
+    NoPoints { path: std::path::PathBuf },
+    #[error("{found} finite points; a tower model needs at least {needed}")]
+    TooFewPoints { found: usize, needed: usize },
+    #[error("symmetry = {0}: a model is at least 1-fold symmetric")]
+    Symmetry(u32),
+    #[error("no cluster of at least {min_points} points left after ground removal (try --crop)")]
+    NoCluster { min_points: usize },
+    /// An error about the points of `path`.
+    #[error("{}: {error}", .path.display())]
+    In {
+        path: std::path::PathBuf,
+        error: Box<ModelError>,
+    },
+}
 
 /// Points of a model, as PointXYZI with zero intensity.
 pub fn to_points(xyz: &[[f32; 3]]) -> Vec<PointXYZI> {
@@ -154,8 +177,8 @@ pub struct SourcePoints {
     pub lines: Vec<[f32; 3]>,
 }
 
-pub fn read_model_source(src: &ModelSource<'_>) -> Result<SourcePoints, String> {
-    let file = crate::io::cloud::read(src.path).map_err(|e| e.to_string())?;
+pub fn read_model_source(src: &ModelSource<'_>) -> Result<SourcePoints, ModelError> {
+    let file = crate::io::cloud::read(src.path)?;
     let inside = |p: &[f32; 3]| {
         src.crop
             .is_none_or(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]))
@@ -168,7 +191,9 @@ pub fn read_model_source(src: &ModelSource<'_>) -> Result<SourcePoints, String> 
         .collect();
     dedup_exact(&mut tower);
     let shift = if src.at_base {
-        base_centre(&tower).ok_or_else(|| format!("{}: no finite points", src.path.display()))?
+        base_centre(&tower).ok_or_else(|| ModelError::NoPoints {
+            path: src.path.to_owned(),
+        })?
     } else {
         src.origin
     };
@@ -182,7 +207,7 @@ pub fn read_model_source(src: &ModelSource<'_>) -> Result<SourcePoints, String> 
     let lines = match src.lines {
         None => Vec::new(),
         Some(path) => {
-            let lines = crate::io::cloud::read(path).map_err(|e| e.to_string())?;
+            let lines = crate::io::cloud::read(path)?;
             let mut xyz = lines.points_at(file.origin);
             xyz.retain(|p| p.iter().all(|v| v.is_finite()));
             dedup_exact(&mut xyz);
@@ -190,10 +215,9 @@ pub fn read_model_source(src: &ModelSource<'_>) -> Result<SourcePoints, String> 
         }
     };
     if tower.is_empty() {
-        return Err(format!(
-            "{}: no finite point (inside the crop box)",
-            src.path.display()
-        ));
+        return Err(ModelError::NoPoints {
+            path: src.path.to_owned(),
+        });
     }
     Ok(SourcePoints { tower, lines })
 }
@@ -280,14 +304,19 @@ pub struct ScanModel {
 
 /// The tower in `cloud` (the largest cluster left after ground removal), cut off
 /// its conductors, levelled and centred on its base, thinned to the model size.
-pub fn model_from_cloud(cloud: &[PointXYZI], params: &FromScanParams) -> Result<ScanModel, String> {
+pub fn model_from_cloud(
+    cloud: &[PointXYZI],
+    params: &FromScanParams,
+) -> Result<ScanModel, ModelError> {
     use super::ground::{remove_ground_into, GroundParams};
     let finite: Vec<PointXYZI> = cloud.iter().copied().filter(|p| p.is_finite()).collect();
     let mut no_ground = Vec::new();
     remove_ground_into(&finite, &GroundParams::default(), &mut no_ground);
     let mut tower = largest_cluster(&no_ground);
     if tower.is_empty() {
-        return Err("no cluster left after ground removal (try --crop)".into());
+        return Err(ModelError::NoCluster {
+            min_points: CLUSTER_MIN_POINTS,
+        });
     }
     let cluster_points = tower.len();
     if params.cut_conductors {
@@ -313,6 +342,9 @@ pub fn model_from_cloud(cloud: &[PointXYZI], params: &FromScanParams) -> Result<
     })
 }
 
+/// The fewest points a cluster cut from a scan may have.
+const CLUSTER_MIN_POINTS: usize = 10;
+
 /// The points of the largest Euclidean cluster (0.8 m), empty for none.
 fn largest_cluster(points: &[PointXYZI]) -> Vec<PointXYZI> {
     use super::cluster::{euclidean_clusters, ClusterParams};
@@ -320,7 +352,7 @@ fn largest_cluster(points: &[PointXYZI]) -> Vec<PointXYZI> {
         points,
         &ClusterParams {
             tolerance_m: 0.8,
-            min_points: 10,
+            min_points: CLUSTER_MIN_POINTS,
             max_points: usize::MAX,
             ..Default::default()
         },

@@ -8,7 +8,8 @@ use std::path::Path;
 
 use super::icp::IcpTarget;
 use super::model::{
-    downsample_to, estimate_symmetry, mean_spacing, read_model_source, to_points, Half, ModelSource,
+    downsample_to, estimate_symmetry, mean_spacing, read_model_source, to_points, Half, ModelError,
+    ModelSource,
 };
 use super::profile::Profile;
 use super::voxel::{voxel_downsample, VoxelParams, DEFAULT_LEAF_M};
@@ -22,12 +23,17 @@ pub enum MapError {
     #[error(transparent)]
     File(#[from] TomlFileError),
     /// A model it names cannot be read or made.
-    #[error("{file}: models.{model}: {reason}")]
+    #[error("{file}: models.{model}: {error}")]
     Model {
         file: String,
         model: String,
-        reason: String,
+        error: ModelError,
     },
+    #[error("{file}: models.{model}: crop_min and crop_max go together")]
+    HalfCrop { file: String, model: String },
+    /// A stage's `map` parameter is empty.
+    #[error("no tower map given")]
+    NoMap,
 }
 
 #[derive(Debug, Clone, serde::Deserialize)]
@@ -155,18 +161,25 @@ pub fn model_points(points: &[PointXYZI]) -> Vec<PointXYZI> {
 
 impl TowerModel {
     /// Prepares a model cloud given in the tower frame.
-    pub fn new(name: &str, points: &[PointXYZI], symmetry: Option<u32>) -> Result<Self, String> {
+    pub fn new(
+        name: &str,
+        points: &[PointXYZI],
+        symmetry: Option<u32>,
+    ) -> Result<Self, ModelError> {
+        const NEEDED: usize = 10;
         let points = model_points(points);
-        if points.len() < 10 {
-            return Err(format!(
-                "{} finite points; a tower model needs at least 10",
-                points.len()
-            ));
+        let too_few = || ModelError::TooFewPoints {
+            found: points.len(),
+            needed: NEEDED,
+        };
+        if points.len() < NEEDED {
+            return Err(too_few());
         }
         let spacing = mean_spacing(&points);
-        let target = IcpTarget::new(&points, 10).ok_or("cannot index the model points")?;
+        // The voxel grid left only finite points, so the target always builds.
+        let target = IcpTarget::new(&points, 10).ok_or_else(too_few)?;
         let symmetry = match symmetry {
-            Some(0) => return Err("symmetry must be >= 1".into()),
+            Some(0) => return Err(ModelError::Symmetry(0)),
             Some(n) => n,
             None => estimate_symmetry(&points, &target).0,
         };
@@ -189,7 +202,7 @@ impl TowerModel {
         crop: Option<([f32; 3], [f32; 3])>,
         origin: [f32; 3],
         symmetry: Option<u32>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ModelError> {
         Self::from_source(
             name,
             &ModelSource {
@@ -209,13 +222,15 @@ impl TowerModel {
         name: &str,
         source: &ModelSource<'_>,
         symmetry: Option<u32>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ModelError> {
         let points = read_model_source(&ModelSource {
             lines: None,
             ..*source
         })?;
-        Self::new(name, &to_points(&points.tower), symmetry)
-            .map_err(|e| format!("{}: {e}", source.path.display()))
+        Self::new(name, &to_points(&points.tower), symmetry).map_err(|e| ModelError::In {
+            path: source.path.to_owned(),
+            error: Box::new(e),
+        })
     }
 }
 
@@ -262,11 +277,11 @@ fn surveyed_towers(
 
 impl TowerMap {
     /// The map a stage's `map` parameter names; its error says what is wrong.
-    pub fn load_param(path: &Path) -> Result<Self, String> {
+    pub fn load_param(path: &Path) -> Result<Self, MapError> {
         if path.as_os_str().is_empty() {
-            return Err("no tower map given".into());
+            return Err(MapError::NoMap);
         }
-        Self::load(path).map_err(|e| e.to_string())
+        Self::load(path)
     }
 
     pub fn load(path: &Path) -> Result<Self, MapError> {
@@ -283,10 +298,9 @@ impl TowerMap {
                 (Some(lo), Some(hi)) => Some((lo, hi)),
                 (None, None) => None,
                 _ => {
-                    return Err(MapError::Model {
+                    return Err(MapError::HalfCrop {
                         file,
                         model: name.clone(),
-                        reason: "crop_min and crop_max go together".into(),
                     })
                 }
             };
@@ -303,10 +317,10 @@ impl TowerMap {
                 },
                 m.symmetry,
             )
-            .map_err(|reason| MapError::Model {
+            .map_err(|error| MapError::Model {
                 file: file.clone(),
                 model: name.clone(),
-                reason,
+                error,
             })?;
             index.insert(name.clone(), models.len());
             models.push(model);
@@ -422,5 +436,42 @@ mod tests {
             n <= MAX_MODEL_POINTS && n > MAX_MODEL_POINTS * 9 / 10,
             "{n}"
         );
+    }
+
+    #[test]
+    fn a_model_that_cannot_be_made_says_with_which_values() {
+        let few: Vec<PointXYZI> = (0..4)
+            .map(|k| PointXYZI::new(k as f32, 0.0, 0.0, 0.0))
+            .collect();
+        assert!(matches!(
+            TowerModel::new("few", &few, None),
+            Err(ModelError::TooFewPoints {
+                found: 4,
+                needed: 10
+            })
+        ));
+        assert!(matches!(
+            TowerModel::new("column", &tall_column(), Some(0)),
+            Err(ModelError::Symmetry(0))
+        ));
+        let file = std::env::temp_dir().join(format!("pyl-few-{}.xyz", std::process::id()));
+        std::fs::write(&file, "0 0 0\n1 0 0\n2 0 0\n").unwrap();
+        let Err(err) = TowerModel::load("few", &file, None, [0.0; 3], None) else {
+            panic!("a model of three points");
+        };
+        std::fs::remove_file(&file).unwrap();
+        assert!(
+            matches!(&err, ModelError::In { path, error }
+                if *path == file && matches!(**error, ModelError::TooFewPoints { found: 3, .. })),
+            "{err:?}"
+        );
+        assert!(
+            err.to_string().starts_with(&file.display().to_string()),
+            "{err}"
+        );
+        assert!(matches!(
+            TowerMap::load_param(Path::new("")),
+            Err(MapError::NoMap)
+        ));
     }
 }

@@ -184,7 +184,7 @@ impl Trajectory {
         yaw: f64,
         max_duration_s: f64,
     ) -> Result<Self, String> {
-        let rows = crate::eval::tum::read(path)?;
+        let rows = crate::eval::tum::read(path).map_err(|e| e.to_string())?;
         if rows.len() < 2 {
             return Err(format!("{}: fewer than two poses", path.display()));
         }

@@ -42,8 +42,10 @@ impl Stage for Icp {
 
     fn new(params: Params) -> Result<Self, StageError> {
         params.localizer.validate()?;
-        let map = TowerMap::load_param(&params.map)
-            .map_err(|reason| StageError::InvalidParam { key: "map", reason })?;
+        let map = TowerMap::load_param(&params.map).map_err(|e| StageError::InvalidParam {
+            key: "map",
+            reason: e.to_string(),
+        })?;
         Ok(Self {
             localizer: TowerLocalizer::new(map, params.localizer),
             candidates: SeqJoin::new(PENDING),

@@ -50,7 +50,9 @@ impl Stage for Viz {
         params.viz.validate()?;
         invalid::within("status_hz", params.status_hz, 0.0..=10.0)?;
         let map = match &params.map {
-            Some(path) => Some(TowerMap::load_param(path).map_err(|e| invalid("map", e))?),
+            Some(path) => {
+                Some(TowerMap::load_param(path).map_err(|e| invalid("map", e.to_string()))?)
+            }
             None => None,
         };
         if std::env::var_os(pylonloc_common::runtime::ENV_CHECK).is_some() {
