@@ -1,8 +1,10 @@
 //! The real-towers table: every tower of `$PYLONLOC_DATA/real_towers` with its
 //! conductors, seen from the standard views moved clear of it (`eval::real_scene::clear_views`),
-//! against a model cut from the tower's own survey by `model from-scan` and one
-//! made of every other point and one of the side facing east only; and every
-//! TS40K crop against its support's model.
+//! against a model cut from the tower's own survey by `model from-scan`, one
+//! made of every other point, one of the side facing east only, and the every
+//! other point model against a scene of the other half of the points only (no
+//! scene point is then a model point, as in a flight); and every TS40K crop
+//! against its support's model.
 //! Prints a Markdown table and writes it to `docs/real_towers.md`.
 //!
 //!     cargo bench --bench real_towers
@@ -11,11 +13,12 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use pylonloc_common::eval::real_scene::{
-    clear_views, every_other, load_real_tower, load_ts40k, one_side, real_tower_names, run_view,
-    seen_centre, single_tower_map, standard_views, ts40k_files, ViewOutcome, TS40K_SUPPORT,
+    clear_views, every_other, half_of, load_real_tower, load_ts40k, one_side, real_tower_names,
+    run_view, seen_centre, single_tower_map, standard_views, ts40k_files, ViewOutcome,
+    TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::FROM_SCAN_POINTS;
-use pylonloc_common::perception::model::{model_from_cloud, to_points, FromScanParams};
+use pylonloc_common::perception::model::{model_from_cloud, to_points, FromScanParams, Half};
 use pylonloc_common::perception::perceive::PerceiveParams;
 use pylonloc_common::perception::tower_map::TowerModel;
 
@@ -123,24 +126,37 @@ fn main() {
         )
         .expect("a model from the survey");
         let views = clear_views(&scene, standard_views(tower.height_m() as f64));
+        let others: Vec<[f32; 3]> = half_of(&tower.tower, Half::Odd)
+            .into_iter()
+            .chain(lines.iter().copied())
+            .collect();
         let models = [
             (
                 "from-scan",
                 from_scan.points,
                 from_scan.origin.map(f64::from),
+                &scene,
             ),
             (
                 "every other point",
                 to_points(&every_other(&tower.tower)),
                 [0.0; 3],
+                &scene,
             ),
             (
                 "the side facing east",
                 to_points(&one_side(&tower.tower, 0.0)),
                 [0.0; 3],
+                &scene,
+            ),
+            (
+                "every other point, scene of the others",
+                to_points(&every_other(&tower.tower)),
+                [0.0; 3],
+                &others,
             ),
         ];
-        for (label, points, model_at) in models {
+        for (label, points, model_at, scene) in models {
             let model = TowerModel::new(label, &points, None).expect("a model");
             let symmetry = model.symmetry;
             if verbose {
@@ -155,7 +171,7 @@ fn main() {
             let mut map = single_tower_map(model);
             let outcomes: Vec<ViewOutcome> = views
                 .iter()
-                .map(|v| run_view(&scene, v, &mut map, model_at, &params))
+                .map(|v| run_view(scene, v, &mut map, model_at, &params))
                 .collect();
             if verbose {
                 for o in &outcomes {
@@ -250,7 +266,11 @@ fn main() {
          (Drones 2024, 8, 241) and `ts40k_samples` (TS40K); see `eval/real_scene.rs` for the views. \
          The survey names no tower types; \"arms and head at\" gives the heights where each tower reaches \
          out from its body (`RealTower::arm_levels`): one tall run is a head wider than the waist \
-         (as on the cat-head 004), three arm levels and a peak are a double circuit's (001).\n\n{rows}\n{ts_table}"
+         (as on the cat-head 004), three arm levels and a peak are a double circuit's (001). \
+         The scene holds every point of the tower and its conductors, so half of it are the \
+         every-other-point model's own points; \"scene of the others\" flies that model against the \
+         other half only, where no scene point is a model point: a model as sparse as the scan \
+         (about 0.3 m apart along a member) then turns fixes by up to 2 deg.\n\n{rows}\n{ts_table}"
     );
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/real_towers.md");
     if let Err(e) = std::fs::write(&out, doc) {

@@ -14,7 +14,7 @@ use crate::angle::wrap;
 use crate::io::cloud;
 use crate::io::FileError;
 use crate::msg::{PointXYZI, Pose};
-use crate::perception::model::{base_centre, dedup_exact};
+use crate::perception::model::{base_centre, dedup_exact, Half};
 use crate::perception::perceive::{perceive, PerceiveParams, PerceiveReport};
 use crate::perception::profile::slice_reach;
 use crate::perception::tower_localizer::TowerLocalizer;
@@ -241,7 +241,18 @@ impl View {
 
 /// Every other point of a cloud (the order a survey wrote them in).
 pub fn every_other(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
-    points.iter().step_by(2).copied().collect()
+    half_of(points, Half::Even)
+}
+
+/// One half of a cloud's points, by their places in it (as a simulated flight
+/// renders one half of a survey and maps the other).
+pub fn half_of(points: &[[f32; 3]], half: Half) -> Vec<[f32; 3]> {
+    points
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| half.keeps(*i))
+        .map(|(_, p)| *p)
+        .collect()
 }
 
 /// The points on one side of the tower's vertical plane through its axis, facing
