@@ -269,8 +269,8 @@ fn main() {
          (as on the cat-head 004), three arm levels and a peak are a double circuit's (001). \
          The scene holds every point of the tower and its conductors, so half of it are the \
          every-other-point model's own points; \"scene of the others\" flies that model against the \
-         other half only, where no scene point is a model point: a model as sparse as the scan \
-         (about 0.3 m apart along a member) then turns fixes by up to 2 deg.\n\n{rows}\n{ts_table}"
+         other half only, where no scene point is a model point (a point of one half lies 0.2 m, median, from the nearest of the other, \
+         and the halves are offset by 3 mm on average): fixes then turn by up to 2 deg.\n\n{rows}\n{ts_table}"
     );
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/real_towers.md");
     if let Err(e) = std::fs::write(&out, doc) {
