@@ -13,9 +13,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use pylonloc_common::eval::real_scene::{
-    clear_views, every_other, half_of, load_real_tower, load_ts40k, one_side, real_tower_names,
-    run_view, seen_centre, single_tower_map, standard_views, ts40k_files, ViewOutcome,
-    TS40K_SUPPORT,
+    clear_views, every_other, load_real_tower, load_ts40k, one_side, real_tower_names, run_view,
+    seen_centre, single_tower_map, standard_views, ts40k_files, ViewOutcome, TS40K_SUPPORT,
 };
 use pylonloc_common::perception::model::FROM_SCAN_POINTS;
 use pylonloc_common::perception::model::{model_from_cloud, to_points, FromScanParams, Half};
@@ -126,42 +125,39 @@ fn main() {
         )
         .expect("a model from the survey");
         let views = clear_views(&scene, standard_views(tower.height_m() as f64));
-        let others: Vec<[f32; 3]> = half_of(&tower.tower, Half::Odd)
+        let others: Vec<[f32; 3]> = Half::Odd
+            .of(&tower.tower)
             .into_iter()
             .chain(lines.iter().copied())
             .collect();
+        // Each model, and the rows it makes: (label, scene) flown against it.
         let models = [
             (
-                "from-scan",
                 from_scan.points,
                 from_scan.origin.map(f64::from),
-                &scene,
+                vec![("from-scan", &scene)],
             ),
             (
-                "every other point",
                 to_points(&every_other(&tower.tower)),
                 [0.0; 3],
-                &scene,
+                vec![
+                    ("every other point", &scene),
+                    ("every other point, scene of the others", &others),
+                ],
             ),
             (
-                "the side facing east",
                 to_points(&one_side(&tower.tower, 0.0)),
                 [0.0; 3],
-                &scene,
-            ),
-            (
-                "every other point, scene of the others",
-                to_points(&every_other(&tower.tower)),
-                [0.0; 3],
-                &others,
+                vec![("the side facing east", &scene)],
             ),
         ];
-        for (label, points, model_at, scene) in models {
-            let model = TowerModel::new(label, &points, None).expect("a model");
+        for (points, model_at, runs) in models {
+            let model = TowerModel::new(runs[0].0, &points, None).expect("a model");
             let symmetry = model.symmetry;
             if verbose {
                 eprintln!(
-                    "{name} {label}: {} points, spacing {:.3} m, height {:.1} m, reach {:.1} m",
+                    "{name} {}: {} points, spacing {:.3} m, height {:.1} m, reach {:.1} m",
+                    runs[0].0,
                     model.points.len(),
                     model.spacing_m,
                     model.height_m,
@@ -169,40 +165,42 @@ fn main() {
                 );
             }
             let mut map = single_tower_map(model);
-            let outcomes: Vec<ViewOutcome> = views
-                .iter()
-                .map(|v| run_view(scene, v, &mut map, model_at, &params))
-                .collect();
-            if verbose {
-                for o in &outcomes {
-                    eprintln!(
-                        "{name} {label} yaw {} sensor {:?}: accepted {} fix {:?} m {:?} deg; {}",
-                        o.view.tower_yaw_deg,
-                        o.view.sensor.map(|v| v.round()),
-                        o.accepted,
-                        o.position_error_m,
-                        o.heading_error_deg,
-                        serde_json::to_string(&o.report.candidates).unwrap_or_default()
-                    );
+            for (label, scene) in runs {
+                let outcomes: Vec<ViewOutcome> = views
+                    .iter()
+                    .map(|v| run_view(scene, v, &mut map, model_at, &params))
+                    .collect();
+                if verbose {
+                    for o in &outcomes {
+                        eprintln!(
+                            "{name} {label} yaw {} sensor {:?}: accepted {} fix {:?} m {:?} deg; {}",
+                            o.view.tower_yaw_deg,
+                            o.view.sensor.map(|v| v.round()),
+                            o.accepted,
+                            o.position_error_m,
+                            o.heading_error_deg,
+                            serde_json::to_string(&o.report.candidates).unwrap_or_default()
+                        );
+                    }
                 }
+                let (one, fixed, pos, hdg) = summary(&outcomes);
+                all.0 += outcomes.len();
+                all.1 += one;
+                all.2 += fixed;
+                all.3.extend(&pos);
+                all.4.extend(&hdg);
+                writeln!(
+                    rows,
+                    "| {name} | {:.1} | {arms} | {} | {} | {symmetry} | {label} | {one}/{n} | {fixed}/{n} | {} | {} |",
+                    tower.height_m(),
+                    tower.tower.len(),
+                    tower.lines.len(),
+                    median_and_max(&pos, 3),
+                    median_and_max(&hdg, 2),
+                    n = outcomes.len(),
+                )
+                .unwrap();
             }
-            let (one, fixed, pos, hdg) = summary(&outcomes);
-            all.0 += outcomes.len();
-            all.1 += one;
-            all.2 += fixed;
-            all.3.extend(&pos);
-            all.4.extend(&hdg);
-            writeln!(
-                rows,
-                "| {name} | {:.1} | {arms} | {} | {} | {symmetry} | {label} | {one}/{n} | {fixed}/{n} | {} | {} |",
-                tower.height_m(),
-                tower.tower.len(),
-                tower.lines.len(),
-                median_and_max(&pos, 3),
-                median_and_max(&hdg, 2),
-                n = outcomes.len(),
-            )
-            .unwrap();
         }
     }
     println!("{rows}");

@@ -241,18 +241,7 @@ impl View {
 
 /// Every other point of a cloud (the order a survey wrote them in).
 pub fn every_other(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
-    half_of(points, Half::Even)
-}
-
-/// One half of a cloud's points, by their places in it (as a simulated flight
-/// renders one half of a survey and maps the other).
-pub fn half_of(points: &[[f32; 3]], half: Half) -> Vec<[f32; 3]> {
-    points
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| half.keeps(*i))
-        .map(|(_, p)| *p)
-        .collect()
+    Half::Even.of(points)
 }
 
 /// The points on one side of the tower's vertical plane through its axis, facing

@@ -145,12 +145,22 @@ impl Half {
         }
     }
 
-    pub fn keeps(self, index: usize) -> bool {
+    fn keeps(self, index: usize) -> bool {
         match self {
             Half::All => true,
             Half::Even => index.is_multiple_of(2),
             Half::Odd => !index.is_multiple_of(2),
         }
+    }
+
+    /// The points of this half, by their places in `points`.
+    pub fn of<T: Copy>(self, points: &[T]) -> Vec<T> {
+        points
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.keeps(*i))
+            .map(|(_, p)| *p)
+            .collect()
     }
 }
 
@@ -198,12 +208,7 @@ pub fn read_model_source(src: &ModelSource<'_>) -> Result<SourcePoints, ModelErr
         src.origin
     };
     let moved = |p: &[f32; 3]| [p[0] - shift[0], p[1] - shift[1], p[2] - shift[2]];
-    let tower: Vec<[f32; 3]> = tower
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| src.half.keeps(*i))
-        .map(|(_, p)| moved(p))
-        .collect();
+    let tower: Vec<[f32; 3]> = src.half.of(&tower).iter().map(moved).collect();
     let lines = match src.lines {
         None => Vec::new(),
         Some(path) => {
