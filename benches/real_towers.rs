@@ -268,7 +268,10 @@ fn main() {
          The scene holds every point of the tower and its conductors, so half of it are the \
          every-other-point model's own points; \"scene of the others\" flies that model against the \
          other half only, where no scene point is a model point (a point of one half lies 0.2 m, median, from the nearest of the other, \
-         and the halves are offset by 3 mm on average): fixes then turn by up to 2 deg.\n\n{rows}\n{ts_table}"
+         and the halves are offset by 3 mm on average): fixes then turn by up to 2 deg. \
+         The model of the side facing east lacks the scene's other half, which the scene-to-model \
+         fitness holds against it: its fixes pass by how much of the model the scene explains \
+         (`perception/explained.rs`).\n\n{rows}\n{ts_table}"
     );
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/real_towers.md");
     if let Err(e) = std::fs::write(&out, doc) {

@@ -116,6 +116,8 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
     let names = real_tower_names(&towers);
     assert_eq!(names.len(), 14, "{names:?}");
     let mut worst = (0.0f64, 0.0f64);
+    // Views of the one-side model without a fix (5 of 112 in docs/real_towers.md).
+    let mut unfixed = 0;
     for name in &names {
         let tower = load_real_tower(&towers, name).unwrap();
         let scene: Vec<[f32; 3]> = tower.tower.iter().chain(&tower.lines).copied().collect();
@@ -125,10 +127,10 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
         // point, which lacks the conductors that leave the arms, does on 12 of 14
         // towers (worst 0.17 m, towers 010 and 014), so it is held to 0.2 m: what
         // is reached cannot silently get worse. A model of the side facing east
-        // only gives no fix from most views: the scan's other half has no model
-        // points near, and the fitness gate (scan to model, 1 m pairs) refuses all
-        // but one of the 112 (docs/real_towers.md); segment still finds the tower,
-        // and what does pass is right.
+        // only is passed by how much of it the scan explains (the scan's other
+        // half has no model points near, so the scan-to-model fitness refuses it)
+        // and gives fixes up to 0.51 m off (010) but within 1 deg; most views
+        // give one, and those that do not are counted.
         let half =
             |points: Vec<[f32; 3]>| TowerModel::new(name, &to_points(&points), None).unwrap();
         let models = [
@@ -144,7 +146,7 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
                 "the side facing east",
                 half(one_side(&tower.tower, 0.0)),
                 [0.0; 3],
-                0.15,
+                0.55,
                 false,
             ),
         ];
@@ -157,6 +159,7 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
                 assert_eq!(o.accepted, 1, "{what}: {:?}", o.report.candidates);
                 let (Some(e), Some(h)) = (o.position_error_m, o.heading_error_deg) else {
                     assert!(!always_fixed, "{what}: no fix: {:?}", o.report.candidates);
+                    unfixed += 1;
                     continue;
                 };
                 worst = (worst.0.max(e), worst.1.max(h));
@@ -168,10 +171,14 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
         }
     }
     eprintln!(
-        "worst fix of {} towers: {:.3} m, {:.2} deg",
+        "worst fix of {} towers: {:.3} m, {:.2} deg; {unfixed} views of the one-side model unfixed",
         names.len(),
         worst.0,
         worst.1
+    );
+    assert!(
+        unfixed <= 10,
+        "{unfixed} of 112 views of the one-side model gave no fix"
     );
 }
 

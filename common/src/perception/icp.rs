@@ -138,6 +138,20 @@ impl IcpTarget {
         self.points.is_empty()
     }
 
+    /// The target point nearest `p` and its squared distance, when within the
+    /// squared radius `r2`.
+    pub fn nearest(&self, p: &[f32; 3], r2: f32) -> Option<(usize, f32)> {
+        let j = self.nearest_within(p, r2)?;
+        let q = self.points[j];
+        let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
+        (d2 <= r2).then_some((j, d2))
+    }
+
+    /// The target points, as built.
+    pub fn points(&self) -> &[[f32; 3]] {
+        &self.points
+    }
+
     /// The nearest target point of `p`, when one may be within squared radius
     /// `r2` (a farther one may be returned too).
     fn nearest_within(&self, p: &[f32; 3], r2: f32) -> Option<usize> {

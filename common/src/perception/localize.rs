@@ -10,6 +10,7 @@ use std::f64::consts::TAU;
 
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 
+use super::explained::{explained, Explained};
 use super::icp::{align_with, xy_yaw, yaw_of, IcpParams, IcpResult, IcpScratch, Metric};
 use super::tower_map::{MapTower, TowerModel};
 use crate::angle::wrap;
@@ -26,6 +27,14 @@ pub struct LocalizeParams {
     pub coarse_iterations: u32,
     /// Starting yaws per symmetry period when no recent fix of the tower exists.
     pub yaw_starts: u32,
+    /// For a model without symmetry, whose starts go all round, the coarse
+    /// alignments within this share of the most inliers are as good, and the one
+    /// whose heading is nearest the prior's is taken: a model of one side of a
+    /// twofold symmetric tower fits it turned by 180 deg as well, which a prior
+    /// even 60 deg off tells apart. A symmetric model's starts span one period,
+    /// where alignments this close are not copies of each other, and a compass
+    /// 60 deg off would pick the wrong one (`scenarios/heading_hold.toml`).
+    pub start_tie_share: f64,
     /// Source points used by the coarse alignment and in all (subsampled evenly).
     pub coarse_points: usize,
     pub max_points: usize,
@@ -51,6 +60,15 @@ pub struct LocalizeParams {
     pub fitness_per_spacing2: f64,
     /// Rejected below this share of cluster points near the model.
     pub min_inlier_fraction: f64,
+    /// A fit those two gates turn down still passes when it explains this share
+    /// of the model's points in the cluster's height span (`explained.rs`) ...
+    pub min_model_coverage: f64,
+    /// ... at a mean squared distance within this share of the fitness gate: a
+    /// model of one side of a tower, or one without the conductors a scan holds,
+    /// is not to blame for the points it lacks (0.66-0.90 of the points of a
+    /// one-side model of the real towers explained, at 0.003-0.039 m²; a pole
+    /// model on a tree stand of TS40K 0.36-0.83, at 0.15-0.25 m²).
+    pub model_fitness_share: f64,
     /// Rejected when the fix is farther than this from the prior position, m.
     pub max_jump_m: f64,
     /// Rejected when the fit leaves a horizontal direction this uncertain (1 sigma,
@@ -85,6 +103,7 @@ impl Default for LocalizeParams {
             coarse_correspondence_m: 3.0,
             coarse_iterations: 15,
             yaw_starts: 4,
+            start_tie_share: 0.25,
             coarse_points: 200,
             max_points: 3000,
             profile_margin_m: 1.0,
@@ -93,6 +112,8 @@ impl Default for LocalizeParams {
             max_fitness_m2: 0.08,
             fitness_per_spacing2: 0.65,
             min_inlier_fraction: 0.6,
+            min_model_coverage: 0.6,
+            model_fitness_share: 0.5,
             max_jump_m: 25.0,
             max_sigma_m: 1.5,
             max_heading_sigma_deg: 2.5,
@@ -107,6 +128,9 @@ impl LocalizeParams {
     pub fn validate(&self) -> Result<(), Invalid> {
         self.icp.validate().map_err(|e| e.under("icp"))?;
         invalid::at_least("yaw_starts", self.yaw_starts, 1)?;
+        invalid::within("start_tie_share", self.start_tie_share, 0.0..=1.0)?;
+        invalid::within("min_model_coverage", self.min_model_coverage, 0.0..=1.0)?;
+        invalid::non_negative("model_fitness_share", self.model_fitness_share)?;
         invalid::at_least("coarse_points", self.coarse_points, 3)?;
         invalid::at_least("max_points", self.max_points, 3)?;
         invalid::positive("coarse_correspondence_m", self.coarse_correspondence_m)?;
@@ -179,6 +203,9 @@ impl Fix {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Outcome {
     pub icp: Option<IcpResult>,
+    /// How much of the model the fit explains, when the cluster-side gates
+    /// turned it down and this was asked.
+    pub explained: Option<Explained>,
     pub result: Result<Fix, Rejection>,
     /// Alignments run (starts plus the final one).
     pub alignments: u32,
@@ -198,7 +225,10 @@ pub struct LocalizeScratch {
     coarse: Vec<PointXYZI>,
     inside: Vec<PointXYZI>,
     starts: Vec<Isometry3<f64>>,
+    /// Each start's coarse alignment and its inliers at the final radius.
+    fits: Vec<(Isometry3<f64>, usize)>,
     icp: IcpScratch,
+    nearest: Vec<f32>,
 }
 
 /// Aligns `cluster` (levelled sensor frame, prior pose `prior`) to `tower`.
@@ -216,11 +246,14 @@ pub fn localize(
         coarse,
         inside,
         starts,
+        fits,
         icp,
+        nearest,
     } = scratch;
     if cluster.len() < params.min_points.max(10) {
         return Outcome {
             icp: None,
+            explained: None,
             result: Err(Rejection::TooFewPoints),
             alignments: 0,
         };
@@ -265,23 +298,34 @@ pub fn localize(
         ..params.icp
     };
     let mut alignments = 0;
-    let best = starts
-        .iter()
-        .map(|init| {
-            alignments += 1;
-            let r = align_with(coarse, &model.target, init, &coarse_params, icp);
-            // Judge every start at the final radius: the coarse one is forgiving.
-            let s = align_with(coarse, &model.target, &r.transform, &score_params, icp);
-            (r.transform, s.inliers)
-        })
-        .max_by_key(|(_, inliers)| *inliers)
-        .map(|(t, _)| t)
-        .unwrap_or_else(Isometry3::identity);
+    let period = TAU / model.symmetry as f64;
+    let off_prior = |t: &Isometry3<f64>| {
+        let d = wrap(prior.yaw - (psi + yaw_of(t)));
+        (d - (d / period).round() * period).abs()
+    };
+    fits.clear();
+    fits.extend(starts.iter().map(|init| {
+        alignments += 1;
+        let r = align_with(coarse, &model.target, init, &coarse_params, icp);
+        // Judge every start at the final radius: the coarse one is forgiving.
+        let s = align_with(coarse, &model.target, &r.transform, &score_params, icp);
+        (r.transform, s.inliers)
+    }));
+    let most = fits.iter().map(|(_, n)| *n).max().unwrap_or(0) as f64;
+    let as_good = |n: usize| n as f64 >= most * (1.0 - params.start_tie_share);
+    let best = if model.symmetry == 1 {
+        fits.iter()
+            .filter(|(_, n)| as_good(*n))
+            .min_by(|a, b| off_prior(&a.0).total_cmp(&off_prior(&b.0)))
+    } else {
+        fits.iter().max_by_key(|(_, n)| *n)
+    }
+    .map(|(t, _)| *t)
+    .unwrap_or_else(Isometry3::identity);
     // Of the symmetric alignments, start the final one from the one whose heading
     // is nearest the prior's: a real tower's symmetry axis is not exactly at its
     // base centre, so turning the position afterwards would put it off by twice
     // that distance, while the final alignment from there settles on the offset.
-    let period = TAU / model.symmetry as f64;
     let k = (wrap(prior.yaw - (psi + yaw_of(&best))) / period).round();
     let best = if k == 0.0 {
         best
@@ -298,14 +342,33 @@ pub fn localize(
     if inside.len() < params.min_points.max(10) {
         return Outcome {
             icp: None,
+            explained: None,
             result: Err(Rejection::TooFewPoints),
             alignments,
         };
     }
     alignments += 1;
     let mut r = align_with(inside, &model.target, &best, &params.icp, icp);
+    let mut from_model = None;
+    let gates = fit_gates(&r, model, params).or_else(|why| {
+        let e = explained(
+            cluster,
+            &r.transform,
+            &model.target,
+            params.icp.max_correspondence_m,
+            nearest,
+        );
+        from_model = Some(e);
+        let passes = e.coverage >= params.min_model_coverage
+            && e.fitness_m2 <= params.model_fitness_share * max_fitness(model, params);
+        if passes {
+            Ok(())
+        } else {
+            Err(why)
+        }
+    });
     // Only a fit that passes refines: a tree or a bad view costs no alignment more.
-    let result = fit_gates(&r, model, params).and_then(|()| {
+    let result = gates.and_then(|()| {
         if params.refine_correspondence_m > 0.0 {
             alignments += 1;
             let near = IcpParams {
@@ -318,6 +381,7 @@ pub fn localize(
     });
     Outcome {
         icp: Some(r),
+        explained: from_model,
         result,
         alignments,
     }
@@ -325,16 +389,20 @@ pub fn localize(
 
 /// The gates on how well the fit explains the model, at the final radius.
 fn fit_gates(r: &IcpResult, model: &TowerModel, params: &LocalizeParams) -> Result<(), Rejection> {
-    let max_fitness = params
-        .max_fitness_m2
-        .max(params.fitness_per_spacing2 * model.spacing_m.powi(2));
-    if r.fitness_m2 > max_fitness {
+    if r.fitness_m2 > max_fitness(model, params) {
         return Err(Rejection::Fitness);
     }
     if r.inlier_fraction < params.min_inlier_fraction {
         return Err(Rejection::Inliers);
     }
     Ok(())
+}
+
+/// The fitness gate for `model`, m².
+fn max_fitness(model: &TowerModel, params: &LocalizeParams) -> f64 {
+    params
+        .max_fitness_m2
+        .max(params.fitness_per_spacing2 * model.spacing_m.powi(2))
 }
 
 /// The fix a fit that passed [`fit_gates`] gives, or why the pose itself fails.

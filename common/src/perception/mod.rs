@@ -6,6 +6,7 @@ pub mod cluster;
 pub mod conductor;
 pub mod crop;
 pub mod densify;
+pub mod explained;
 pub mod filter;
 pub mod ground;
 pub mod icp;

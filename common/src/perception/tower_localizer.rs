@@ -6,6 +6,7 @@
 use std::collections::HashMap;
 
 use super::densify::Densifier;
+use super::explained::Explained;
 use super::localize::{localize, Fix, LocalizeParams, LocalizeScratch, Rejection, Track};
 use super::tower_map::TowerMap;
 use super::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
@@ -67,6 +68,9 @@ pub struct CandidateOutcome {
     pub densified_points: usize,
     pub fitness_m2: Option<f64>,
     pub inlier_fraction: Option<f64>,
+    /// How much of the model the fit explains, when the cluster-side gates
+    /// turned it down (`explained.rs`).
+    pub explained: Option<Explained>,
     pub iterations: Option<u32>,
     pub converged: Option<bool>,
     pub alignments: u32,
@@ -195,6 +199,7 @@ impl TowerLocalizer {
                 densified_points: 0,
                 fitness_m2: None,
                 inlier_fraction: None,
+                explained: None,
                 iterations: None,
                 converged: None,
                 alignments: 0,
@@ -284,6 +289,7 @@ impl TowerLocalizer {
                 outcome.iterations = Some(icp.iterations);
                 outcome.converged = Some(icp.converged);
             }
+            outcome.explained = r.explained;
             outcome.alignments = r.alignments;
             match r.result {
                 Ok(fix) => {
@@ -324,6 +330,7 @@ pub(crate) mod tests {
             densified_points: 1000,
             fitness_m2: Some(fitness),
             inlier_fraction: Some(0.9),
+            explained: None,
             iterations: Some(10),
             converged: Some(true),
             alignments: 1,
