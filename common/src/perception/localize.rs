@@ -204,7 +204,7 @@ impl Fix {
 pub struct Outcome {
     pub icp: Option<IcpResult>,
     /// How much of the model the fit explains, when the cluster-side gates
-    /// turned it down and this was asked.
+    /// turned it down.
     pub explained: Option<Explained>,
     pub result: Result<Fix, Rejection>,
     /// Alignments run (starts plus the final one).
@@ -298,11 +298,6 @@ pub fn localize(
         ..params.icp
     };
     let mut alignments = 0;
-    let period = TAU / model.symmetry as f64;
-    let off_prior = |t: &Isometry3<f64>| {
-        let d = wrap(prior.yaw - (psi + yaw_of(t)));
-        (d - (d / period).round() * period).abs()
-    };
     fits.clear();
     fits.extend(starts.iter().map(|init| {
         alignments += 1;
@@ -311,11 +306,11 @@ pub fn localize(
         let s = align_with(coarse, &model.target, &r.transform, &score_params, icp);
         (r.transform, s.inliers)
     }));
-    let most = fits.iter().map(|(_, n)| *n).max().unwrap_or(0) as f64;
-    let as_good = |n: usize| n as f64 >= most * (1.0 - params.start_tie_share);
     let best = if model.symmetry == 1 {
+        let most = fits.iter().map(|(_, n)| *n).max().unwrap_or(0) as f64;
+        let off_prior = |t: &Isometry3<f64>| wrap(prior.yaw - (psi + yaw_of(t))).abs();
         fits.iter()
-            .filter(|(_, n)| as_good(*n))
+            .filter(|(_, n)| *n as f64 >= most * (1.0 - params.start_tie_share))
             .min_by(|a, b| off_prior(&a.0).total_cmp(&off_prior(&b.0)))
     } else {
         fits.iter().max_by_key(|(_, n)| *n)
@@ -326,6 +321,7 @@ pub fn localize(
     // is nearest the prior's: a real tower's symmetry axis is not exactly at its
     // base centre, so turning the position afterwards would put it off by twice
     // that distance, while the final alignment from there settles on the offset.
+    let period = TAU / model.symmetry as f64;
     let k = (wrap(prior.yaw - (psi + yaw_of(&best))) / period).round();
     let best = if k == 0.0 {
         best
@@ -349,24 +345,17 @@ pub fn localize(
     }
     alignments += 1;
     let mut r = align_with(inside, &model.target, &best, &params.icp, icp);
-    let mut from_model = None;
-    let gates = fit_gates(&r, model, params).or_else(|why| {
-        let e = explained(
-            cluster,
-            &r.transform,
-            &model.target,
-            params.icp.max_correspondence_m,
-            nearest,
-        );
-        from_model = Some(e);
-        let passes = e.coverage >= params.min_model_coverage
-            && e.fitness_m2 <= params.model_fitness_share * max_fitness(model, params);
-        if passes {
-            Ok(())
-        } else {
-            Err(why)
+    // A fit the cluster-side gates refuse may still explain the model.
+    let (gates, from_model) = match fit_gates(&r, model, params) {
+        Ok(()) => (Ok(()), None),
+        Err(why) => {
+            let radius = params.icp.max_correspondence_m;
+            let e = explained(cluster, &r.transform, &model.target, radius, nearest);
+            let passes = e.coverage >= params.min_model_coverage
+                && e.fitness_m2 <= params.model_fitness_share * max_fitness(model, params);
+            (if passes { Ok(()) } else { Err(why) }, Some(e))
         }
-    });
+    };
     // Only a fit that passes refines: a tree or a bad view costs no alignment more.
     let result = gates.and_then(|()| {
         if params.refine_correspondence_m > 0.0 {
