@@ -271,7 +271,8 @@ fn main() {
          and the halves are offset by 3 mm on average): fixes then turn by up to 2 deg. \
          The model of the side facing east lacks the scene's other half, which the scene-to-model \
          fitness holds against it: its fixes pass by how much of the model the scene explains \
-         (`perception/explained.rs`).\n\n{rows}\n{ts_table}"
+         (`perception/explained.rs`), and are refined with one pair per model point, so the \
+         scene's points beyond the model's edge do not pull it across.\n\n{rows}\n{ts_table}"
     );
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/real_towers.md");
     if let Err(e) = std::fs::write(&out, doc) {

@@ -252,6 +252,7 @@ fn os1_frames_registered_with_6dof_icp_reproduce_the_reference_poses() {
                     max_correspondence_m,
                     translation_epsilon_m: 1e-5,
                     rotation_epsilon_rad: 1e-6,
+                    one_pair_per_target: false,
                 },
             )
             .transform;

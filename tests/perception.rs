@@ -218,6 +218,7 @@ fn icp_bun0_to_bun4_reaches_pcl_s_expected_transform() {
             max_correspondence_m: 0.05,
             translation_epsilon_m: 1e-4,
             rotation_epsilon_rad: (1.0f64 - 1e-8).acos(),
+            one_pair_per_target: false,
         },
     );
     let want = Matrix4::new(

@@ -129,8 +129,9 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
         // is reached cannot silently get worse. A model of the side facing east
         // only is passed by how much of it the scan explains (the scan's other
         // half has no model points near, so the scan-to-model fitness refuses it)
-        // and gives fixes up to 0.51 m off (010) but within 1 deg; most views
-        // give one, and those that do not are counted.
+        // and, refined with one pair per model point, gives fixes up to 0.24 m off
+        // (003) and within 0.5 deg; held to 0.3 m. Most views give one, and those
+        // that do not are counted.
         let half =
             |points: Vec<[f32; 3]>| TowerModel::new(name, &to_points(&points), None).unwrap();
         let models = [
@@ -146,7 +147,7 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
                 "the side facing east",
                 half(one_side(&tower.tower, 0.0)),
                 [0.0; 3],
-                0.55,
+                0.3,
                 false,
             ),
         ];

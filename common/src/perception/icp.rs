@@ -45,6 +45,10 @@ pub struct IcpParams {
     pub translation_epsilon_m: f64,
     /// ... and turns less than this, rad.
     pub rotation_epsilon_rad: f64,
+    /// Each target point keeps only the nearest of the source points paired with
+    /// it: source points the target lacks (beyond the edge of a partial model)
+    /// pair with its edge points, and would pull the fit across that edge.
+    pub one_pair_per_target: bool,
 }
 
 impl Default for IcpParams {
@@ -56,6 +60,7 @@ impl Default for IcpParams {
             max_correspondence_m: 1.0,
             translation_epsilon_m: 1e-4,
             rotation_epsilon_rad: 1e-4,
+            one_pair_per_target: false,
         }
     }
 }
@@ -226,6 +231,9 @@ pub struct IcpScratch {
     src: Vec<Vector3<f64>>,
     pairs: Vec<(Vector3<f64>, usize)>,
     last: Vec<Option<usize>>,
+    /// Per target point, the squared distance and pair index of its nearest source
+    /// point (`one_pair_per_target`).
+    best: Vec<(f64, usize)>,
 }
 
 /// Aligns `source` to `target` starting from `init`.
@@ -247,7 +255,13 @@ pub fn align_with(
     scratch: &mut IcpScratch,
 ) -> IcpResult {
     let r2 = params.max_correspondence_m * params.max_correspondence_m;
-    let IcpScratch { src, pairs, last } = scratch;
+    let IcpScratch {
+        src,
+        pairs,
+        last,
+        best,
+    } = scratch;
+
     src.clear();
     src.extend(
         source
@@ -263,6 +277,9 @@ pub fn align_with(
     while iterations < params.max_iterations {
         iterations += 1;
         correspondences(src, target, &transform, r2, last, pairs);
+        if params.one_pair_per_target {
+            keep_nearest_per_target(pairs, target, best);
+        }
         let step = match (params.metric, params.dof) {
             (Metric::PointToPoint, Dof::Full) => umeyama_step(pairs, target),
             (Metric::PointToPoint, dof) => kabsch_2d_step(pairs, target, dof == Dof::XyzYaw),
@@ -278,6 +295,9 @@ pub fn align_with(
         }
     }
     correspondences(src, target, &transform, r2, last, pairs);
+    if params.one_pair_per_target {
+        keep_nearest_per_target(pairs, target, best);
+    }
     let sq: f64 = pairs
         .iter()
         .map(|(p, j)| (p - target_point(target, *j)).norm_squared())
@@ -343,6 +363,27 @@ fn correspondences(
             pairs.push((p, j));
         }
     }
+}
+
+/// Drops every pair but the nearest of each target point's.
+fn keep_nearest_per_target(
+    pairs: &mut Vec<(Vector3<f64>, usize)>,
+    target: &IcpTarget,
+    best: &mut Vec<(f64, usize)>,
+) {
+    best.clear();
+    best.resize(target.len(), (f64::INFINITY, usize::MAX));
+    for (i, (p, j)) in pairs.iter().enumerate() {
+        let d2 = (p - target_point(target, *j)).norm_squared();
+        if d2 < best[*j].0 {
+            best[*j] = (d2, i);
+        }
+    }
+    let mut i = 0;
+    pairs.retain(|(_, j)| {
+        i += 1;
+        best[*j].1 == i - 1
+    });
 }
 
 /// Centroids of the paired source and target points and their cross-covariance
@@ -554,6 +595,32 @@ mod tests {
             "{skipped} of {} searches skipped",
             600 * 30
         );
+    }
+
+    /// A model of part of a scene, and a scan of all of it: the scan points
+    /// beyond the model's edge pull a fit across that edge, unless each model point
+    /// takes only its nearest scan point.
+    #[test]
+    fn one_pair_per_target_holds_a_partial_model_in_place() {
+        let scene = scene();
+        // Point to point: the pull along the wall is not hidden by the normals.
+        let model: Vec<PointXYZI> = scene.iter().filter(|p| p.x > 1.0).copied().collect();
+        let target = IcpTarget::new(&model, 10).unwrap();
+        let truth = xy_yaw(0.05, -0.04, 0.0, 0.02);
+        let source = moved(&scene, &truth.inverse());
+        let error = |one_pair_per_target| {
+            let params = IcpParams {
+                metric: Metric::PointToPoint,
+                max_correspondence_m: 0.35,
+                one_pair_per_target,
+                ..Default::default()
+            };
+            let r = align(&source, &target, &Isometry3::identity(), &params);
+            (r.transform.inverse() * truth).translation.vector.norm()
+        };
+        let (all, one) = (error(false), error(true));
+        eprintln!("partial model: {all:.4} m with every pair, {one:.4} m with one per model point");
+        assert!(all > 0.01 && one < 0.1 * all, "{one} against {all}");
     }
 
     fn moved(points: &[PointXYZI], t: &Isometry3<f64>) -> Vec<PointXYZI> {

@@ -48,6 +48,9 @@ pub struct LocalizeParams {
     /// one: a conductor that leaves a tower's arm lies within a metre of the arm
     /// in the model, and pulls the fit a few tenths of a degree towards it,
     /// decimetres at the sensor (real towers, model without the conductors).
+    /// A fit that passed on the model's side (`min_model_coverage`) refines with
+    /// one pair per model point: the cluster points beyond a partial model's edge
+    /// would pull it across (real towers, one-side model: worst fix 0.51 -> 0.24 m).
     pub refine_correspondence_m: f32,
     /// Fewer cluster points give no fix: a few rings of a distant tower fit anywhere.
     pub min_points: usize,
@@ -362,6 +365,7 @@ pub fn localize(
             alignments += 1;
             let near = IcpParams {
                 max_correspondence_m: params.refine_correspondence_m,
+                one_pair_per_target: from_model.is_some(),
                 ..params.icp
             };
             r.transform = align_with(inside, &model.target, &r.transform, &near, icp).transform;
