@@ -178,7 +178,7 @@ fn every_real_tower_among_its_conductors_is_the_one_candidate_and_gives_a_fix_fr
         worst.1
     );
     assert!(
-        unfixed <= 10,
+        unfixed <= 3,
         "{unfixed} of 112 views of the one-side model gave no fix"
     );
 }

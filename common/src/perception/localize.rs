@@ -69,8 +69,9 @@ pub struct LocalizeParams {
     /// ... at a mean squared distance within this share of the fitness gate: a
     /// model of one side of a tower, or one without the conductors a scan holds,
     /// is not to blame for the points it lacks (0.66-0.90 of the points of a
-    /// one-side model of the real towers explained, at 0.003-0.039 m²; a pole
-    /// model on a tree stand of TS40K 0.36-0.83, at 0.15-0.25 m²).
+    /// one-side model of the real towers explained, at 0.003-0.039 m² on most
+    /// views: 107 of 112 pass at 0.5 of the 0.08 m² gate, 111 at 0.75; a pole
+    /// model on a tree stand of TS40K 0.31-0.83, at 0.108-0.273 m²).
     pub model_fitness_share: f64,
     /// Rejected when the fix is farther than this from the prior position, m.
     pub max_jump_m: f64,
@@ -116,7 +117,7 @@ impl Default for LocalizeParams {
             fitness_per_spacing2: 0.65,
             min_inlier_fraction: 0.6,
             min_model_coverage: 0.6,
-            model_fitness_share: 0.5,
+            model_fitness_share: 0.75,
             max_jump_m: 25.0,
             max_sigma_m: 1.5,
             max_heading_sigma_deg: 2.5,
