@@ -24,9 +24,13 @@ fn params(set: &[String]) -> Result<PerceiveParams, String> {
     for s in set {
         apply_override(&mut table, s).map_err(|e| format!("--set {s}: {e}"))?;
     }
-    table
+    let params: PerceiveParams = table
         .try_into()
-        .map_err(|e: toml::de::Error| format!("--set: {}", e.message()))
+        .map_err(|e: toml::de::Error| format!("--set: {}", e.message()))?;
+    params
+        .validate()
+        .map_err(|e| format!("--set: invalid parameter {e}"))?;
+    Ok(params)
 }
 
 /// `X,Y,YAW_DEG` of a single tower.

@@ -176,6 +176,13 @@ fn a_value_a_library_rule_refuses_is_reported_at_its_own_key_with_the_value() {
             "tolerance_m = -0.5",
             "stages.segment.params.cluster.tolerance_m: -0.5 must be above 0",
         ),
+        (
+            // In an inline table.
+            "stages.filter.params.ground.max_tilt_deg",
+            toml_edit::Value::from(120.0),
+            "max_tilt_deg = 120.0",
+            "stages.filter.params.ground.max_tilt_deg: 120 must be within 0..=90",
+        ),
     ] {
         let toml = support::LaunchFile::main().set(key, value).text();
         let leaf = key.rsplit('.').next().unwrap();

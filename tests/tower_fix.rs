@@ -185,6 +185,21 @@ fn perceive_on_a_scan_file_reports_every_step_and_the_fix() {
     ]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("segment.max_tilt_deg"));
+    // ... and a value of the right type that breaks a rule is refused by its key.
+    let zero_leaf = pylonloc(&[
+        "perceive",
+        s,
+        "--map",
+        "scenarios/emi.toml",
+        "--set",
+        "filter.voxel.leaf_m=0",
+    ]);
+    assert!(!zero_leaf.status.success());
+    let err = String::from_utf8_lossy(&zero_leaf.stderr);
+    assert!(
+        err.contains("filter.voxel.leaf_m = 0 must be above 0"),
+        "{err}"
+    );
 
     // The scan says which flight it came from: no --map needed, the same fix.
     let found = stdout_json(&pylonloc(&["perceive", s]));

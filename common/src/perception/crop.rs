@@ -1,5 +1,6 @@
 //! Removing the points inside a box (the UAV's own body and propellers).
 
+use crate::invalid::{Invalid, Rule};
 use crate::msg::PointXYZI;
 
 /// An axis-aligned box in the frame of the cloud, m.
@@ -8,6 +9,25 @@ use crate::msg::PointXYZI;
 pub struct BodyBox {
     pub min: [f32; 3],
     pub max: [f32; 3],
+}
+
+impl BodyBox {
+    /// Finite corners, `min` below `max` on every axis.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        for a in 0..3 {
+            let (lo, hi) = (self.min[a], self.max[a]);
+            for (key, v) in [("min", lo), ("max", hi)] {
+                if !v.is_finite() {
+                    return Err(Invalid::new(format!("{key}[{a}]"), v, Rule::Finite));
+                }
+            }
+            if hi < lo {
+                let rule = Rule::AtLeast(format!("min[{a}] ({lo})"));
+                return Err(Invalid::new(format!("max[{a}]"), hi, rule));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for BodyBox {

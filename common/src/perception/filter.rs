@@ -6,6 +6,7 @@ use super::ground::{remove_ground_with, GroundParams, GroundScratch};
 use super::level::Untilt;
 use super::preallocated;
 use super::voxel::{voxel_downsample_into, VoxelParams, VoxelScratch};
+use crate::invalid::Invalid;
 use crate::msg::PointXYZI;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -16,6 +17,14 @@ pub struct FilterParams {
     pub ground: GroundParams,
     /// Skip ground removal (e.g. for a scan of a model on a table).
     pub keep_ground: bool,
+}
+
+impl FilterParams {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.body.validate().map_err(|e| e.under("body"))?;
+        self.voxel.validate().map_err(|e| e.under("voxel"))?;
+        self.ground.validate().map_err(|e| e.under("ground"))
+    }
 }
 
 /// Points left after each step, for logs, `pylonloc perceive` and benchmarks.
@@ -91,4 +100,30 @@ pub fn filter_scan(
     }
     report.after_ground = out.len();
     report
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_pass_and_a_bad_value_is_named_by_its_key() {
+        assert_eq!(FilterParams::default().validate(), Ok(()));
+        let refused = |edit: fn(&mut FilterParams)| {
+            let mut p = FilterParams::default();
+            edit(&mut p);
+            p.validate().unwrap_err().to_string()
+        };
+        let e = refused(|p| p.voxel.leaf_m = f32::NAN);
+        assert!(e.contains("voxel.leaf_m") && e.contains("NaN"), "{e}");
+        let e = refused(|p| p.ground.max_tilt_deg = 120.0);
+        assert!(
+            e.contains("ground.max_tilt_deg") && e.contains("120"),
+            "{e}"
+        );
+        let e = refused(|p| p.body.max[2] = -1.0);
+        assert!(e.contains("body.max[2]") && e.contains("min[2]"), "{e}");
+        let e = refused(|p| p.body.min[0] = f32::INFINITY);
+        assert!(e.contains("body.min[0]"), "{e}");
+    }
 }

@@ -5,6 +5,7 @@
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 use super::preallocated;
+use crate::invalid::{self, Invalid};
 use crate::msg::PointXYZI;
 use crate::noise::Rng;
 
@@ -42,6 +43,17 @@ impl Default for GroundParams {
             max_planes: 4,
             seed: 1,
         }
+    }
+}
+
+impl GroundParams {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        invalid::positive("inlier_m", self.inlier_m)?;
+        invalid::at_least("iterations", self.iterations, 1)?;
+        invalid::within("max_tilt_deg", self.max_tilt_deg, 0.0..=90.0)?;
+        invalid::within("stop_fraction", self.stop_fraction, 0.0..=1.0)?;
+        invalid::within("min_plane_fraction", self.min_plane_fraction, 0.0..=1.0)?;
+        invalid::within("max_below_fraction", self.max_below_fraction, 0.0..=1.0)
     }
 }
 

@@ -6,6 +6,7 @@ use super::filter::{filter_scan, FilterParams, FilterReport, FilterScratch};
 use super::localize::Fix;
 use super::segment::{pack, segment, SegmentParams};
 use super::tower_localizer::{best_fix, CandidateOutcome, LocalizerParams, TowerLocalizer};
+use crate::invalid::Invalid;
 use crate::msg::{Candidates, PointXYZI, Pose};
 
 #[derive(Debug, Clone, Default, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -14,6 +15,15 @@ pub struct PerceiveParams {
     pub filter: FilterParams,
     pub segment: SegmentParams,
     pub icp: LocalizerParams,
+}
+
+impl PerceiveParams {
+    /// The filter's and icp's keys; segment's shape gates come from the map, and
+    /// are checked where it is known (`SegmentParams::for_map`).
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.filter.validate().map_err(|e| e.under("filter"))?;
+        self.icp.validate().map_err(|e| e.under("icp"))
+    }
 }
 
 #[derive(Debug, Clone, serde::Serialize)]

@@ -5,6 +5,7 @@
 use std::collections::HashMap;
 
 use super::preallocated;
+use crate::invalid::{self, Invalid};
 use crate::msg::PointXYZI;
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -20,6 +21,13 @@ pub struct VoxelParams {
 /// The filter's leaf: about the spacing of an OS0-128's beams on a tower 15 m
 /// away. Tower models are sampled at it too (`tower_map::model_points`).
 pub const DEFAULT_LEAF_M: f32 = 0.25;
+
+impl VoxelParams {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        invalid::positive("leaf_m", self.leaf_m)?;
+        invalid::at_least("min_points", self.min_points, 1)
+    }
+}
 
 impl Default for VoxelParams {
     fn default() -> Self {

@@ -20,12 +20,7 @@ impl Stage for Filter {
     const OUTPUTS: &'static [PortSpec] = &[PortSpec::new("filtered", MsgKind::Cloud)];
 
     fn new(params: FilterParams) -> Result<Self, StageError> {
-        if params.voxel.leaf_m.is_nan() || params.voxel.leaf_m <= 0.0 {
-            return Err(StageError::InvalidParam {
-                key: "voxel",
-                reason: format!("leaf_m = {} must be > 0", params.voxel.leaf_m),
-            });
-        }
+        params.validate()?;
         // A scan's full size, allocated now: the heap stays flat over a flight.
         let capacity = pylonloc_common::msg::CLOUD_CAPACITY;
         Ok(Self {
