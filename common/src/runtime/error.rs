@@ -33,6 +33,17 @@ pub enum StageError {
     Io(#[from] std::io::Error),
 }
 
+impl StageError {
+    /// A parameter the stage cannot use (a map that does not load, a scenario
+    /// that does not parse), with why.
+    pub fn invalid_param(key: &'static str, reason: impl core::fmt::Display) -> Self {
+        StageError::InvalidParam {
+            key,
+            reason: reason.to_string(),
+        }
+    }
+}
+
 /// Errors that keep a stage from starting or running at all.
 #[derive(Debug, thiserror::Error)]
 pub enum RuntimeError {

@@ -42,10 +42,8 @@ impl Stage for Icp {
 
     fn new(params: Params) -> Result<Self, StageError> {
         params.localizer.validate()?;
-        let map = TowerMap::load_param(&params.map).map_err(|e| StageError::InvalidParam {
-            key: "map",
-            reason: e.to_string(),
-        })?;
+        let map =
+            TowerMap::load_param(&params.map).map_err(|e| StageError::invalid_param("map", e))?;
         Ok(Self {
             localizer: TowerLocalizer::new(map, params.localizer),
             candidates: SeqJoin::new(PENDING),

@@ -39,10 +39,8 @@ impl Stage for Segment {
 
     fn new(params: Params) -> Result<Self, StageError> {
         // The shape of a tower comes from the map's models.
-        let map = TowerMap::load_param(&params.map).map_err(|e| StageError::InvalidParam {
-            key: "map",
-            reason: e.to_string(),
-        })?;
+        let map =
+            TowerMap::load_param(&params.map).map_err(|e| StageError::invalid_param("map", e))?;
         let params = params.segment.for_map(map.envelope());
         params.validate()?;
         Ok(Self {

@@ -52,12 +52,8 @@ impl PacedSource for SimStage {
         // In real time a scan must be ready when it is due.
         let render_ahead = params.render_ahead || !params.pacing.lockstep();
         let scenario = std::path::Path::new(&params.scenario);
-        let feed = Feed::open(scenario, &params.set, render_ahead).map_err(|reason| {
-            StageError::InvalidParam {
-                key: "scenario",
-                reason,
-            }
-        })?;
+        let feed = Feed::open(scenario, &params.set, render_ahead)
+            .map_err(|e| StageError::invalid_param("scenario", e))?;
         let sim = Self(FlightPublisher::new(feed, FrameId::new(&params.frame_id)));
         // A restarted flight resumes where the pipeline's last answer says.
         Ok((sim, params.pacing.pacer(FCU_PERIOD, true)))

@@ -42,10 +42,8 @@ impl Stage for SynthSource {
 
     fn new(params: Params) -> Result<Self, StageError> {
         if !(params.rate_hz > 0.0 && params.rate_hz <= 1000.0) {
-            return Err(StageError::InvalidParam {
-                key: "rate_hz",
-                reason: format!("{} is not in (0, 1000]", params.rate_hz),
-            });
+            let why = format!("{} is not in (0, 1000]", params.rate_hz);
+            return Err(StageError::invalid_param("rate_hz", why));
         }
         let cloud = ring_pattern(0..params.points);
         Ok(Self { params, cloud })

@@ -46,19 +46,19 @@ impl Stage for Viz {
     const OUTPUTS: &'static [PortSpec] = &[];
 
     fn new(params: Params) -> Result<Self, StageError> {
-        let invalid = |key, reason| StageError::InvalidParam { key, reason };
         params.viz.validate()?;
         invalid::within("status_hz", params.status_hz, 0.0..=10.0)?;
         let map = match &params.map {
             Some(path) => {
-                Some(TowerMap::load_param(path).map_err(|e| invalid("map", e.to_string()))?)
+                Some(TowerMap::load_param(path).map_err(|e| StageError::invalid_param("map", e))?)
             }
             None => None,
         };
         if std::env::var_os(pylonloc_common::runtime::ENV_CHECK).is_some() {
             return Ok(Self { viewer: None });
         }
-        let viewer = Viewer::start(params.viz, map).map_err(|e| invalid("port", e))?;
+        let viewer =
+            Viewer::start(params.viz, map).map_err(|e| StageError::invalid_param("port", e))?;
         tracing::info!("viz: Foxglove WebSocket on port {}", viewer.port());
         if params.status_hz > 0.0 {
             match Domain::from_env_or(DEFAULT_DOMAIN) {
