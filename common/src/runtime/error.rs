@@ -27,8 +27,14 @@ pub enum StageError {
     Invalid(#[from] crate::invalid::Invalid),
     #[error("bad input: {0}")]
     BadInput(String),
+    /// A bridge out of the pipeline (ROS 2, MAVLink) could not publish.
     #[error("publishing on `{port}` failed: {reason}")]
     Send { port: &'static str, reason: String },
+    #[error("publishing on `{port}` failed: {source}")]
+    Port {
+        port: &'static str,
+        source: super::ports::PortError,
+    },
     #[error("{0}")]
     Io(#[from] std::io::Error),
 }

@@ -34,7 +34,7 @@ pub use join::SeqJoin;
 pub use outputs::Outputs;
 pub use pacing::{Next, Paced, PacedSource, Pacer, Pacing, PacingParams};
 pub use params::{parse_params, ParamsError};
-pub use ports::FixedMessage;
+pub use ports::{FixedMessage, PortError};
 pub use reader::{tool_node, TopicReader};
 pub use run::{run, run_main, CHECK_OK_MARKER, FINISHED_MARKER, READY_MARKER};
 pub use seq::SeqTracker;

@@ -68,7 +68,7 @@ impl Outputs<'_> {
             return Ok(());
         };
         out.send_cloud(|| self.stamped_header(), points)
-            .map_err(|reason| StageError::Send { port: name, reason })?;
+            .map_err(|source| StageError::Port { port: name, source })?;
         self.notify(port);
         Ok(())
     }
@@ -84,7 +84,7 @@ impl Outputs<'_> {
             return Ok(());
         };
         out.send_cloud_with(|| self.stamped_header(), len, fill)
-            .map_err(|reason| StageError::Send { port: name, reason })?;
+            .map_err(|source| StageError::Port { port: name, source })?;
         self.notify(port);
         Ok(())
     }
@@ -101,7 +101,7 @@ impl Outputs<'_> {
             return Ok(());
         };
         out.send_returns_with(|| self.stamped_header(), len, fill)
-            .map_err(|reason| StageError::Send { port: name, reason })?;
+            .map_err(|source| StageError::Port { port: name, source })?;
         self.notify(port);
         Ok(())
     }
@@ -113,7 +113,7 @@ impl Outputs<'_> {
         };
         let header = self.stamped_header();
         out.send_fixed(&header, message.into_value())
-            .map_err(|reason| StageError::Send { port: name, reason })?;
+            .map_err(|source| StageError::Port { port: name, source })?;
         self.notify(port);
         Ok(())
     }

@@ -15,6 +15,25 @@ use crate::msg::{
 };
 use crate::topic::Qos;
 
+/// Why a port could not pass a message on.
+#[derive(Debug, thiserror::Error)]
+pub enum PortError {
+    /// iceoryx2 refused a loan, a send or a receive (its error, as it names it).
+    #[error("iceoryx2 {step}: {reason}")]
+    Ipc { step: &'static str, reason: String },
+    #[error("a {got} message on a port of {port}")]
+    WrongKind { port: MsgKind, got: MsgKind },
+}
+
+impl PortError {
+    fn ipc(step: &'static str, e: impl core::fmt::Debug) -> Self {
+        PortError::Ipc {
+            step,
+            reason: format!("{e:?}"),
+        }
+    }
+}
+
 pub(crate) enum InPort {
     Cloud(Subscriber<Ipc, [PointXYZI], Header>),
     Returns(Subscriber<Ipc, [LidarReturn], Header>),
@@ -134,10 +153,10 @@ impl InPort {
     pub(crate) fn receive<R>(
         &self,
         f: impl FnOnce(&Header, Payload<'_>) -> R,
-    ) -> Result<Option<R>, String> {
+    ) -> Result<Option<R>, PortError> {
         macro_rules! take {
             ($sub:expr, $variant:ident, $access:ident) => {
-                match $sub.receive().map_err(|e| format!("{e:?}"))? {
+                match $sub.receive().map_err(|e| PortError::ipc("receive", e))? {
                     Some(sample) => {
                         Some(f(sample.user_header(), Payload::$variant(sample.$access())))
                     }
@@ -163,14 +182,17 @@ fn send_slice_with<T: Copy + Default + core::fmt::Debug + ZeroCopySend + 'static
     header: impl FnOnce() -> Header,
     len: usize,
     fill: impl FnOnce(&mut [T]),
-) -> Result<(), String> {
+) -> Result<(), PortError> {
     let sample = publisher
         .loan_slice_uninit(len)
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(|e| PortError::ipc("loan", e))?;
     let mut sample = sample.write_from_fn(|_| T::default());
     fill(sample.payload_mut());
     *sample.user_header_mut() = header();
-    sample.send().map(|_| ()).map_err(|e| format!("{e:?}"))
+    sample
+        .send()
+        .map(|_| ())
+        .map_err(|e| PortError::ipc("send", e))
 }
 
 impl OutPort {
@@ -240,16 +262,19 @@ impl OutPort {
         &self,
         header: impl FnOnce() -> Header,
         points: &[PointXYZI],
-    ) -> Result<(), String> {
+    ) -> Result<(), PortError> {
         let OutPort::Cloud(publisher) = self else {
-            return Err("not a cloud port".into());
+            return Err(self.wrong_kind(MsgKind::Cloud));
         };
         let sample = publisher
             .loan_slice_uninit(points.len())
-            .map_err(|e| format!("{e:?}"))?;
+            .map_err(|e| PortError::ipc("loan", e))?;
         let mut sample = sample.write_from_slice(points);
         *sample.user_header_mut() = header();
-        sample.send().map(|_| ()).map_err(|e| format!("{e:?}"))
+        sample
+            .send()
+            .map(|_| ())
+            .map_err(|e| PortError::ipc("send", e))
     }
 
     /// Loans a zeroed sample of `len` points, lets `fill` write it in place, sends it.
@@ -258,9 +283,9 @@ impl OutPort {
         header: impl FnOnce() -> Header,
         len: usize,
         fill: impl FnOnce(&mut [PointXYZI]),
-    ) -> Result<(), String> {
+    ) -> Result<(), PortError> {
         let OutPort::Cloud(publisher) = self else {
-            return Err("not a cloud port".into());
+            return Err(self.wrong_kind(MsgKind::Cloud));
         };
         send_slice_with(publisher, header, len, fill)
     }
@@ -271,23 +296,25 @@ impl OutPort {
         header: impl FnOnce() -> Header,
         len: usize,
         fill: impl FnOnce(&mut [LidarReturn]),
-    ) -> Result<(), String> {
+    ) -> Result<(), PortError> {
         let OutPort::Returns(publisher) = self else {
-            return Err("not a returns port".into());
+            return Err(self.wrong_kind(MsgKind::Returns));
         };
         send_slice_with(publisher, header, len, fill)
     }
 
-    pub(crate) fn send_fixed(&self, header: &Header, value: FixedValue) -> Result<(), String> {
+    pub(crate) fn send_fixed(&self, header: &Header, value: FixedValue) -> Result<(), PortError> {
         macro_rules! send {
             ($publisher:expr, $value:expr) => {{
-                let mut sample = $publisher.loan_uninit().map_err(|e| format!("{e:?}"))?;
+                let mut sample = $publisher
+                    .loan_uninit()
+                    .map_err(|e| PortError::ipc("loan", e))?;
                 *sample.user_header_mut() = *header;
                 sample
                     .write_payload($value)
                     .send()
                     .map(|_| ())
-                    .map_err(|e| format!("{e:?}"))
+                    .map_err(|e| PortError::ipc("send", e))
             }};
         }
         match (self, value) {
@@ -297,7 +324,14 @@ impl OutPort {
             (OutPort::Estimate(p), FixedValue::Estimate(v)) => send!(p, v),
             (OutPort::GroundTruth(p), FixedValue::GroundTruth(v)) => send!(p, v),
             (OutPort::StageStats(p), FixedValue::StageStats(v)) => send!(p, v),
-            _ => Err("message kind does not match the port".into()),
+            (_, value) => Err(self.wrong_kind(value.kind())),
+        }
+    }
+
+    fn wrong_kind(&self, got: MsgKind) -> PortError {
+        PortError::WrongKind {
+            port: self.kind(),
+            got,
         }
     }
 }
@@ -313,6 +347,19 @@ pub enum FixedValue {
     Estimate(Estimate),
     GroundTruth(GroundTruth),
     StageStats(StageStats),
+}
+
+impl FixedValue {
+    pub fn kind(&self) -> MsgKind {
+        match self {
+            FixedValue::Odometry(_) => MsgKind::Odometry,
+            FixedValue::Candidates(_) => MsgKind::Candidates,
+            FixedValue::TowerFix(_) => MsgKind::TowerFix,
+            FixedValue::Estimate(_) => MsgKind::Estimate,
+            FixedValue::GroundTruth(_) => MsgKind::GroundTruth,
+            FixedValue::StageStats(_) => MsgKind::StageStats,
+        }
+    }
 }
 
 /// The small, fixed-size message types (everything but clouds).
