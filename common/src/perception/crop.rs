@@ -1,6 +1,6 @@
 //! Removing the points inside a box (the UAV's own body and propellers).
 
-use crate::invalid::{Invalid, Rule};
+use crate::invalid::{self, Invalid, Rule};
 use crate::msg::PointXYZI;
 
 /// An axis-aligned box in the frame of the cloud, m.
@@ -16,11 +16,8 @@ impl BodyBox {
     pub fn validate(&self) -> Result<(), Invalid> {
         for a in 0..3 {
             let (lo, hi) = (self.min[a], self.max[a]);
-            for (key, v) in [("min", lo), ("max", hi)] {
-                if !v.is_finite() {
-                    return Err(Invalid::new(format!("{key}[{a}]"), v, Rule::Finite));
-                }
-            }
+            invalid::finite(&format!("min[{a}]"), lo as f64)?;
+            invalid::finite(&format!("max[{a}]"), hi as f64)?;
             if hi < lo {
                 let rule = Rule::AtLeast(format!("min[{a}] ({lo})"));
                 return Err(Invalid::new(format!("max[{a}]"), hi, rule));

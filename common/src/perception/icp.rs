@@ -232,7 +232,7 @@ pub struct IcpScratch {
     pairs: Vec<(Vector3<f64>, usize)>,
     last: Vec<Option<usize>>,
     /// Per target point, the squared distance and pair index of its nearest source
-    /// point (`one_pair_per_target`).
+    /// point (`one_pair_per_target`); unclaimed between calls.
     best: Vec<(f64, usize)>,
 }
 
@@ -261,7 +261,6 @@ pub fn align_with(
         last,
         best,
     } = scratch;
-
     src.clear();
     src.extend(
         source
@@ -365,14 +364,18 @@ fn correspondences(
     }
 }
 
-/// Drops every pair but the nearest of each target point's.
+/// Drops every pair but the nearest of each target point's. `best` is left
+/// unclaimed as found (every slot a pair claimed is reset), so a refinement pays
+/// per pair, not per target point, each iteration.
 fn keep_nearest_per_target(
     pairs: &mut Vec<(Vector3<f64>, usize)>,
     target: &IcpTarget,
     best: &mut Vec<(f64, usize)>,
 ) {
-    best.clear();
-    best.resize(target.len(), (f64::INFINITY, usize::MAX));
+    const UNCLAIMED: (f64, usize) = (f64::INFINITY, usize::MAX);
+    if best.len() < target.len() {
+        best.resize(target.len(), UNCLAIMED);
+    }
     for (i, (p, j)) in pairs.iter().enumerate() {
         let d2 = (p - target_point(target, *j)).norm_squared();
         if d2 < best[*j].0 {
@@ -381,9 +384,14 @@ fn keep_nearest_per_target(
     }
     let mut i = 0;
     pairs.retain(|(_, j)| {
+        let kept = best[*j].1 == i;
         i += 1;
-        best[*j].1 == i - 1
+        kept
     });
+    // Each claimed slot has exactly one pair left to find it by.
+    for (_, j) in pairs.iter() {
+        best[*j] = UNCLAIMED;
+    }
 }
 
 /// Centroids of the paired source and target points and their cross-covariance
